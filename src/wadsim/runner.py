@@ -1,0 +1,414 @@
+"""Run LAMMPS decks in-process or as an ``lmp`` subprocess, and never hide a failure.
+
+Both backends share one contract (see :mod:`wadsim.deck`): the deck runs in its run folder,
+writes its thermo to ``THERMO_FILE``, stops cleanly when ``STOP_FILE`` appears, and halts
+with an error on NaN/inf. A run either returns a :class:`RunResult` whose thermo is finite,
+or raises :class:`~wadsim.errors.LammpsRunError` carrying the LAMMPS ``ERROR:`` line, or
+:class:`~wadsim.errors.RunInterrupted` after a requested stop.
+
+The subprocess command comes from the ``lmp_command`` argument or the ``WADSIM_LMP``
+environment variable (e.g. ``WADSIM_LMP="mpiexec -n 2 lmp"``), so any LAMMPS build and any
+MPI launcher can be used.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+from tqdm.auto import tqdm
+
+from . import deck as deckmod
+from .errors import DependencyError, InputError, LammpsRunError, RunInterrupted
+from .lammps_env import import_lammps
+from .thermo import first_nonfinite, last_step, read_thermo
+
+LOG_FILE = "log.lammps"
+SCREEN_FILE = "screen.lammps"
+DECK_FILE = "in.wadsim"
+ENV_LMP = "WADSIM_LMP"
+
+_ERROR_LINE = re.compile(r"^ERROR(?: on proc \d+)?:.*$", re.MULTILINE)
+_HALT_STEP = re.compile(r"met on step (\d+)")
+
+#: Seconds a subprocess gets to reach its next guard check and write its restart after a
+#: stop request, before it is killed.
+STOP_GRACE_S = 300.0
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a successful run left behind.
+
+    Attributes
+    ----------
+    workdir : Path
+        The run folder (LAMMPS' working directory).
+    log_path : Path
+        LAMMPS log file.
+    thermo : pandas.DataFrame
+        The thermo table (one row per output step, full precision); empty if the deck
+        writes none and ``require_thermo`` was false.
+    wall_time_s : float
+        Wall-clock duration of the run [s].
+    backend : str
+        ``"python"`` or ``"subprocess"``.
+    """
+
+    workdir: Path
+    log_path: Path
+    thermo: pd.DataFrame
+    wall_time_s: float
+    backend: str
+
+
+class _StopSignal(BaseException):
+    """Raised in the main thread by the SIGTERM handler during a run."""
+
+
+@contextmanager
+def _stop_signals() -> Iterator[None]:
+    """Turn SIGTERM into :class:`_StopSignal` while a run is active (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise _StopSignal()
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+class _Progress:
+    """tqdm bar fed from the growing thermo file by a background thread."""
+
+    def __init__(self, thermo_path: Path, total_steps: int | None, quiet: bool):
+        self._path = thermo_path
+        self._done = threading.Event()
+        # delay: runs shorter than a few seconds show nothing; disable=None: off when
+        # stderr is not a terminal.
+        self._bar = tqdm(total=total_steps or None, unit="step", delay=3.0,
+                         disable=True if quiet else None, dynamic_ncols=True,
+                         desc="LAMMPS")
+        self._first: int | None = None
+        self._thread = threading.Thread(target=self._poll, daemon=True)
+
+    def __enter__(self) -> "_Progress":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._done.set()
+        self._thread.join()
+        self._update()
+        self._bar.close()
+
+    def _update(self) -> None:
+        step = last_step(self._path)
+        if step is None:
+            return
+        if self._first is None:
+            self._first = step
+        self._bar.n = step - self._first
+        self._bar.refresh()
+
+    def _poll(self) -> None:
+        while not self._done.wait(0.5):
+            self._update()
+
+
+def _find_error(*texts: str) -> str | None:
+    """First LAMMPS ``ERROR`` line in the given texts, with its source location line."""
+    for text in texts:
+        match = _ERROR_LINE.search(text)
+        if match:
+            line = match.group(0).strip()
+            rest = text[match.end():].lstrip("\n").splitlines()
+            if rest and rest[0].strip().startswith("(src"):
+                line = f"{line} {rest[0].strip()}"
+            return line
+    return None
+
+
+def _explain(error_line: str) -> str:
+    """A user-facing sentence for the LAMMPS errors that mean a blown-up run."""
+    if f"fix-id {deckmod.NONFINITE_FIX}" in error_line:
+        step = _HALT_STEP.search(error_line)
+        at = f" at step {step.group(1)}" if step else ""
+        return (f"the run blew up: kinetic energy or force became NaN/inf{at} "
+                "(reduce the timestep or the loading rate)")
+    if "Lost atoms" in error_line:
+        return ("the run blew up: atoms were lost (they flew out of the box or their "
+                "coordinates became NaN; reduce the timestep or the loading rate)")
+    if re.search(r"Bond atoms? .*missing", error_line):
+        return ("the run blew up: bond atoms missing (a bond stretched past the "
+                "communication cutoff; reduce the timestep or the loading rate)")
+    return "LAMMPS stopped with an error"
+
+
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text(errors="replace")
+    except OSError:
+        return ""
+
+
+class LammpsRunner(ABC):
+    """Runs a deck in a run folder; subclasses provide the backend.
+
+    Parameters
+    ----------
+    quiet : bool
+        Never show a progress bar (it is also hidden when stderr is not a terminal).
+    """
+
+    backend: str = ""
+
+    def __init__(self, *, quiet: bool = False):
+        self.quiet = quiet
+
+    def run(self, deck: deckmod.Deck | str | os.PathLike, workdir: str | os.PathLike, *,
+            total_steps: int | None = None, require_thermo: bool = True) -> RunResult:
+        """Run ``deck`` (a :class:`~wadsim.deck.Deck` or a deck file) in ``workdir``.
+
+        A :class:`~wadsim.deck.Deck` is written to ``workdir/in.wadsim`` first and supplies
+        ``total_steps`` for the progress bar.
+
+        Raises
+        ------
+        LammpsRunError
+            LAMMPS failed, lost atoms or bonds, or wrote NaN/inf thermo, or no thermo.
+        RunInterrupted
+            Ctrl-C or SIGTERM stopped the run; the restart it wrote is attached.
+        """
+        workdir = Path(workdir).resolve()
+        workdir.mkdir(parents=True, exist_ok=True)
+        if isinstance(deck, deckmod.Deck):
+            total_steps = deck.total_steps if total_steps is None else total_steps
+            deck_path = deck.write(workdir / DECK_FILE)
+        else:
+            deck_path = Path(deck).resolve()
+            if not deck_path.is_file():
+                raise InputError(f"deck file {deck_path} does not exist")
+        stop_path = workdir / deckmod.STOP_FILE
+        stop_path.unlink(missing_ok=True)
+        thermo_path = workdir / deckmod.THERMO_FILE
+        thermo_path.unlink(missing_ok=True)
+        log_path = workdir / LOG_FILE
+
+        start = time.monotonic()
+        started_at = time.time()
+        stopped = False
+        with _Progress(thermo_path, total_steps, self.quiet), _stop_signals():
+            try:
+                failure = self._execute(deck_path, workdir, log_path, stop_path)
+            except (KeyboardInterrupt, _StopSignal):
+                stopped = True
+                failure = None
+        wall = time.monotonic() - start
+        stop_path.unlink(missing_ok=True)
+
+        if stopped:
+            restart = workdir / deckmod.INTERRUPT_RESTART
+            fresh = restart.is_file() and restart.stat().st_mtime >= started_at - 1
+            step = last_step(thermo_path)
+            raise RunInterrupted(
+                f"run in {workdir} stopped on request"
+                + (f" after step {step}" if step is not None else "")
+                + (f"; restart written to {restart}" if fresh else "; no restart written"),
+                restart_path=restart if fresh else None)
+
+        screen = _read_text(workdir / SCREEN_FILE)
+        log_text = _read_text(log_path)
+        error_line = _find_error(failure or "", log_text, screen)
+        if failure is not None or error_line is not None:
+            error_line = error_line or (failure.strip().splitlines() or [""])[-1]
+            raise LammpsRunError(
+                f"{_explain(error_line)}: {error_line} (log: {log_path})",
+                error_line=error_line, log_path=log_path, step=last_step(thermo_path))
+
+        thermo = self._checked_thermo(thermo_path, log_path, require_thermo)
+        return RunResult(workdir=workdir, log_path=log_path, thermo=thermo,
+                         wall_time_s=wall, backend=self.backend)
+
+    @staticmethod
+    def _checked_thermo(thermo_path: Path, log_path: Path, required: bool) -> pd.DataFrame:
+        if not thermo_path.is_file():
+            if required:
+                raise LammpsRunError(
+                    f"LAMMPS finished but wrote no thermo file {thermo_path.name} "
+                    f"(log: {log_path})", log_path=log_path)
+            return pd.DataFrame()
+        thermo = read_thermo(thermo_path)
+        if required and thermo.empty:
+            raise LammpsRunError(f"LAMMPS finished but {thermo_path} has no rows",
+                                 log_path=log_path)
+        bad = first_nonfinite(thermo)
+        if bad is not None:
+            step, column, value = bad
+            raise LammpsRunError(
+                f"the run blew up: thermo column '{column}' is {value} at step {step} "
+                f"(log: {log_path})", log_path=log_path, step=step)
+        return thermo
+
+    @abstractmethod
+    def _execute(self, deck_path: Path, workdir: Path, log_path: Path,
+                 stop_path: Path) -> str | None:
+        """Run LAMMPS; return an error text on failure, ``None`` on success.
+
+        Must let ``KeyboardInterrupt``/``_StopSignal`` propagate only after LAMMPS stopped.
+        """
+
+
+class InProcessRunner(LammpsRunner):
+    """Runs LAMMPS through its Python module, in a worker thread.
+
+    LAMMPS runs outside the GIL, so the main thread stays free to answer Ctrl-C: it creates
+    the stop file and asks LAMMPS to end the current run at once (``force_timeout``); the
+    deck then writes its restart and jumps to its end.
+    """
+
+    backend = "python"
+
+    def _execute(self, deck_path, workdir, log_path, stop_path):
+        lammps = import_lammps()
+        outcome: dict[str, object] = {}
+        handle: dict[str, object] = {}
+
+        def work() -> None:
+            previous = os.getcwd()
+            try:
+                os.chdir(workdir)
+                with lammps.lammps(cmdargs=["-log", str(log_path), "-screen", "none",
+                                            "-nocite"]) as lmp:
+                    handle["lmp"] = lmp
+                    lmp.file(str(deck_path))
+            except Exception as exc:  # LAMMPS raises plain Exception with its message
+                outcome["error"] = str(exc)
+            finally:
+                handle.pop("lmp", None)
+                os.chdir(previous)
+
+        thread = threading.Thread(target=work, name="lammps", daemon=True)
+        thread.start()
+        try:
+            while thread.is_alive():
+                thread.join(0.2)
+        except (KeyboardInterrupt, _StopSignal):
+            stop_path.touch()
+            lmp = handle.get("lmp")
+            if lmp is not None:
+                lmp.force_timeout()
+            thread.join()
+            raise
+        return outcome.get("error")  # type: ignore[return-value]
+
+
+def default_lmp_command() -> list[str]:
+    """``WADSIM_LMP`` split like a shell would, else the ``lmp`` next to this Python."""
+    env = os.environ.get(ENV_LMP, "").strip()
+    if env:
+        return shlex.split(env)
+    beside = Path(sys.executable).parent / "lmp"
+    if beside.is_file():
+        return [str(beside)]
+    found = shutil.which("lmp")
+    if found:
+        return [found]
+    raise DependencyError(
+        "no LAMMPS executable: install wadsim (it brings lmp) or set WADSIM_LMP, "
+        "e.g. WADSIM_LMP='mpiexec -n 4 /path/to/lmp'")
+
+
+class SubprocessRunner(LammpsRunner):
+    """Runs ``lmp -in DECK`` (or any launcher, e.g. ``mpiexec -n 2 lmp``) as a subprocess.
+
+    LAMMPS is started in its own session, so a Ctrl-C at the terminal reaches only Python,
+    which then asks the deck to stop through the stop file; a second Ctrl-C, or a deck that
+    does not stop within ``STOP_GRACE_S``, kills it.
+    """
+
+    backend = "subprocess"
+
+    def __init__(self, lmp_command: str | list[str] | None = None, *, quiet: bool = False):
+        super().__init__(quiet=quiet)
+        if lmp_command is None:
+            self.command = default_lmp_command()
+        elif isinstance(lmp_command, str):
+            self.command = shlex.split(lmp_command)
+        else:
+            self.command = list(lmp_command)
+        if not self.command:
+            raise InputError("lmp_command is empty")
+
+    def _execute(self, deck_path, workdir, log_path, stop_path):
+        args = [*self.command, "-in", str(deck_path), "-log", str(log_path), "-nocite"]
+        with open(workdir / SCREEN_FILE, "wb") as screen:
+            try:
+                proc = subprocess.Popen(args, cwd=workdir, stdout=screen,
+                                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                        start_new_session=True)
+            except OSError as exc:
+                raise DependencyError(f"cannot start LAMMPS ({shlex.join(args)}): {exc}") \
+                    from exc
+            try:
+                while proc.poll() is None:
+                    try:
+                        proc.wait(0.2)
+                    except subprocess.TimeoutExpired:
+                        pass
+            except (KeyboardInterrupt, _StopSignal):
+                stop_path.touch()
+                try:
+                    proc.wait(STOP_GRACE_S)
+                except (KeyboardInterrupt, _StopSignal, subprocess.TimeoutExpired):
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
+                raise
+        if proc.returncode != 0:
+            return f"{shlex.join(self.command)} exited with status {proc.returncode}"
+        return None
+
+
+def make_runner(backend: str | None = None, *, lmp_command: str | list[str] | None = None,
+                quiet: bool = False) -> LammpsRunner:
+    """The runner for ``backend`` (``"python"`` or ``"subprocess"``).
+
+    With ``backend=None`` the subprocess backend is used when ``lmp_command`` is given or
+    ``WADSIM_LMP`` is set, the in-process backend otherwise.
+    """
+    if backend is None:
+        backend = "subprocess" if (lmp_command or os.environ.get(ENV_LMP)) else "python"
+    if backend == "python":
+        if lmp_command:
+            raise InputError("lmp_command applies only to backend='subprocess'")
+        return InProcessRunner(quiet=quiet)
+    if backend == "subprocess":
+        return SubprocessRunner(lmp_command, quiet=quiet)
+    raise InputError(f"backend must be 'python' or 'subprocess', got {backend!r}")
+
+
+def run_deck(deck: deckmod.Deck | str | os.PathLike, workdir: str | os.PathLike, *,
+             backend: str | None = None, lmp_command: str | list[str] | None = None,
+             quiet: bool = False, total_steps: int | None = None,
+             require_thermo: bool = True) -> RunResult:
+    """Run ``deck`` in ``workdir`` with the chosen backend; see :meth:`LammpsRunner.run`."""
+    runner = make_runner(backend, lmp_command=lmp_command, quiet=quiet)
+    return runner.run(deck, workdir, total_steps=total_steps, require_thermo=require_thermo)

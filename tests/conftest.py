@@ -1,0 +1,63 @@
+"""Shared fixtures: small LJ decks built with wadsim's own deck blocks.
+
+These decks exercise the runner contract (thermo file, guards, stop file) without any
+fibre model, so they run in well under a second each.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+from wadsim import deck as deckmod
+
+VENV_BIN = Path(sys.executable).parent
+
+
+def lj_crystal_deck(n_steps: int = 200, *, thermo_every: int = 10, extra: list[str] = (),
+                    guard_every: int = 10) -> deckmod.Deck:
+    """A 108-atom LJ fcc crystal at low temperature: deterministic and stable."""
+    deck = deckmod.Deck("test: LJ crystal")
+    deck.add("system", [
+        "units lj", "atom_style atomic", "atom_modify map array",
+        "lattice fcc 0.8442", "region box block 0 3 0 3 0 3", "create_box 1 box",
+        "create_atoms 1 box", "mass 1 1.0",
+        "pair_style lj/cut 2.5", "pair_coeff 1 1 1.0 1.0",
+        "velocity all create 0.1 4928459 loop geom", "fix nve all nve", *extra,
+    ])
+    deck.add("output", deckmod.thermo_lines(thermo_every, {**deckmod.BASE_THERMO, "pe": "pe"}))
+    deck.add("guards", deckmod.guard_lines(guard_every))
+    deck.run(n_steps)
+    deck.add("end", deckmod.end_lines())
+    return deck
+
+
+@pytest.fixture
+def lj_deck():
+    return lj_crystal_deck
+
+
+@pytest.fixture
+def mpiexec() -> Path:
+    path = VENV_BIN / "mpiexec"
+    if not path.is_file():
+        pytest.fail(f"mpiexec not found next to {sys.executable}; is lammps[mpi] installed?")
+    return path
+
+
+@pytest.fixture
+def lmp_exe() -> Path:
+    path = VENV_BIN / "lmp"
+    if not path.is_file():
+        pytest.fail(f"lmp not found next to {sys.executable}; is lammps[mpi] installed?")
+    return path
+
+
+@pytest.fixture(autouse=True)
+def _no_external_lmp(monkeypatch):
+    """Tests choose their backend explicitly; a user's WADSIM_LMP must not leak in."""
+    monkeypatch.delenv("WADSIM_LMP", raising=False)
+    yield
