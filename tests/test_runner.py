@@ -152,7 +152,7 @@ def _interrupt_when_running(thermo_path, min_step=1000):
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_ctrl_c_stops_cleanly_with_a_restart(tmp_path, lj_deck, backend):
     _interrupt_when_running(tmp_path / "run" / deckmod.THERMO_FILE)
-    with pytest.raises(RunInterrupted, match="restart written") as err:
+    with pytest.raises(RunInterrupted, match="restart written to") as err:
         run_deck(lj_deck(50_000_000, thermo_every=100), tmp_path / "run", backend=backend,
                  quiet=True)
     restart = err.value.restart_path

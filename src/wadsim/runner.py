@@ -317,6 +317,9 @@ class InProcessRunner(LammpsRunner):
             if lmp is not None:
                 lmp.force_timeout()
             thread.join()
+            if "error" in outcome:
+                raise LammpsRunError(f"LAMMPS failed while stopping on request: "
+                                     f"{outcome['error']}", log_path=log_path) from None
             raise
         return outcome.get("error")  # type: ignore[return-value]
 

@@ -1,0 +1,28 @@
+"""Generate a small wad, save it, and plot two projections of it.
+
+    python scripts/example_wad.py [OUTDIR]     (default: runs/example)
+"""
+
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from wadsim.generate import generate_wad  # noqa: E402
+from wadsim.plotting import plot_wad  # noqa: E402
+
+out = Path(sys.argv[1] if len(sys.argv) > 1 else "runs/example")
+# L_p = 20 d in a 5 L_p × 5 L_p box, 1500 L_p of fibre (the paper's proportions), generated
+# at half the paper's reference density.
+wad = generate_wad(persistence_length=20, seed=1)
+wad.save(out / "wad.npz")
+fig, (ax_xz, ax_xy) = plt.subplots(1, 2, figsize=(10, 6))
+plot_wad(wad, ax=ax_xz, projection="xz")
+plot_wad(wad, ax=ax_xy, projection="xy")
+fig.tight_layout()
+fig.savefig(out / "wad.png", dpi=120)
+print(f"{wad.n_fibres} fibres, {wad.n_beads} beads, box {wad.box.round(1).tolist()} d, "
+      f"ρ·d² = {wad.density:.4g}; wrote {out / 'wad.npz'} and {out / 'wad.png'}")
