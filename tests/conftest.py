@@ -28,7 +28,7 @@ def lj_crystal_deck(n_steps: int = 200, *, thermo_every: int = 10, extra: list[s
         "pair_style lj/cut 2.5", "pair_coeff 1 1 1.0 1.0",
         "velocity all create 0.1 4928459 loop geom", "fix nve all nve", *extra,
     ])
-    deck.add("output", deckmod.thermo_lines(thermo_every, {**deckmod.BASE_THERMO, "pe": "pe"}))
+    deck.add("output", deckmod.thermo_lines(thermo_every, {"pe": "pe"}))
     deck.add("guards", deckmod.guard_lines(guard_every))
     deck.run(n_steps)
     deck.add("end", deckmod.end_lines())

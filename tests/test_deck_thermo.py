@@ -20,8 +20,8 @@ def test_thermo_full_precision_and_step_column_first():
     lines = deckmod.thermo_lines(7, {"ke": "ke", "fz": "f_punch[3]"})
     fix = next(l for l in lines if l.startswith("fix wadsim_thermo"))
     assert fix.split()[4] == "7"
-    assert '"$(step) $(ke:%.17g) $(f_punch[3]:%.17g)"' in fix
-    assert 'title "# step ke fz"' in fix
+    assert '"$(step) $(time:%.17g) $(ke:%.17g) $(fmax:%.17g) $(f_punch[3]:%.17g)"' in fix
+    assert 'title "# step time ke fmax fz"' in fix
 
 
 def test_bad_arguments_are_rejected():

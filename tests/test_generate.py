@@ -147,7 +147,8 @@ def test_wad_shapes_are_checked():
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"persistence_length": 0.5}, r"persistence_length must be in \[1, 100000\] d, got 0.5"),
-    ({"bead_spacing": 1.5}, r"bead_spacing must be in \[0.25, 1\] d, got 1.5"),
+    ({"bead_spacing": 1.5}, r"bead_spacing must be in \[0.3, 1\] d, got 1.5"),
+    ({"bead_spacing": 0.25}, r"bead_spacing must be in \[0.3, 1\] d, got 0.25"),
     ({"box_side": 2}, r"box_side must be in \[4, "),
     ({"generation_density": 0.01}, r"generation_density must be in \(0, 0.00293\]"),
     ({"reference_density": -1}, r"reference_density must be in \(0, 0.5\]"),
@@ -171,6 +172,7 @@ def test_unknown_parameter_is_rejected():
 def test_defaults_follow_the_paper():
     p = GenerationParameters(persistence_length=40)
     assert p.box_side == 200 and p.total_length == 60000
+    assert p.self_exclusion_length == 3 * p.bead_spacing
     assert p.generation_density == pytest.approx(0.5 * 2.93e-3)
     assert p.height == pytest.approx(60000 / (0.5 * 2.93e-3 * 200**2))
 

@@ -1,7 +1,8 @@
 """Command line: ``python -m wadsim SUBCOMMAND``.
 
-Exit codes: 0 success; 1 a required LAMMPS feature is missing; 2 bad input or a missing
-dependency; 3 a LAMMPS run failed; 130 interrupted. User errors print one line, no traceback.
+Exit codes: 0 success; 1 a check failed (a required LAMMPS style is missing, or a
+verification is not as expected); 2 bad input or a missing dependency; 3 a LAMMPS run
+failed; 130 interrupted. User errors print one line, no traceback.
 """
 
 from __future__ import annotations
@@ -28,6 +29,24 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_MISSING
 
 
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from .fileio import atomic_write_text
+    from .verify import SCENES, run_verification
+
+    unknown = [s for s in args.scenes or [] if s not in SCENES]
+    if unknown:
+        raise InputError(f"unknown scene(s) {unknown}; choose from {sorted(SCENES)}")
+    table = run_verification(bead_spacings=args.bead_spacing, scenes=args.scenes,
+                             workdir=args.workdir)
+    shown = table.assign(passed=table["passed"].map({True: "yes", False: "NO", None: "-"}))
+    print(shown.drop(columns=["as_expected"]).to_string(
+        index=False, float_format=lambda v: f"{v:.5g}"))
+    atomic_write_text(args.output, table.to_csv(index=False))
+    bad = table[~table["as_expected"]]
+    print(f"\n{len(table)} checks, {len(bad)} not as expected; table written to {args.output}")
+    return EXIT_OK if bad.empty else EXIT_MISSING
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m wadsim", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -36,6 +55,15 @@ def build_parser() -> argparse.ArgumentParser:
                       help="check the lmp executable (WADSIM_LMP or lmp) instead of the "
                            "Python module; implied when WADSIM_LMP is set")
     info.set_defaults(func=_cmd_info)
+    verify = sub.add_parser("verify", help="run the fibre-model verification scenes against "
+                                           "beam theory and Hertz contact")
+    verify.add_argument("--bead-spacing", type=float, nargs="+", default=[0.5, 1.0],
+                        help="bead spacings b/d to verify (default: 0.5 1.0)")
+    verify.add_argument("--scenes", nargs="+", help="run only these scenes")
+    verify.add_argument("-o", "--output", default="verification.csv",
+                        help="CSV file for the table (default: verification.csv)")
+    verify.add_argument("--workdir", help="keep the LAMMPS runs in this folder")
+    verify.set_defaults(func=_cmd_verify)
     return parser
 
 

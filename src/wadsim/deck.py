@@ -96,16 +96,15 @@ def thermo_lines(every: int, columns: Mapping[str, str] | None = None, *,
                  append: bool = False) -> list[str]:
     """Commands that write ``THERMO_FILE`` every ``every`` steps with full precision.
 
-    ``columns`` maps column name to a thermo keyword or ``v_``/``c_``/``f_`` reference
-    (default :data:`BASE_THERMO`). The screen/log thermo shows the same columns for humans;
+    The columns are :data:`BASE_THERMO` (the guards need ``ke`` and ``fmax`` in the thermo
+    style) followed by ``columns``, which maps column name to a thermo keyword or
+    ``v_``/``c_``/``f_`` reference. The screen/log thermo shows the same columns for humans;
     ``thermo_modify norm no`` must follow ``thermo_style`` because LJ units otherwise divide
     extensive quantities (energies) by the atom count, in the log and in variables alike.
     """
     if every < 1:
         raise InputError(f"thermo_every must be >= 1, got {every}")
-    columns = dict(BASE_THERMO if columns is None else columns)
-    if "step" not in columns:
-        columns = {"step": "step", **columns}
+    columns = {**BASE_THERMO, **(columns or {})}
     bad = [name for name in columns if not name.isidentifier()]
     if bad:
         raise InputError(f"thermo column names must be identifiers, got {bad}")
@@ -155,3 +154,66 @@ def run_lines(n_steps: int) -> list[str]:
 def end_lines() -> list[str]:
     """The label an interrupted deck jumps to; must be the deck's last block."""
     return [f"label {END_LABEL}"]
+
+
+#: Neighbour-list skin [d]: contacts form at d, so a skin of 0.3 d rebuilds the list only
+#: after a bead moved 0.15 d.
+NEIGHBOR_SKIN = 0.3
+#: bond_style bpm/rotational with ``break no`` still checks its damage criterion and stops
+#: with an error when it exceeds 1; these critical forces/torques keep it far below that.
+_NEVER_BREAK = 1e300
+
+
+def model_lines(coeffs, data_file: str, *, boundary: str = "f f f") -> list[str]:
+    """Commands that define the fibre model from a data file (see :mod:`wadsim.model`).
+
+    ``special_bonds lj/coul 0 0 0`` removes 1-2, 1-3 and 1-4 neighbours from the pair
+    neighbour list (pair granular skips weight-0 pairs); ``bead_spacing`` ≥ 0.3 d ensures
+    no other bead pair of a straight fibre touches. ``comm_modify vel yes`` is required by
+    pair granular; the cutoff covers a contact plus skin and a bond.
+    """
+    b = coeffs.bead_spacing
+    cutoff = 1.0 + NEIGHBOR_SKIN + 2 * b
+    if coeffs.representation == "bpm":
+        topology = [
+            "atom_style bpm/sphere",
+            f"read_data {data_file}",
+            "special_bonds lj/coul 0 0 0",
+            "bond_style bpm/rotational break no smooth no",
+            f"bond_coeff 1 {coeffs.bond_kr:.17g} {coeffs.bond_ks:.17g} {coeffs.bond_kt:.17g} "
+            f"{coeffs.bond_kb:.17g} {_NEVER_BREAK:g} {_NEVER_BREAK:g} {_NEVER_BREAK:g} "
+            f"{_NEVER_BREAK:g} 0 0 0 0",
+        ]
+    else:
+        topology = [
+            "atom_style hybrid sphere angle",
+            "bond_style harmonic",
+            "angle_style cosine/shift",
+            f"read_data {data_file}",
+            "special_bonds lj/coul 0 0 0",
+        ]
+    return [
+        "units lj", "dimension 3", f"boundary {boundary}", *topology,
+        "pair_style granular",
+        f"pair_coeff * * hertz/material {coeffs.contact_modulus:.17g} 0 "
+        f"{coeffs.poisson_ratio:.17g} tangential linear_nohistory 0 0",
+        f"comm_modify vel yes cutoff {cutoff:.6g}",
+        f"neighbor {NEIGHBOR_SKIN} bin",
+        "neigh_modify every 1 delay 0 check yes",
+        f"timestep {coeffs.timestep:.17g}",
+    ]
+
+
+def integrator_lines(coeffs, group: str = "all", fix_id: str = "wadsim_integrate") -> list[str]:
+    """Velocity-Verlet for the model: bpm beads carry orientation (nve/bpm/sphere); angle
+    chains are frictionless point masses (nve)."""
+    style = "nve/bpm/sphere" if coeffs.representation == "bpm" else "nve"
+    return [f"fix {fix_id} {group} {style}"]
+
+
+def wall_lines(coeffs, fix_id: str, spec: str) -> list[str]:
+    """A frictionless Hertz wall (``fix wall/gran``) for the beads, e.g. spec
+    ``"zplane 0 NULL"``. A bead on a flat wall has R_eff = d/2, the crossed-fibre radius,
+    so the wall uses E_f (``coeffs.wall_modulus``) without correction."""
+    return [f"fix {fix_id} all wall/gran granular hertz/material {coeffs.wall_modulus:.17g} 0 "
+            f"{coeffs.poisson_ratio:.17g} tangential linear_nohistory 0 0 {spec}"]

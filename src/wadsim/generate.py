@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from .errors import PlacementError
+from .geometry import beads_on_segment
 from .scene import GenerationParameters
 from .wad import Wad
 from .wlc import Bender, UniformStream
@@ -86,35 +87,6 @@ class _CellList:
             self.cells[key].pop()
             for arr in (self.x, self.y, self.z, self.fibre, self.s):
                 arr.pop()
-
-
-def _beads_on_segment(a, b_end, q, spacing):
-    """Points on segment a→b_end at chord distance ``spacing`` from the last bead ``q``
-    and from each other, in order (first crossing of the sphere around q)."""
-    dx, dy, dz = b_end[0] - a[0], b_end[1] - a[1], b_end[2] - a[2]
-    aa = dx * dx + dy * dy + dz * dz
-    out = []
-    if aa < 1e-24:
-        return out
-    t_prev = 0.0
-    qx, qy, qz = q
-    b2 = spacing * spacing
-    while True:
-        fx, fy, fz = a[0] - qx, a[1] - qy, a[2] - qz
-        beta = dx * fx + dy * fy + dz * fz
-        disc = beta * beta - aa * (fx * fx + fy * fy + fz * fz - b2)
-        if disc < 0.0:
-            break
-        t = (-beta + math.sqrt(disc)) / aa
-        if t > 1.0 + 1e-9 or t < t_prev - 1e-9:
-            break
-        t = min(t, 1.0)
-        qx, qy, qz = a[0] + t * dx, a[1] + t * dy, a[2] + t * dz
-        out.append((qx, qy, qz))
-        t_prev = t
-        if t >= 1.0:
-            break
-    return out
 
 
 def generate_wad(params: GenerationParameters | None = None, **overrides) -> Wad:
@@ -218,7 +190,7 @@ class _Generator:
                 if end is None:
                     self.stats["redrawn_steps"] += 1
                     continue
-                new = _beads_on_segment(a, end, q, b)[: max_beads - n_beads]
+                new = beads_on_segment(a, end, q, b)[: max_beads - n_beads]
                 s = s_last
                 ok = True
                 for x, y, z in new:

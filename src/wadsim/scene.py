@@ -47,8 +47,9 @@ class GenerationParameters:
         hit it (to within one bead spacing).
     bead_spacing : float
         b [d], bond length of the bead chain, exactly the rest length of every bond.
-        Range [0.25, 1]: beads of diameter d must overlap along the chain so that no other
-        fibre can slip between neighbouring beads.
+        Range [0.3, 1]: beads of diameter d must overlap along the chain so that no other
+        fibre can slip between neighbouring beads, and the model's contact exclusion
+        (1-4 neighbours) must cover every bead pair that touches along a straight fibre.
     step_length : float or None
         l_s [d], step of the random walk of the centreline; ``None`` means equal to
         ``bead_spacing`` (beads then sit on the walk's vertices). Range [0.05, L_p/2].
@@ -60,9 +61,10 @@ class GenerationParameters:
     max_fibre_length : float or None
         A fibre ends at this contour length [d] if it has not reached a lateral wall;
         ``None`` means no limit other than ``total_length``.
-    self_exclusion_length : float
-        Beads of the same fibre closer than this along the contour [d] are not checked for
-        overlap (they are neighbours by construction). Range [b, 10].
+    self_exclusion_length : float or None
+        Beads of the same fibre at most this far apart along the contour [d] are not
+        checked for overlap; ``None`` means 3·b, the 1-4 neighbours the model excludes from
+        contacts, so every pair the model lets touch starts apart. Range [b, 10].
     max_attempts : int
         Redraws of a step whose beads overlap before the fibre is ended there. [1, 10000]
     seed : int
@@ -77,13 +79,13 @@ class GenerationParameters:
     reference_density: float = PAPER_REFERENCE_DENSITY
     generation_density: float | None = None
     max_fibre_length: float | None = None
-    self_exclusion_length: float = 1.5
+    self_exclusion_length: float | None = None
     max_attempts: int = 50
     seed: int = 0
 
     def __post_init__(self) -> None:
         lp = _check_range("persistence_length", self.persistence_length, 1.0, 1e5, unit=" d")
-        b = _check_range("bead_spacing", self.bead_spacing, 0.25, 1.0, unit=" d")
+        b = _check_range("bead_spacing", self.bead_spacing, 0.3, 1.0, unit=" d")
         side = 5.0 * lp if self.box_side is None else _check_range(
             "box_side", self.box_side, 4.0, 1e6, unit=" d")
         total = 1500.0 * lp if self.total_length is None else _check_range(
@@ -100,8 +102,9 @@ class GenerationParameters:
                              f" got {rho_gen:g}")
         max_len = None if self.max_fibre_length is None else _check_range(
             "max_fibre_length", self.max_fibre_length, 2 * b, 1e9, unit=" d")
-        excl = _check_range("self_exclusion_length", self.self_exclusion_length, b, 10.0,
-                            unit=f" d (bead_spacing {b:g} to 10)")
+        excl = 3.0 * b if self.self_exclusion_length is None else _check_range(
+            "self_exclusion_length", self.self_exclusion_length, b, 10.0,
+            unit=f" d (bead_spacing {b:g} to 10)")
         if isinstance(self.max_attempts, bool) or not isinstance(self.max_attempts, int) \
                 or not 1 <= self.max_attempts <= 10000:
             raise InputError(f"max_attempts must be an integer in [1, 10000], "

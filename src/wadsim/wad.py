@@ -88,6 +88,28 @@ class Wad:
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "bead_spacing", float(self.bead_spacing))
 
+    @classmethod
+    def from_fibres(cls, fibres: list[np.ndarray], box, bead_spacing: float) -> "Wad":
+        """A wad from hand-made bead chains (verification scenes, tests).
+
+        Every bond must have length ``bead_spacing`` (to 1e-9 relative), as the model's
+        rest lengths and the contour positions assume it.
+        """
+        chains = [np.asarray(f, dtype=float) for f in fibres]
+        for k, chain in enumerate(chains):
+            if chain.ndim != 2 or chain.shape[1] != 3 or len(chain) < 2:
+                raise InputError(f"fibre {k} must be an (n >= 2, 3) array, got {chain.shape}")
+            bonds = np.linalg.norm(np.diff(chain, axis=0), axis=1)
+            if not np.allclose(bonds, bead_spacing, rtol=1e-9, atol=0):
+                raise InputError(f"fibre {k} has bond lengths {bonds.min():.6g}..."
+                                 f"{bonds.max():.6g}, not bead_spacing {bead_spacing:g}")
+        return cls(positions=np.concatenate(chains),
+                   fibre_id=np.concatenate([np.full(len(c), k) for k, c in enumerate(chains)]),
+                   contour=np.concatenate([np.arange(len(c)) * bead_spacing for c in chains]),
+                   box=box, bead_spacing=bead_spacing, centreline=np.concatenate(chains),
+                   centreline_fibre=np.concatenate([np.full(len(c), k)
+                                                    for k, c in enumerate(chains)]))
+
     # -- derived quantities -------------------------------------------------------------
     @property
     def n_beads(self) -> int:

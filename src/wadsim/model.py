@@ -1,0 +1,194 @@
+"""Bead-chain fibre mechanics: every coefficient of the LAMMPS model, derived in one place.
+
+Reduced units: fibre diameter d = 1, Young's modulus E_f = 1, fibre mass density ρ_f = 1;
+time is in units of d·√(ρ_f/E_f) (the time sound takes to cross one diameter).
+
+A fibre is a chain of beads of diameter d at bond length b along its centreline. Its
+cross-section is the fibre's, not the bead's: A = πd²/4, I = πd⁴/64, J = 2I, G = E/(2(1+ν)).
+
+Two representations (the ``representation`` knob):
+
+``bpm`` (default)
+    ``bond_style bpm/rotational``: each bond stores its rest length *and orientation* when
+    the first run is set up, so the generated crimp is stress-free and has no zero-energy
+    mode. Stiffnesses of a bond of length b as an Euler–Bernoulli beam element:
+    K_r = E·A/b (axial), K_s = 12·E·I/b³ (shear of the element with clamped ends),
+    K_b = E·I/b (bending), K_t = G·J/b (torsion).
+``angle``
+    Harmonic bonds and ``angle_style cosine/shift``. Angle potentials fix only the size of
+    each bend, so a crimped chain can unbend by rotating about its bonds at no energy cost
+    (a dihedral zero mode); it is exact only for straight fibres, and refused for crimped
+    ones unless ``allow_inexact=True``. Bond E = K(r − b)² with K = E·A/(2b); angle
+    E = −(U/2)[1 + cos(θ − θ0)] ≈ const + (U/4)(θ − θ0)² matches the beam's E·I/(2b)·Δθ²
+    for U = 2·E·I/b.
+
+Contacts are frictionless Hertz (``pair_style granular``, ``hertz/material``), which for
+two spheres of radii R1, R2 gives F = (4/3)·E_eff·√R_eff·δ^{3/2}, with
+E_eff = E/(2(1−ν²)) for one material. Two fibres crossing at right angles touch like a
+sphere of radius d/2 on a flat, F = (4/3)·E*·√(d/2)·δ^{3/2} with E* = E_f/(2(1−ν²)); two
+beads have R_eff = d/4 instead, so the pair modulus is E_f·√2 to make the bead pair at the
+crossing give the fibre law. A bead on a wall already has R_eff = d/2: walls use E_f.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from .errors import InputError
+from .scene import _check_range
+
+REPRESENTATIONS = ("bpm", "angle")
+FIBRE_DIAMETER = 1.0
+FIBRE_MODULUS = 1.0
+FIBRE_DENSITY = 1.0
+#: Default timestep as a fraction of the bead spacing (time units per d). The measured
+#: stability limit is ~0.6·b for bpm chains (``wadsim verify``), so 0.1·b leaves a margin
+#: of ~6 for contacts and walls stiffening the system.
+TIMESTEP_FRACTION = 0.1
+#: Bead spacings the contact exclusion handles: special_bonds removes pair contacts up to
+#: 1-4 neighbours (3 bonds); the 5th bead along a straight fibre (4b away) must then not
+#: touch, so 4b > d, with a margin for bending (overlap needs curvature radius < ~0.6 d at
+#: b = 0.3 d).
+MIN_BEAD_SPACING = 0.3
+MAX_BEAD_SPACING = 1.0
+
+
+@dataclass(frozen=True)
+class ModelParameters:
+    """Knobs of the fibre model (each trades accuracy for speed; see the benchmark issue).
+
+    Attributes
+    ----------
+    representation : str
+        ``"bpm"`` (default, exact for crimped fibres) or ``"angle"`` (faster; exact only for
+        straight fibres).
+    poisson_ratio : float
+        ν of the fibre material, in E_eff of contacts and in G = E/(2(1+ν)). Range [0, 0.5).
+    axial_stiffness_scale : float
+        Multiplies E·A: lowering it softens the axial springs (larger stable timestep) where
+        bending dominates. Range (0, 1].
+    contact_modulus_scale : float
+        Multiplies the contact modulus relative to E_f. Range [1e-3, 1e3].
+    timestep : float or None
+        Timestep [d·√(ρ_f/E_f)]; ``None`` means ``timestep_fraction``·b.
+    timestep_fraction : float
+        Timestep per bead spacing when ``timestep`` is None. Range (0, 1].
+    allow_inexact : bool
+        Allow the ``angle`` representation for crimped fibres (to measure its error).
+    """
+
+    representation: str = "bpm"
+    poisson_ratio: float = 0.3
+    axial_stiffness_scale: float = 1.0
+    contact_modulus_scale: float = 1.0
+    timestep: float | None = None
+    timestep_fraction: float = TIMESTEP_FRACTION
+    allow_inexact: bool = False
+
+    def __post_init__(self) -> None:
+        if self.representation not in REPRESENTATIONS:
+            raise InputError(f"representation must be one of {REPRESENTATIONS}, "
+                             f"got {self.representation!r}")
+        nu = _check_range("poisson_ratio", self.poisson_ratio, 0.0, 0.499)
+        scale = _check_range("axial_stiffness_scale", self.axial_stiffness_scale, 0.0, 1.0,
+                             lo_open=True)
+        cscale = _check_range("contact_modulus_scale", self.contact_modulus_scale, 1e-3, 1e3)
+        frac = _check_range("timestep_fraction", self.timestep_fraction, 0.0, 1.0,
+                            lo_open=True)
+        dt = None if self.timestep is None else _check_range(
+            "timestep", self.timestep, 0.0, 1.0, lo_open=True, unit=" d·sqrt(rho_f/E_f)")
+        if not isinstance(self.allow_inexact, bool):
+            raise InputError(f"allow_inexact must be true or false, got {self.allow_inexact!r}")
+        for name, value in [("poisson_ratio", nu), ("axial_stiffness_scale", scale),
+                            ("contact_modulus_scale", cscale), ("timestep_fraction", frac),
+                            ("timestep", dt)]:
+            object.__setattr__(self, name, value)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Coefficients:
+    """Every number the LAMMPS model uses, in reduced units (see the module docstring)."""
+
+    bead_spacing: float
+    representation: str
+    area: float
+    second_moment: float
+    polar_moment: float
+    shear_modulus: float
+    axial_rigidity: float        # E·A, after axial_stiffness_scale
+    bending_rigidity: float      # E·I
+    mass_per_length: float       # ρ_f·A
+    bead_mass: float             # ρ_f·A·b
+    bead_density: float          # data-file density giving bead_mass for a sphere of d
+    bond_kr: float
+    bond_ks: float
+    bond_kt: float
+    bond_kb: float
+    harmonic_k: float
+    cosine_shift_u: float
+    contact_modulus: float       # E given to pair granular (bead pairs)
+    wall_modulus: float          # E given to wall/gran fixes
+    poisson_ratio: float
+    timestep: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def check_bead_spacing(b: float) -> float:
+    return _check_range("bead_spacing", b, MIN_BEAD_SPACING, MAX_BEAD_SPACING,
+                        unit=" d (contact exclusion reaches 1-4 neighbours)")
+
+
+def calibrate(bead_spacing: float, params: ModelParameters | None = None) -> Coefficients:
+    """Coefficients of a bead chain of bond length ``bead_spacing`` [d].
+
+    Formulas (E = E_f = 1, ρ_f = 1, d = 1 unless scaled):
+    A = πd²/4, I = πd⁴/64, J = 2I, G = E/(2(1+ν));
+    bead mass m = ρ_f·A·b (mass per length of the fibre, not the bead's volume), i.e. a
+    data-file density m / (πd³/6);
+    bpm: K_r = s_a·E·A/b, K_s = 12·E·I/b³, K_b = E·I/b, K_t = G·J/b;
+    angle: harmonic K = s_a·E·A/(2b), cosine/shift U = 2·E·I/b;
+    contacts: E_pair = √2·s_c·E_f (bead pair, R_eff = d/4, corrected to the crossed-cylinder
+    R = d/2), E_wall = s_c·E_f (sphere on flat, R_eff = d/2);
+    timestep dt = f·b unless given.
+    """
+    p = params or ModelParameters()
+    b = check_bead_spacing(bead_spacing)
+    d, e, rho = FIBRE_DIAMETER, FIBRE_MODULUS, FIBRE_DENSITY
+    area = math.pi * d**2 / 4
+    inertia = math.pi * d**4 / 64
+    polar = 2 * inertia
+    shear = e / (2 * (1 + p.poisson_ratio))
+    ea = p.axial_stiffness_scale * e * area
+    ei = e * inertia
+    mass = rho * area * b
+    return Coefficients(
+        bead_spacing=b, representation=p.representation, area=area, second_moment=inertia,
+        polar_moment=polar, shear_modulus=shear, axial_rigidity=ea, bending_rigidity=ei,
+        mass_per_length=rho * area, bead_mass=mass, bead_density=mass / (math.pi * d**3 / 6),
+        bond_kr=ea / b, bond_ks=12 * ei / b**3, bond_kt=shear * polar / b, bond_kb=ei / b,
+        harmonic_k=ea / (2 * b), cosine_shift_u=2 * ei / b,
+        contact_modulus=math.sqrt(2) * p.contact_modulus_scale * e,
+        wall_modulus=p.contact_modulus_scale * e, poisson_ratio=p.poisson_ratio,
+        timestep=p.timestep if p.timestep is not None else p.timestep_fraction * b)
+
+
+def effective_modulus(modulus: float, poisson_ratio: float) -> float:
+    """E* = E/(2(1−ν²)) of two bodies of the same material."""
+    return modulus / (2 * (1 - poisson_ratio**2))
+
+
+def hertz_force(overlap, radius: float, modulus: float, poisson_ratio: float):
+    """Hertz F = (4/3)·E*·√R·δ^{3/2} for effective radius R and material modulus E."""
+    return 4.0 / 3.0 * effective_modulus(modulus, poisson_ratio) * math.sqrt(radius) * \
+        overlap ** 1.5
+
+
+def crossed_fibre_force(overlap, poisson_ratio: float = 0.3, modulus: float = FIBRE_MODULUS):
+    """Contact force of two fibres of diameter d crossing at right angles (R = d/2)."""
+    return hertz_force(overlap, FIBRE_DIAMETER / 2, modulus, poisson_ratio)

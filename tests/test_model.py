@@ -1,0 +1,115 @@
+"""Model coefficients and LAMMPS data files (data files are read back by LAMMPS and
+MDAnalysis)."""
+
+from __future__ import annotations
+
+import math
+
+import MDAnalysis as mda
+import numpy as np
+import pytest
+
+from wadsim import deck as deckmod
+from wadsim.datafile import MDANALYSIS_ATOM_STYLE, is_crimped, write_data
+from wadsim.errors import InputError
+from wadsim.generate import generate_wad
+from wadsim.geometry import sine_crimp
+from wadsim.model import (ModelParameters, calibrate, crossed_fibre_force, effective_modulus,
+                          hertz_force)
+from wadsim.runner import run_deck
+from wadsim.wad import Wad
+
+
+def test_bead_mass_is_fibre_mass_per_length_not_sphere_volume():
+    c = calibrate(0.5)
+    assert c.bead_mass == pytest.approx(math.pi / 4 * 0.5, rel=1e-15)
+    # The data file gives LAMMPS a density; LAMMPS multiplies it by the sphere volume.
+    assert c.bead_density * math.pi / 6 == pytest.approx(c.bead_mass, rel=1e-15)
+
+
+def test_bead_pair_modulus_reproduces_crossed_cylinder_hertz():
+    # Two beads (R_eff = d/4) with the pair modulus must give the crossed-fibre law (R = d/2).
+    c = calibrate(0.5)
+    for delta in (1e-4, 1e-2, 0.1):
+        bead_pair = hertz_force(delta, 0.25, c.contact_modulus, c.poisson_ratio)
+        assert bead_pair == pytest.approx(crossed_fibre_force(delta, 0.3), rel=1e-14)
+    assert effective_modulus(1.0, 0.3) == pytest.approx(1 / (2 * 0.91))
+
+
+def test_timestep_rule_and_override():
+    assert calibrate(0.5).timestep == pytest.approx(0.05)
+    assert calibrate(1.0, ModelParameters(timestep=0.02)).timestep == 0.02
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"representation": "spring"}, "representation must be one of"),
+    ({"poisson_ratio": 0.6}, r"poisson_ratio must be in \[0, 0.499\]"),
+    ({"axial_stiffness_scale": 0}, r"axial_stiffness_scale must be in \(0, 1\]"),
+    ({"timestep": 2}, r"timestep must be in \(0, 1\]"),
+    ({"allow_inexact": "yes"}, "allow_inexact must be true or false"),
+])
+def test_bad_model_parameters(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        ModelParameters(**kwargs)
+
+
+def test_bead_spacing_outside_the_exclusion_range_is_refused():
+    with pytest.raises(InputError, match=r"bead_spacing must be in \[0.3, 1\] d"):
+        calibrate(0.25)
+
+
+def _two_fibres():
+    straight = np.column_stack([np.arange(21) * 0.5, np.zeros(21), np.zeros(21)])
+    crimped = sine_crimp(30, 0.5, 0.5, 10.0) + [0, 3, 0]
+    return straight, crimped
+
+
+def test_angle_representation_refuses_crimp_unless_asked(tmp_path):
+    straight, crimped = _two_fibres()
+    wad = Wad.from_fibres([straight, crimped], box=[20, 10, 5], bead_spacing=0.5)
+    assert is_crimped(wad)
+    angle = calibrate(0.5, ModelParameters(representation="angle"))
+    with pytest.raises(InputError, match="cannot hold crimp.*use 'bpm'"):
+        write_data(tmp_path / "w.data", wad, angle, box_lo=[-1, -1, -1], box_hi=[20, 10, 5])
+    write_data(tmp_path / "w.data", wad, angle, box_lo=[-1, -1, -1], box_hi=[20, 10, 5],
+               allow_inexact=True)
+    only_straight = Wad.from_fibres([straight], box=[20, 10, 5], bead_spacing=0.5)
+    assert not is_crimped(only_straight)
+    path = write_data(tmp_path / "s.data", only_straight, angle, box_lo=[-1, -1, -1],
+                      box_hi=[20, 10, 5])
+    assert "1 angle types" in path.read_text()
+
+
+def test_from_fibres_checks_bond_lengths():
+    with pytest.raises(InputError, match="bond lengths"):
+        Wad.from_fibres([np.array([[0, 0, 0], [0.6, 0, 0.0]])], box=[5, 5, 5], bead_spacing=0.5)
+
+
+@pytest.mark.lammps
+@pytest.mark.parametrize("representation", ["bpm", "angle"])
+def test_data_file_roundtrips_through_lammps_and_mdanalysis(tmp_path, representation):
+    wad = generate_wad(persistence_length=10, total_length=300, seed=4)
+    coeffs = calibrate(0.5, ModelParameters(representation=representation,
+                                            allow_inexact=True))
+    write_data(tmp_path / "wad.data", wad, coeffs, box_lo=[0, 0, 0], box_hi=wad.box,
+               allow_inexact=True)
+    deck = deckmod.Deck("roundtrip").add("model", deckmod.model_lines(coeffs, "wad.data"))
+    deck.add("output", deckmod.thermo_lines(1)).run(0)
+    deck.add("write", ["write_data back.data nocoeff"])
+    run_deck(deck, tmp_path, backend="python", quiet=True)
+
+    style = MDANALYSIS_ATOM_STYLE[representation]
+    ours = mda.Universe(str(tmp_path / "wad.data"), atom_style=style)
+    back = mda.Universe(str(tmp_path / "back.data"), atom_style=style)
+    # Fibres are MDAnalysis fragments, in order, with the wad's beads.
+    assert len(ours.atoms.fragments) == wad.n_fibres
+    lengths = [len(f) for f in sorted(ours.atoms.fragments, key=lambda f: f.indices[0])]
+    assert lengths == list(np.diff(wad.fibre_offsets()))
+    # MDAnalysis stores float32 positions: compare at that precision.
+    np.testing.assert_allclose(ours.atoms.positions, wad.positions, atol=1e-4)
+    # LAMMPS read the same atoms, bonds and molecules back (write_data sorts by ID).
+    order = np.argsort(back.atoms.ids)
+    np.testing.assert_array_equal(back.atoms.ids[order], ours.atoms.ids)
+    np.testing.assert_allclose(back.atoms.positions[order], ours.atoms.positions, atol=1e-5)
+    assert len(back.bonds) == len(ours.bonds) == wad.n_beads - wad.n_fibres
+    np.testing.assert_array_equal(back.atoms.resids[order], wad.fibre_id + 1)

@@ -1,0 +1,75 @@
+"""The fibre model against beam theory and Hertz contact (small LAMMPS scenes).
+
+Tolerances are the issue's: beam scenes 3 %, Hertz 10 %, buckling 5 %, energy drift 0.1 %.
+Where they come from is in each scene's docstring (``wadsim.verify``): damped dynamics
+relaxes the slowest mode by e^-25, so the residual error is the model's, not the solver's.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from wadsim import verify
+from wadsim.model import ModelParameters, calibrate
+
+pytestmark = pytest.mark.lammps
+
+BPM = {b: calibrate(b) for b in (0.5, 1.0)}
+ANGLE = {b: calibrate(b, ModelParameters(representation="angle", allow_inexact=True))
+         for b in (0.5, 1.0)}
+
+
+def _assert_all_pass(checks):
+    assert checks, "scene returned no checks"
+    for c in checks:
+        if c.expected == "info":
+            continue
+        assert "NOT CONVERGED" not in c.note, c
+        assert c.passed, f"{c.scene} / {c.quantity}: theory {c.theory:.6g}, measured " \
+                         f"{c.measured:.6g} (ratio {c.ratio:.4f}, tolerance {c.tolerance})"
+
+
+FAST = ["cantilever", "three_point_straight", "crossed_fibres", "fibre_on_wall"]
+SLOW = ["three_point_crimped", "euler_buckling", "stable_timestep"]
+
+
+@pytest.mark.parametrize("scene", FAST)
+def test_fast_scenes_half_diameter_spacing(scene, tmp_path):
+    _assert_all_pass(verify.SCENES[scene](BPM[0.5], tmp_path))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("b", [0.5, 1.0])
+@pytest.mark.parametrize("scene", SLOW)
+def test_slow_scenes(scene, b, tmp_path):
+    _assert_all_pass(verify.SCENES[scene](BPM[b], tmp_path))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene", FAST)
+def test_fast_scenes_full_diameter_spacing(scene, tmp_path):
+    _assert_all_pass(verify.SCENES[scene](BPM[1.0], tmp_path))
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured: at b = d a crimp of wavelength 10 d has only "
+                   "10 beads per wave and the bpm chain is ~9 % stiffer in extension than the "
+                   "smooth fibre; use b = d/2 for crimp this tight")
+def test_crimped_extension_bpm_at_full_diameter(tmp_path):
+    _assert_all_pass(verify.crimp_extension(BPM[1.0], tmp_path))
+
+
+@pytest.mark.slow
+def test_angle_model_has_the_crimp_zero_mode_and_bpm_does_not(tmp_path):
+    angle, = verify.crimp_extension(ANGLE[0.5], tmp_path / "angle")
+    bpm, = verify.crimp_extension(BPM[0.5], tmp_path / "bpm")
+    assert angle.expected == "fail" and not angle.passed
+    # Same fibre, same load: angle potentials let the crimp unbend by rotating about the
+    # bonds, so the compliance is many times the beam's; bpm stays within 3 % of it.
+    assert angle.ratio > 10
+    assert abs(bpm.ratio - 1) < verify.BEAM_TOLERANCE
+
+
+@pytest.mark.parametrize("b", [0.5, 1.0])
+def test_energy_is_conserved_without_damping(b, tmp_path):
+    _assert_all_pass(verify.energy_conservation(ANGLE[b], tmp_path))
