@@ -291,6 +291,10 @@ class InProcessRunner(LammpsRunner):
         lammps = import_lammps()
         outcome: dict[str, object] = {}
         handle: dict[str, object] = {}
+        # Completion is signalled by an Event, not Thread.join: on Python 3.11 a
+        # KeyboardInterrupt that lands inside join() marks a still-running thread as
+        # stopped (the bpo-45274 handling), and a later join() returns at once.
+        done = threading.Event()
 
         def work() -> None:
             previous = os.getcwd()
@@ -305,18 +309,23 @@ class InProcessRunner(LammpsRunner):
             finally:
                 handle.pop("lmp", None)
                 os.chdir(previous)
+                done.set()
 
-        thread = threading.Thread(target=work, name="lammps", daemon=True)
-        thread.start()
+        threading.Thread(target=work, name="lammps", daemon=True).start()
         try:
-            while thread.is_alive():
-                thread.join(0.2)
+            while not done.wait(0.2):
+                pass
         except (KeyboardInterrupt, _StopSignal):
             stop_path.touch()
-            lmp = handle.get("lmp")
-            if lmp is not None:
-                lmp.force_timeout()
-            thread.join()
+            while True:
+                lmp = handle.get("lmp")
+                if lmp is not None:
+                    lmp.force_timeout()
+                try:
+                    if done.wait(0.5):
+                        break
+                except (KeyboardInterrupt, _StopSignal):
+                    continue  # LAMMPS cannot be killed in-process: keep asking it to stop
             if "error" in outcome:
                 raise LammpsRunError(f"LAMMPS failed while stopping on request: "
                                      f"{outcome['error']}", log_path=log_path) from None
