@@ -6,7 +6,6 @@ fibre model, so they run in well under a second each.
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -40,20 +39,21 @@ def lj_deck():
     return lj_crystal_deck
 
 
+def _venv_tool(name: str) -> Path:
+    path = VENV_BIN / name
+    if not path.is_file():
+        pytest.fail(f"{name} not found next to {sys.executable}; is lammps[mpi] installed?")
+    return path
+
+
 @pytest.fixture
 def mpiexec() -> Path:
-    path = VENV_BIN / "mpiexec"
-    if not path.is_file():
-        pytest.fail(f"mpiexec not found next to {sys.executable}; is lammps[mpi] installed?")
-    return path
+    return _venv_tool("mpiexec")
 
 
 @pytest.fixture
 def lmp_exe() -> Path:
-    path = VENV_BIN / "lmp"
-    if not path.is_file():
-        pytest.fail(f"lmp not found next to {sys.executable}; is lammps[mpi] installed?")
-    return path
+    return _venv_tool("lmp")
 
 
 @pytest.fixture(autouse=True)

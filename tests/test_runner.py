@@ -174,7 +174,8 @@ def test_sigterm_stops_a_subprocess_run(tmp_path):
         "from wadsim.runner import run_deck\n"
         "from wadsim.errors import RunInterrupted\n"
         "try:\n"
-        "    run_deck(lj_crystal_deck(50_000_000, thermo_every=100), %r, backend='subprocess', quiet=True)\n"
+        "    run_deck(lj_crystal_deck(50_000_000, thermo_every=100), %r,\n"
+        "             backend='subprocess', quiet=True)\n"
         "except RunInterrupted as exc:\n"
         "    print('INTERRUPTED', exc.restart_path); sys.exit(130)\n"
     ) % (os.path.dirname(__file__), str(tmp_path / "run"))

@@ -9,7 +9,9 @@ fibre, or to a bead of the same fibre more than ``self_exclusion_length`` away a
 contour; after ``max_attempts`` redraws the fibre ends there. A fibre ends when it
 reaches a lateral wall (its centreline is cut at the plane where a bead touches the
 wall), at ``max_fibre_length``, or when the total length is reached (the last fibre is cut
-to hit it). At the top and bottom planes the tangent is reflected specularly. Bead centres
+to hit it). At the top and bottom planes the tangent is reflected specularly; a fibre that
+meets them so steeply that the reflected path would overlap itself cannot be continued and
+ends there (``stats["fibres_stuck"]`` counts every fibre ended by overlaps). Bead centres
 stay at least d/2 from every wall.
 
 Pure Python/numpy; no LAMMPS. A uniform cell list with cells of side d makes each overlap

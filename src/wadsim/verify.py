@@ -26,9 +26,9 @@ from scipy.optimize import brentq
 from . import deck as deckmod
 from .beamtheory import solve_frame
 from .datafile import write_data
+from .errors import LammpsRunError
 from .geometry import sine_crimp
-from .model import (Coefficients, ModelParameters, calibrate, crossed_fibre_force,
-                    effective_modulus)
+from .model import (Coefficients, ModelParameters, calibrate, crossed_fibre_force)
 from .runner import run_deck
 from .wad import Wad
 
@@ -166,7 +166,7 @@ def _three_point(coeffs: Coefficients, workdir: Path, chain: np.ndarray, name: s
     force = 0.01 * L * 48 * coeffs.bending_rigidity / L**3
     gamma, steps = _relaxation(coeffs, _beam_omega(coeffs, L, math.pi))
     thermo = _run(workdir, name, [chain], coeffs, [
-        f"group pin id 1", f"group roller id {n}", f"group load id {mid + 1}",
+        "group pin id 1", f"group roller id {n}", f"group load id {mid + 1}",
         "fix pin pin setforce 0 0 0", "fix roller roller setforce NULL 0 0",
         f"fix load load addforce 0 {-force:.17g} 0", f"fix drag all viscous {gamma:.17g}",
         f"variable mid_dy equal y[{mid + 1}]-{chain[mid, 1]:.17g}",
@@ -334,16 +334,14 @@ def fibre_on_wall(coeffs: Coefficients, workdir: Path) -> list[Check]:
 
 
 def energy_conservation(coeffs: Coefficients, workdir: Path) -> list[Check]:
-    """Free straight fibre vibrating in its first bending mode, no damping, 5000 steps:
-    drift of ke + pe relative to the vibration energy. Only the ``angle`` representation
+    """Free straight fibre set vibrating by a half-sine transverse velocity, no damping,
+    5000 steps: drift of ke + pe relative to the vibration energy. Only the ``angle`` representation
     tallies potential energy (bpm bonds report none)."""
     if coeffs.representation != "angle":
         return []
     b = coeffs.bead_spacing
     n = int(round(BEAM_LENGTH / b)) + 1
-    x = np.arange(n) / (n - 1)
     thermo = _run(workdir, f"energy_b{b:g}", [_straight(n, b)], coeffs, [
-        "velocity all set 0 0 0",
         "variable shape atom 1e-3*sin(PI*(x/%.17g))" % ((n - 1) * b),
         "velocity all set 0 v_shape 0",
         "velocity all zero linear",
@@ -351,7 +349,6 @@ def energy_conservation(coeffs: Coefficients, workdir: Path) -> list[Check]:
     total = thermo["ke"] + thermo["pe"]
     scale = float(thermo["ke"].iloc[0])
     drift = float(np.max(np.abs(total - total.iloc[0])) / scale)
-    del x
     return [Check("energy conservation", "max |ΔE| / E_vibration", b, coeffs.representation,
                   0.0, drift, ENERGY_TOLERANCE, drift <= ENERGY_TOLERANCE,
                   f"{len(thermo)} samples over 5000 steps at dt = {coeffs.timestep:g}")]
@@ -371,7 +368,7 @@ def stable_timestep(coeffs: Coefficients, workdir: Path) -> list[Check]:
             thermo = _run(workdir, f"dt_{coeffs.representation}_b{b:g}_{fraction:g}", [chain],
                           trial, ["velocity all create 1e-4 12345 dist gaussian"],
                           {}, 2000, thermo_every=20)
-        except Exception:      # a blow-up (NaN, lost atoms) is the answer here
+        except LammpsRunError:      # a blow-up (NaN, lost atoms) is the answer here
             break
         if thermo["ke"].max() > 100 * thermo["ke"].iloc[0]:
             break
