@@ -47,6 +47,45 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK if bad.empty else EXIT_MISSING
 
 
+def _scene_from_args(args: argparse.Namespace):
+    from .scene import Scene
+
+    if args.scene and args.preset:
+        raise InputError("give a scene file or --preset, not both")
+    scene = Scene.load(args.scene) if args.scene else \
+        Scene.preset(args.preset) if args.preset else Scene()
+    return scene.with_settings(args.set or [])
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from .build import build
+
+    result = build(_scene_from_args(args), args.output)
+    print(result.summary())
+    print(f"wrote {args.output}/in.wad; run it with: cd {args.output} && lmp -in in.wad")
+    return EXIT_OK
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .pipeline import run
+
+    given = args.scene or args.preset or args.set
+    table = run(args.output, _scene_from_args(args) if given else None,
+                backend=args.backend, quiet=args.quiet)
+    shown = table[["frame", "stage", "rho_d2", "s_top", "s_bottom", "ke", "settled"]]
+    print(shown.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(f"frames table written to {args.output}/thermo.csv")
+    return EXIT_OK
+
+
+def _add_scene_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scene", nargs="?", help="scene file (TOML)")
+    parser.add_argument("--preset", help="smoke, small or paper")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override a scene key (repeatable), e.g. --set persistence_length=20")
+    parser.add_argument("-o", "--output", required=True, help="output folder")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m wadsim", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -64,6 +103,17 @@ def build_parser() -> argparse.ArgumentParser:
                         help="CSV file for the table (default: verification.csv)")
     verify.add_argument("--workdir", help="keep the LAMMPS runs in this folder")
     verify.set_defaults(func=_cmd_verify)
+    build = sub.add_parser("build", help="generate a wad and write the LAMMPS inputs of its "
+                                         "compression run (then: cd OUT && lmp -in in.wad)")
+    _add_scene_arguments(build)
+    build.set_defaults(func=_cmd_build)
+    run = sub.add_parser("run", help="build (if needed) and run a compression; skips a "
+                                     "complete run")
+    _add_scene_arguments(run)
+    run.add_argument("--backend", choices=["python", "subprocess"],
+                     help="LAMMPS in-process (default) or as lmp/WADSIM_LMP subprocess")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
     return parser
 
 

@@ -111,13 +111,13 @@ def thermo_lines(every: int, columns: Mapping[str, str] | None = None, *,
     fields = " ".join("$(step)" if expr == "step" else f"$({expr}:%.17g)"
                       for expr in columns.values())
     title = "# " + " ".join(columns)
-    mode = " append" if append else ""
     return [
         f"thermo_style custom {' '.join(columns.values())}",
         "thermo_modify norm no lost error lost/bond error flush yes",
         f"thermo {every}",
-        f'fix wadsim_thermo all print {every} "{fields}" file {THERMO_FILE}{mode} '
-        f'screen no title "{title}"',
+        f'fix wadsim_thermo all print {every} "{fields}" '
+        + (f"append {THERMO_FILE} screen no" if append else
+           f'file {THERMO_FILE} screen no title "{title}"'),
     ]
 
 
@@ -217,3 +217,138 @@ def wall_lines(coeffs, fix_id: str, spec: str) -> list[str]:
     so the wall uses E_f (``coeffs.wall_modulus``) without correction."""
     return [f"fix {fix_id} all wall/gran granular hertz/material {coeffs.wall_modulus:.17g} 0 "
             f"{coeffs.poisson_ratio:.17g} tangential linear_nohistory 0 0 {spec}"]
+
+
+# -- compression scene ---------------------------------------------------------------------
+
+FRAMES_FILE = "frames.dat"
+FRAMES_DIR = "frames"
+REFERENCE_RESTART = "reference.restart"
+FINAL_RESTART = "final.restart"
+#: Columns of FRAMES_FILE, one row per recorded frame.
+FRAME_COLUMNS = ("frame", "stage_code", "step", "time", "gap", "rho_d2", "s_top", "s_bottom",
+                 "ke", "work", "settled")
+#: Steps a hold lasts at least, so that the settle test does not fire on the transient
+#: pause of kinetic energy just after the punch stops.
+MIN_HOLD_STEPS = 200
+STAGE_CODES = {"compaction": 0, "reference": 1, "compression": 2, "relaxed": 3}
+RELAX_DATA = "relaxed.data"
+
+
+def punch_lines(coeffs, side: float, top_start: float, total_length: float) -> list[str]:
+    """Lateral walls at x, y = 0, L; a fixed bottom punch at z = 0 and a top punch that
+    starts at ``top_start`` and moves by ``v_top_dz`` (redefined by each ramp).
+
+    Both punches are ``fix wall/gran/region`` with ``contacts``, whose per-atom array holds
+    the force each bead feels from the wall (column 4: f_z); summed, the force on the wall
+    is minus that. S = compressive force / L² (nominal stress, initial = lateral area).
+    """
+    contact = (f"granular hertz/material {coeffs.wall_modulus:.17g} 0 "
+               f"{coeffs.poisson_ratio:.17g} tangential linear_nohistory 0 0")
+    area = side * side
+    return [
+        *wall_lines(coeffs, "wadsim_wall_x", f"xplane 0 {side:.17g}"),
+        *wall_lines(coeffs, "wadsim_wall_y", f"yplane 0 {side:.17g}"),
+        "region wadsim_bottom plane 0 0 0 0 0 1 side in",
+        f"fix wadsim_bottom all wall/gran/region {contact} region wadsim_bottom contacts",
+        "variable top_dz equal 0.0",
+        f"region wadsim_top plane 0 0 {top_start:.17g} 0 0 -1 side in move NULL NULL v_top_dz",
+        f"fix wadsim_top all wall/gran/region {contact} region wadsim_top contacts",
+        "compute wadsim_top_fz all reduce sum f_wadsim_top[4]",
+        "compute wadsim_bottom_fz all reduce sum f_wadsim_bottom[4]",
+        f"variable gap equal {top_start:.17g}+v_top_dz",
+        f"variable rho_d2 equal {total_length:.17g}/({area:.17g}*v_gap)",
+        f"variable s_top equal -c_wadsim_top_fz/{area:.17g}",
+        f"variable s_bottom equal c_wadsim_bottom_fz/{area:.17g}",
+        # Work done on the wad by the top punch (force on the wall × its downward speed),
+        # accumulated as a running mean of the power times the elapsed time.
+        "variable punch_speed equal 0.0",
+        "variable punch_power equal -c_wadsim_top_fz*v_punch_speed",
+        "variable wadsim_t0 equal $(time)",
+        "fix wadsim_work all ave/time 1 1 1 v_punch_power ave running",
+        "variable work equal f_wadsim_work*(time-v_wadsim_t0)",
+    ]
+
+
+def damping_lines(gamma: float, drag: float) -> list[str]:
+    """Cundall damping removes a fraction γ of each force component that accelerates a
+    bead, so it vanishes at equilibrium and adds no drag to the punch forces; a weak
+    viscous drag ``drag`` (force per velocity) stops beads that feel no force. Both come
+    after the wall fixes so that wall forces are damped too."""
+    lines = [f"fix wadsim_drag all viscous {drag:.17g}"] if drag > 0 else []
+    if gamma > 0:
+        lines.append(f"fix wadsim_damping all damping/cundall {gamma:.17g} {gamma:.17g}")
+    return lines
+
+
+def snapshot_lines(header: bool = True) -> list[str]:
+    """Computes for the per-contact dump: bead pairs within the pair cutoff, with their
+    distance and force (``compute pair/local``) and atom IDs (``property/local``), and the
+    header of the frames table. The ``FRAMES_DIR`` folder must exist (the build makes it)."""
+    lines = ["compute wadsim_pairs all pair/local dist fx fy fz",
+             "compute wadsim_pair_ids all property/local patom1 patom2"]
+    if header:
+        lines.append(f'print "# {" ".join(FRAME_COLUMNS)}" file {FRAMES_FILE} screen no')
+    return lines
+
+
+def reset_lines() -> list[str]:
+    """Write the current state as a data file and start over from it: bpm bonds take their
+    rest length and orientation from the data file they are read from, so every fibre's
+    current shape becomes stress-free (step and time are carried over)."""
+    return [
+        f"write_data {RELAX_DATA} nocoeff",
+        "variable reset_step equal $(step)",
+        "variable reset_time equal $(time)",
+        "clear",
+    ]
+
+
+def record_lines(k: int, code: int) -> list[str]:
+    """Append frame ``k`` to the frames table and write its atom and contact snapshots."""
+    row = " ".join([str(k), str(code), "$(step)", "$(time:%.17g)", "$(v_gap:%.17g)",
+                    "$(v_rho_d2:%.17g)", "$(v_s_top:%.17g)", "$(v_s_bottom:%.17g)",
+                    "$(ke:%.17g)", "$(v_work:%.17g)", "$(v_settled)"])
+    return [
+        f'print "{row}" append {FRAMES_FILE} screen no',
+        f"write_dump all custom {FRAMES_DIR}/atoms.{k:04d}.dump id mol x y z "
+        "modify sort id format float %.17g",
+        f"write_dump all local {FRAMES_DIR}/contacts.{k:04d}.dump c_wadsim_pair_ids[1] "
+        "c_wadsim_pair_ids[2] c_wadsim_pairs[1] c_wadsim_pairs[2] c_wadsim_pairs[3] "
+        "c_wadsim_pairs[4] modify format float %.17g",
+    ]
+
+
+def settle_lines(steps: int, force_tolerance: float, ke_tolerance: float) -> list[str]:
+    """Hold for at most ``steps``, ending early once settled: punch forces agree within
+    ``force_tolerance`` and kinetic energy ≤ ``ke_tolerance`` × F·h (punch force times
+    gap, which exceeds the stored energy ∫F dh by a factor of order n − 1 for S ∼ ρ^n)."""
+    hold_min = min(MIN_HOLD_STEPS, steps)
+    return [
+        *run_lines(hold_min),
+        "variable settled equal "
+        f'"(abs(v_s_top - v_s_bottom) <= {force_tolerance:.17g}*abs(v_s_top) + 1e-12) && '
+        f'(ke <= {ke_tolerance:.17g}*abs(c_wadsim_top_fz)*v_gap)"',
+        "fix wadsim_settle all halt 100 v_settled > 0 error continue message no",
+        *run_lines(steps - hold_min),
+        "unfix wadsim_settle",
+    ]
+
+
+def frame_lines(frame, start_offset: float, speed: float, force_tolerance: float,
+                ke_tolerance: float) -> list[str]:
+    """Move the top punch from ``start_offset`` (its displacement so far, ≤ 0) down to the
+    frame's gap at ``speed``; hold it until the frame settles (punch forces agree within
+    ``force_tolerance``, kinetic energy below ``ke_tolerance`` × F·h) or for
+    ``frame.hold_steps``; then record the frame (row, atoms, contacts)."""
+    distance = f"{frame.ramp_distance:.17g}"
+    return [
+        "variable ramp_t0 equal $(time)",
+        f"variable ramp_travel equal {speed:.17g}*(time-v_ramp_t0)",
+        f'variable top_dz equal "{start_offset:.17g} - ternary(v_ramp_travel < {distance}, '
+        f'v_ramp_travel, {distance})"',
+        f'variable punch_speed equal "ternary(v_ramp_travel < {distance}, {speed:.17g}, 0)"',
+        *run_lines(frame.ramp_steps),
+        *settle_lines(frame.hold_steps, force_tolerance, ke_tolerance),
+        *record_lines(frame.index, STAGE_CODES[frame.stage]),
+    ]

@@ -36,7 +36,7 @@ import math
 from dataclasses import asdict, dataclass
 
 from .errors import InputError
-from .scene import _check_range
+from .validation import check_range as _check_range
 
 REPRESENTATIONS = ("bpm", "angle")
 FIBRE_DIAMETER = 1.0

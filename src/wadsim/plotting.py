@@ -37,3 +37,29 @@ def plot_wad(wad: Wad, ax=None, projection: str = "xz", max_fibres: int | None =
     ax.set_ylabel(f"{projection[1]} / d")
     ax.set_title(f"{wad.n_fibres} fibres, {wad.n_beads} beads, ρ·d² = {wad.density:.3g}")
     return ax
+
+
+def plot_stress(table, ax=None, label: str | None = None, settled_only: bool = False):
+    """S/E_f from both punches against ρ·d² (log–log) from a frames table
+    (:func:`wadsim.pipeline.frames_table`). Unsettled frames are drawn hollow."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 4))
+    loaded = table[table["s_top"] > 0]
+    if settled_only:
+        loaded = loaded[loaded["settled"]]
+    line, = ax.plot(loaded["rho_d2"], loaded["s_top"], "-", label=label or "top punch")
+    colour = line.get_color()
+    ax.plot(loaded["rho_d2"], loaded["s_bottom"].where(loaded["s_bottom"] > 0), "--",
+            color=colour, label=None if label else "bottom punch")
+    settled = loaded["settled"].to_numpy(dtype=bool)
+    ax.plot(loaded["rho_d2"][settled], loaded["s_top"][settled], "o", color=colour)
+    ax.plot(loaded["rho_d2"][~settled], loaded["s_top"][~settled], "o", mfc="none",
+            color=colour)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("ρ·d²")
+    ax.set_ylabel("S / E_f")
+    ax.legend()
+    return ax

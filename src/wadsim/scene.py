@@ -6,29 +6,19 @@ which parameter is wrong and what range it must lie in.
 
 from __future__ import annotations
 
-import math
+import tomllib
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
-from .errors import InputError
+from .errors import FileFormatError, InputError
+from .validation import check_int, reject_unknown
+from .validation import check_range as _check_range
 
 #: Reference density ρ0·d² of the paper's main case (Figs. 2 and 4).
 PAPER_REFERENCE_DENSITY = 2.93e-3
 #: Default generation density as a fraction of ρ0: loose enough that almost no bead
 #: touches another, dense enough that the punches reach ρ0 after 50 % strain.
 GENERATION_FRACTION = 0.5
-
-
-def _check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
-                 unit: str = "") -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    below = value <= lo if lo_open else value < lo
-    if not math.isfinite(value) or below or value > hi:
-        bracket = "(" if lo_open else "["
-        raise InputError(f"{name} must be in {bracket}{lo:g}, {hi:g}]{unit}, got {value:g}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -105,10 +95,7 @@ class GenerationParameters:
         excl = 3.0 * b if self.self_exclusion_length is None else _check_range(
             "self_exclusion_length", self.self_exclusion_length, b, 10.0,
             unit=f" d (bead_spacing {b:g} to 10)")
-        if isinstance(self.max_attempts, bool) or not isinstance(self.max_attempts, int) \
-                or not 1 <= self.max_attempts <= 10000:
-            raise InputError(f"max_attempts must be an integer in [1, 10000], "
-                             f"got {self.max_attempts!r}")
+        check_int("max_attempts", self.max_attempts, 1, 10000)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")
         height = total / (rho_gen * side * side)
@@ -131,9 +118,142 @@ class GenerationParameters:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "GenerationParameters":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise InputError(f"unknown generation parameter(s) {unknown}; "
-                             f"known: {sorted(known)}")
+        reject_unknown("generation parameter", data, {f.name for f in fields(cls)})
         return cls(**data)
+
+
+# -- the whole scene -----------------------------------------------------------------------
+
+from .model import ModelParameters  # noqa: E402  (model imports only validation)
+from .protocol import ProtocolParameters  # noqa: E402
+
+#: Scene keys that name a value differently from the parameter objects (the paper's names).
+ALIASES = {"rho0_d2": "reference_density"}
+
+#: Presets: only what differs from the defaults. ``paper`` uses L_p = 50 d, for which the
+#: paper's proportions give a wad at ρ0 = 2.93e-3 d⁻² of height 1.6 L (H0/L = 12/(ρ0 L_p²)):
+#: long enough for 1500 L_p of fibre to be representative, small enough (150,000 beads at
+#: b = d/2) to run on a workstation.
+PRESETS: dict[str, dict] = {
+    # A mat rather than a wad: at 34x the paper's density (contacts every ~6 d) a box of
+    # 2 L_p side with 800 d of fibre is a connected network that relaxes in ~10^3 steps,
+    # small enough to build, run and analyse in under 2 min.
+    "smoke": dict(persistence_length=10.0, box_side=20.0, total_length=800.0,
+                  bead_spacing=1.0, reference_density=0.1, compaction_ratio=3.0,
+                  n_frames=6, n_compaction_frames=2, punch_speed=0.003, relax_steps=20000,
+                  relax_iterations=2, thermo_every=500),
+    "small": dict(persistence_length=20.0, total_length=6000.0, bead_spacing=0.5,
+                  compaction_ratio=10.0, n_frames=16, punch_speed=0.02, relax_steps=5000),
+    "paper": dict(persistence_length=50.0, bead_spacing=0.5, compaction_ratio=10.0,
+                  n_frames=24, punch_speed=0.01, relax_steps=20000),
+}
+
+
+def _fields(cls) -> list[str]:
+    return [f.name for f in fields(cls)]
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything that defines a compression run: generation, fibre model, protocol.
+
+    Scene files (TOML) and ``--set`` use one flat namespace of keys, the fields of
+    :class:`GenerationParameters`, :class:`~wadsim.model.ModelParameters` and
+    :class:`~wadsim.protocol.ProtocolParameters` (``rho0_d2`` is accepted for
+    ``reference_density`` and ``rho_max_d2`` for ``compaction_ratio``·ρ0); tables named
+    ``[generation]``, ``[model]``, ``[protocol]`` are accepted too.
+    """
+
+    generation: GenerationParameters = GenerationParameters()
+    model: ModelParameters = ModelParameters()
+    protocol: ProtocolParameters = ProtocolParameters()
+
+    @classmethod
+    def from_mapping(cls, mapping: dict[str, Any], base: "Scene | None" = None) -> "Scene":
+        flat: dict[str, Any] = {}
+        for key, value in mapping.items():
+            if isinstance(value, dict) and key in ("generation", "model", "protocol"):
+                flat.update(value)
+            else:
+                flat[key] = value
+        flat = {ALIASES.get(k, k): v for k, v in flat.items()}
+        base = base or cls()
+        groups = {"generation": (GenerationParameters, base.generation),
+                  "model": (ModelParameters, base.model),
+                  "protocol": (ProtocolParameters, base.protocol)}
+        known = {name for klass, _ in groups.values() for name in _fields(klass)}
+        reject_unknown("scene key", set(flat) - {"rho_max_d2"}, known)
+        if "rho_max_d2" in flat:
+            rho0 = flat.get("reference_density", base.generation.reference_density)
+            flat["compaction_ratio"] = float(flat.pop("rho_max_d2")) / float(rho0)
+        built = {}
+        for group, (klass, current) in groups.items():
+            values = {**current.to_dict(), **{k: v for k, v in flat.items()
+                                              if k in _fields(klass)}}
+            if klass is GenerationParameters:
+                values = _unresolved_generation(current, flat)
+            built[group] = klass(**values)
+        return cls(**built)
+
+    @classmethod
+    def preset(cls, name: str) -> "Scene":
+        if name not in PRESETS:
+            raise InputError(f"preset must be one of {', '.join(PRESETS)}, got {name!r}")
+        return cls.from_mapping(PRESETS[name])
+
+    def with_settings(self, settings: list[str]) -> "Scene":
+        """Apply ``key=value`` strings (values parsed as TOML, else taken as text)."""
+        parsed = {}
+        for item in settings:
+            key, sep, text = item.partition("=")
+            if not sep or not key.strip():
+                raise InputError(f"--set expects key=value, got {item!r}")
+            try:
+                parsed[key.strip()] = tomllib.loads(f"v = {text.strip()}")["v"]
+            except tomllib.TOMLDecodeError:
+                parsed[key.strip()] = text.strip()
+        return self.from_mapping(parsed, base=self)
+
+    def to_flat(self) -> dict[str, Any]:
+        return {**self.generation.to_dict(), **self.model.to_dict(), **self.protocol.to_dict()}
+
+    def to_toml(self) -> str:
+        """The fully resolved scene; keys left unset (``None``) are written as comments."""
+        lines = ["# wadsim scene, fully resolved (lengths in d, densities in d^-2)"]
+        for title, params in (("generation", self.generation), ("model", self.model),
+                              ("protocol", self.protocol)):
+            lines += ["", f"[{title}]"]
+            for key, value in params.to_dict().items():
+                if value is None:
+                    lines.append(f"# {key} = (not set: see the documentation)")
+                elif isinstance(value, str):
+                    lines.append(f'{key} = "{value}"')
+                elif isinstance(value, bool):
+                    lines.append(f"{key} = {str(value).lower()}")
+                else:
+                    lines.append(f"{key} = {value!r}")
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def load(cls, path) -> "Scene":
+        from pathlib import Path
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except OSError as exc:
+            raise FileFormatError(f"cannot read scene file {path}: {exc.strerror}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise FileFormatError(f"scene file {path} is not valid TOML: {exc}") from exc
+        return cls.from_mapping(data)
+
+
+def _unresolved_generation(current: GenerationParameters, flat: dict) -> dict:
+    """Generation values for a rebuilt scene: derived defaults (box_side = 5 L_p, ...)
+    follow a changed L_p or b unless they were set explicitly in ``flat``."""
+    values = current.to_dict()
+    derived = {"box_side": None, "total_length": None, "step_length": None,
+               "generation_density": None, "self_exclusion_length": None}
+    if any(k in flat for k in ("persistence_length", "bead_spacing", "reference_density")):
+        values.update(derived)
+    values.update({k: v for k, v in flat.items() if k in values})
+    return values

@@ -1,0 +1,32 @@
+"""The smallest real compression, end to end: build, LAMMPS run, frames table, plots.
+
+    python scripts/example_compression.py [OUTDIR]      (default: runs/smoke; ~1 minute)
+
+Equivalent to ``python -m wadsim run --preset smoke -o OUTDIR`` followed by the plots.
+"""
+
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from wadsim.pipeline import run  # noqa: E402
+from wadsim.plotting import plot_stress, plot_wad  # noqa: E402
+from wadsim.scene import Scene  # noqa: E402
+from wadsim.wad import Wad  # noqa: E402
+
+out = Path(sys.argv[1] if len(sys.argv) > 1 else "runs/smoke")
+table = run(out, Scene.preset("smoke"))
+print(table[["frame", "stage", "rho_d2", "s_top", "s_bottom", "ke", "elastic_energy",
+             "settled"]].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+
+fig, (ax_wad, ax_s) = plt.subplots(1, 2, figsize=(10, 4.5))
+plot_wad(Wad.load(out / "wad.npz"), ax=ax_wad, projection="xz")
+plot_stress(table, ax=ax_s)
+ax_s.set_title("hollow: frame not settled (punch forces disagree)")
+fig.tight_layout()
+fig.savefig(out / "compression.png", dpi=120)
+print(f"wrote {out / 'thermo.csv'} and {out / 'compression.png'}")

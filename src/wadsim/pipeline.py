@@ -1,0 +1,105 @@
+"""``wadsim run``: build (if needed), run LAMMPS, and tabulate the frames.
+
+Idempotent: a folder whose frames are complete is not run again (signac-flow style: what
+exists on disk decides what runs).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import deck as deckmod
+from .build import BUILD_FILE, DECK_FILE, SCENE_FILE, build
+from .errors import FileFormatError, InputError
+from .fileio import atomic_write_text
+from .runner import run_deck
+from .thermo import read_thermo
+from .scene import Scene
+
+THERMO_CSV = "thermo.csv"
+_STAGES = {code: name for name, code in deckmod.STAGE_CODES.items()}
+
+
+def load_build(out: str | os.PathLike) -> dict:
+    path = Path(out) / BUILD_FILE
+    try:
+        return json.loads(path.read_text())
+    except OSError as exc:
+        raise FileFormatError(f"{path} is missing: run `python -m wadsim build ... -o {out}` "
+                              "first") from exc
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"{path} is not valid JSON: {exc}") from exc
+
+
+def frames_table(out: str | os.PathLike) -> pd.DataFrame:
+    """The recorded frames of a run as a tidy table (one row per frame).
+
+    Columns: frame, stage, step, time, gap [d], rho_d2 (ρ·d²), s_top and s_bottom (S/E_f
+    from each punch), ke (kinetic energy), work (work done by the top punch since the last
+    setup, damping losses included), elastic_energy (the stored energy as the quasi-static
+    punch work ∫F dh between frames, trapezoidal, from the first frame or, for a relaxed
+    reference, from the relaxed frame; bpm bonds and Hertz contacts tally no energy in
+    LAMMPS), settled (the hold met both settle criteria), force_mismatch
+    |S_top − S_bottom|/|S_top|.
+    """
+    path = Path(out) / deckmod.FRAMES_FILE
+    table = read_thermo(path)
+    missing = set(deckmod.FRAME_COLUMNS) - set(table.columns)
+    if missing:
+        raise FileFormatError(f"frames table {path} lacks columns {sorted(missing)}")
+    table["frame"] = table["frame"].astype(int)
+    table["stage"] = table.pop("stage_code").map(_STAGES)
+    table["settled"] = table["settled"].astype(bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        table["force_mismatch"] = (table["s_top"] - table["s_bottom"]).abs() / \
+            table["s_top"].abs()
+    side = float(load_build(out)["box"][0])
+    force = table["s_top"].to_numpy() * side * side
+    gap = table["gap"].to_numpy()
+    steps = np.concatenate([[0.0], 0.5 * (force[1:] + force[:-1]) * (gap[:-1] - gap[1:])])
+    start = np.flatnonzero(table["stage"].to_numpy() == "relaxed")
+    if len(start):
+        steps[: start[0] + 1] = 0.0
+    table["elastic_energy"] = np.cumsum(steps)
+    order = ["frame", "stage", "step", "time", "gap", "rho_d2", "s_top", "s_bottom", "ke",
+             "work", "elastic_energy", "settled", "force_mismatch"]
+    return table[order]
+
+
+def is_complete(out: str | os.PathLike) -> bool:
+    """True if the run in ``out`` recorded every frame and wrote its final restart."""
+    out = Path(out)
+    if not (out / deckmod.FINAL_RESTART).is_file():
+        return False
+    try:
+        return len(frames_table(out)) == load_build(out)["n_records"]
+    except FileFormatError:
+        return False
+
+
+def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | None = None,
+        lmp_command: str | None = None, quiet: bool = False) -> pd.DataFrame:
+    """Build ``scene`` into ``out`` unless already built, run it unless complete, and
+    return (and write to ``out/thermo.csv``) the frames table."""
+    out = Path(out)
+    if (out / BUILD_FILE).is_file():
+        if scene is not None and (out / SCENE_FILE).read_text() != scene.to_toml():
+            raise InputError(f"{out} already holds a different scene; choose another output "
+                             "folder or remove it")
+    else:
+        build(scene or Scene(), out)
+    info = load_build(out)
+    if not is_complete(out):
+        run_deck(out / DECK_FILE, out, backend=backend, lmp_command=lmp_command,
+                 quiet=quiet, total_steps=info["total_steps"])
+        if not is_complete(out):
+            raise FileFormatError(f"the run in {out} ended without recording all "
+                                  f"{info['n_records']} frames")
+    table = frames_table(out)
+    atomic_write_text(out / THERMO_CSV, table.to_csv(index=False))
+    return table

@@ -1,0 +1,145 @@
+"""The compression protocol (paper, section 2 and Fig. 1): parameters and frame schedule.
+
+Pure Python: the schedule says at which punch gaps frames are recorded and how many steps
+each ramp and hold takes; :mod:`wadsim.deck` turns it into LAMMPS commands.
+
+The wad lies between a fixed bottom punch at z = 0 and a top punch that starts just above
+the highest bead and moves down at ``punch_speed``. Density is ρ = total fibre length /
+(L²·h) with h the punch gap. Frames: ``n_compaction_frames`` between the start and ρ0,
+then ``n_frames`` log-spaced in ρ from ρ0 to ρ_max = ``compaction_ratio``·ρ0. At each frame
+the punch stops for ``relax_steps`` (Cundall damping removes kinetic energy) before the
+frame is recorded, so every frame is a near-equilibrium state whose quasi-staticity is
+checked from its two punch forces and kinetic energy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .validation import check_choice, check_int, check_range
+
+REFERENCES = ("unrelaxed", "relaxed")
+#: Gap between the highest bead surface and the top punch at the start [d].
+PUNCH_CLEARANCE = 0.1
+
+
+@dataclass(frozen=True)
+class ProtocolParameters:
+    """How the wad is compressed.
+
+    Attributes
+    ----------
+    reference : str
+        ``"unrelaxed"`` (keep the stored energy at ρ0) or ``"relaxed"`` (remove it).
+    compaction_ratio : float
+        ρ_max/ρ0. Range (1, 100].
+    n_frames : int
+        Frames from ρ0 to ρ_max, log-spaced in ρ. Range [2, 1000].
+    n_compaction_frames : int
+        Frames between the generated wad and ρ0. Range [0, 100].
+    punch_speed : float
+        Top punch speed while moving [d per time unit d·√(ρ_f/E_f)]. Range (0, 1].
+    relax_steps : int
+        Most steps the punch holds still at each frame; the hold ends earlier once the
+        frame has settled (both criteria below). Range [0, 1e9].
+    force_tolerance : float
+        Settled when |S_top − S_bottom| ≤ this · |S_top| (plus 1e-12 for unloaded frames).
+        Range (0, 1].
+    ke_tolerance : float
+        Settled when the kinetic energy ≤ this · F·h (top punch force times gap, a scale of
+        the stored elastic energy). Range (0, 1].
+    damping : float
+        Cundall damping coefficient γ (force fraction removed against the motion).
+        Range [0, 1).
+    drag_time : float
+        Time constant m/γ of a weak viscous drag on every bead [time units]. Cundall damping
+        acts only on beads that feel a force, so a fibre knocked loose would fly on; the drag
+        stops it. It biases punch forces only while beads move: frames are recorded after
+        the hold, at rest (their kinetic energy is recorded to prove it). Range [1, 1e9].
+    relax_iterations : int
+        ``relaxed`` only: rest-shape resets at ρ0 (each re-reads the data file, which makes
+        the current fibre shapes stress-free, then lets the contacts push apart).
+        Range [1, 100].
+    thermo_every : int
+        Steps between rows of the raw thermo file. Range [1, 1e7].
+    """
+
+    reference: str = "unrelaxed"
+    compaction_ratio: float = 10.0
+    n_frames: int = 20
+    n_compaction_frames: int = 4
+    punch_speed: float = 0.01
+    relax_steps: int = 5000
+    force_tolerance: float = 0.02
+    ke_tolerance: float = 1e-3
+    damping: float = 0.5
+    drag_time: float = 500.0
+    relax_iterations: int = 5
+    thermo_every: int = 500
+
+    def __post_init__(self) -> None:
+        check_choice("reference", self.reference, REFERENCES)
+        object.__setattr__(self, "compaction_ratio", check_range(
+            "compaction_ratio", self.compaction_ratio, 1.0, 100.0, lo_open=True))
+        check_int("n_frames", self.n_frames, 2, 1000)
+        check_int("n_compaction_frames", self.n_compaction_frames, 0, 100)
+        object.__setattr__(self, "punch_speed", check_range(
+            "punch_speed", self.punch_speed, 0.0, 1.0, lo_open=True, unit=" d/time"))
+        check_int("relax_steps", self.relax_steps, 0, 10**9)
+        object.__setattr__(self, "force_tolerance", check_range(
+            "force_tolerance", self.force_tolerance, 0.0, 1.0, lo_open=True))
+        object.__setattr__(self, "ke_tolerance", check_range(
+            "ke_tolerance", self.ke_tolerance, 0.0, 1.0, lo_open=True))
+        object.__setattr__(self, "damping", check_range("damping", self.damping, 0.0, 0.99))
+        object.__setattr__(self, "drag_time", check_range("drag_time", self.drag_time, 1.0,
+                                                          1e9, unit=" time units"))
+        check_int("relax_iterations", self.relax_iterations, 1, 100)
+        check_int("thermo_every", self.thermo_every, 1, 10**7)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One recorded state: index, stage, target density and punch gap, step counts."""
+
+    index: int
+    stage: str           # "compaction" (towards ρ0), "reference" (at ρ0), "compression"
+    density: float       # ρ·d²
+    gap: float           # punch gap h [d]
+    ramp_distance: float # punch travel from the previous frame [d]
+    ramp_steps: int      # steps moving the punch from the previous frame
+    hold_steps: int
+
+
+def gap_for_density(total_length: float, side: float, density: float) -> float:
+    """h = total fibre length / (ρ·L²)."""
+    return total_length / (density * side * side)
+
+
+def schedule(total_length: float, side: float, start_gap: float, reference_density: float,
+             protocol: ProtocolParameters, timestep: float) -> list[Frame]:
+    """Frames from the start gap down to ρ_max (see the module docstring)."""
+    rho_start = total_length / (side * side * start_gap)
+    rho0 = reference_density
+    if rho_start >= rho0:
+        raise ValueError(f"the wad starts at density {rho_start:.4g} >= rho0 {rho0:.4g}")
+    rho_max = protocol.compaction_ratio * rho0
+    before = np.geomspace(rho_start, rho0, protocol.n_compaction_frames + 2)[1:-1]
+    after = np.geomspace(rho0, rho_max, protocol.n_frames)
+    frames = []
+    gap_prev = start_gap
+    per_step = protocol.punch_speed * timestep
+    densities = [(r, "compaction") for r in before] + \
+        [(r, "reference" if k == 0 else "compression") for k, r in enumerate(after)]
+    for k, (rho, stage) in enumerate(densities):
+        gap = gap_for_density(total_length, side, rho)
+        travel = gap_prev - gap
+        frames.append(Frame(k, stage, float(rho), float(gap), float(travel),
+                            int(math.ceil(travel / per_step)), protocol.relax_steps))
+        gap_prev = gap
+    return frames

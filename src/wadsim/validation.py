@@ -1,0 +1,44 @@
+"""One-line validation of scene values: name, allowed range, and what was given."""
+
+from __future__ import annotations
+
+import difflib
+import math
+from typing import Any
+
+from .errors import InputError
+
+
+def check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
+                unit: str = "") -> float:
+    """``value`` as a float if lo ≤ value ≤ hi (lo < value with ``lo_open``), else raise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    below = value <= lo if lo_open else value < lo
+    if not math.isfinite(value) or below or value > hi:
+        bracket = "(" if lo_open else "["
+        raise InputError(f"{name} must be in {bracket}{lo:g}, {hi:g}]{unit}, got {value:g}")
+    return value
+
+
+def check_int(name: str, value: Any, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise InputError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+    return value
+
+
+def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise InputError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value
+
+
+def reject_unknown(kind: str, given, known) -> None:
+    """Raise for keys not in ``known``, suggesting the closest known key."""
+    unknown = sorted(set(given) - set(known))
+    if unknown:
+        key = unknown[0]
+        close = difflib.get_close_matches(key, sorted(known), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise InputError(f"unknown {kind} {key!r}{hint}; known: {', '.join(sorted(known))}")

@@ -1,0 +1,96 @@
+"""Scenes, presets, the protocol schedule and the build (no LAMMPS run)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wadsim import deck as deckmod
+from wadsim.build import build
+from wadsim.errors import FileFormatError, InputError
+from wadsim.protocol import ProtocolParameters, gap_for_density, schedule
+from wadsim.scene import PRESETS, Scene
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_presets_resolve_and_roundtrip_through_toml(name, tmp_path):
+    scene = Scene.preset(name)
+    path = tmp_path / "scene.toml"
+    path.write_text(scene.to_toml())
+    assert Scene.load(path) == scene
+
+
+def test_settings_are_typed_and_derived_defaults_follow():
+    scene = Scene().with_settings(["persistence_length=20", 'reference="relaxed"',
+                                   "n_frames=12", "rho0_d2=5.86e-3"])
+    assert scene.generation.persistence_length == 20.0
+    assert scene.generation.box_side == 100.0          # 5 L_p follows the new L_p
+    assert scene.generation.reference_density == 5.86e-3
+    assert scene.protocol.reference == "relaxed" and scene.protocol.n_frames == 12
+    ratio = Scene().with_settings(["rho_max_d2=0.0293"]).protocol.compaction_ratio
+    assert ratio == pytest.approx(10.0)
+
+
+def test_unknown_key_suggests_the_closest():
+    with pytest.raises(InputError, match="unknown scene key 'persistance_length' "
+                                         r"\(did you mean 'persistence_length'\?\)"):
+        Scene().with_settings(["persistance_length=5"])
+
+
+def test_bad_values_and_files_are_one_line_errors(tmp_path):
+    with pytest.raises(InputError, match="reference must be one of 'unrelaxed', 'relaxed'"):
+        Scene().with_settings(['reference="half"'])
+    with pytest.raises(InputError, match=r"compaction_ratio must be in \(1, 100\]"):
+        ProtocolParameters(compaction_ratio=1.0)
+    with pytest.raises(InputError, match="key=value"):
+        Scene().with_settings(["persistence_length"])
+    bad = tmp_path / "bad.toml"
+    bad.write_text("persistence_length = = 3\n")
+    with pytest.raises(FileFormatError, match="bad.toml is not valid TOML"):
+        Scene.load(bad)
+    with pytest.raises(FileFormatError, match="missing.toml"):
+        Scene.load(tmp_path / "missing.toml")
+    with pytest.raises(InputError, match="preset must be one of"):
+        Scene.preset("huge")
+
+
+def test_schedule_gaps_match_densities():
+    p = ProtocolParameters(compaction_ratio=10, n_frames=5, n_compaction_frames=3,
+                           punch_speed=0.01)
+    frames = schedule(total_length=1000.0, side=20.0, start_gap=60.0, reference_density=0.05,
+                      protocol=p, timestep=0.05)
+    assert [f.stage for f in frames] == ["compaction"] * 3 + ["reference"] + \
+        ["compression"] * 4
+    rho = np.array([f.density for f in frames])
+    assert rho[3] == pytest.approx(0.05) and rho[-1] == pytest.approx(0.5)
+    np.testing.assert_allclose(np.diff(np.log(rho[3:])), np.log(10) / 4)   # log-spaced
+    for f in frames:
+        assert f.gap == pytest.approx(gap_for_density(1000.0, 20.0, f.density))
+        assert f.ramp_steps * 0.01 * 0.05 >= f.ramp_distance - 1e-12  # the ramp gets there
+    assert sum(f.ramp_distance for f in frames) == pytest.approx(60.0 - frames[-1].gap)
+
+
+def test_relaxed_reference_needs_bpm(tmp_path):
+    scene = Scene.preset("smoke").with_settings(['reference="relaxed"',
+                                                 'representation="angle"',
+                                                 "allow_inexact=true"])
+    with pytest.raises(InputError, match="relaxed' needs representation = 'bpm'"):
+        build(scene, tmp_path)
+
+
+def test_build_writes_a_complete_run_folder(tmp_path):
+    scene = Scene.preset("smoke").with_settings(['reference="relaxed"'])
+    result = build(scene, tmp_path)
+    for name in ("in.wad", "wad.data", "wad.npz", "scene.toml", "build.json"):
+        assert (tmp_path / name).is_file(), name
+    assert (tmp_path / deckmod.FRAMES_DIR).is_dir()
+    assert Scene.load(tmp_path / "scene.toml") == scene
+    deck = (tmp_path / "in.wad").read_text()
+    # One record per frame plus the relaxed reference; resets re-read the written state.
+    assert deck.count(f"append {deckmod.FRAMES_FILE}") == len(result.frames) + 1
+    assert deck.count(f"read_data {deckmod.RELAX_DATA}") == scene.protocol.relax_iterations
+    assert "label wadsim_end" in deck.splitlines()[-1]
+    wad_length = 800.0   # the smoke preset's total_length; the last fibre is cut to it
+    assert result.start_density * 20.0 * 20.0 * result.top_start == pytest.approx(
+        wad_length, abs=1.0)
+    assert "fibres" in result.summary() and "steps" in result.summary()
