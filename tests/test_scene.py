@@ -94,3 +94,12 @@ def test_build_writes_a_complete_run_folder(tmp_path):
     assert result.start_density * 20.0 * 20.0 * result.top_start == pytest.approx(
         wad_length, abs=1.0)
     assert "fibres" in result.summary() and "steps" in result.summary()
+
+
+def test_frames_table_of_a_run_that_recorded_nothing_yet(tmp_path):
+    from wadsim.pipeline import frames_table, is_complete
+
+    build(Scene.preset("smoke"), tmp_path)
+    (tmp_path / deckmod.FRAMES_FILE).write_text("# " + " ".join(deckmod.FRAME_COLUMNS) + "\n")
+    assert frames_table(tmp_path).empty
+    assert not is_complete(tmp_path)

@@ -211,12 +211,16 @@ def integrator_lines(coeffs, group: str = "all", fix_id: str = "wadsim_integrate
     return [f"fix {fix_id} {group} {style}"]
 
 
+def _wall_contact(coeffs) -> str:
+    """Frictionless, undamped Hertz for bead–wall contacts. A bead on a flat wall has
+    R_eff = d/2, the crossed-fibre radius, so walls use E_f (``coeffs.wall_modulus``)."""
+    return (f"granular hertz/material {coeffs.wall_modulus:.17g} 0 "
+            f"{coeffs.poisson_ratio:.17g} tangential linear_nohistory 0 0")
+
+
 def wall_lines(coeffs, fix_id: str, spec: str) -> list[str]:
-    """A frictionless Hertz wall (``fix wall/gran``) for the beads, e.g. spec
-    ``"zplane 0 NULL"``. A bead on a flat wall has R_eff = d/2, the crossed-fibre radius,
-    so the wall uses E_f (``coeffs.wall_modulus``) without correction."""
-    return [f"fix {fix_id} all wall/gran granular hertz/material {coeffs.wall_modulus:.17g} 0 "
-            f"{coeffs.poisson_ratio:.17g} tangential linear_nohistory 0 0 {spec}"]
+    """A fixed frictionless Hertz wall (``fix wall/gran``), e.g. spec ``"zplane 0 NULL"``."""
+    return [f"fix {fix_id} all wall/gran {_wall_contact(coeffs)} {spec}"]
 
 
 # -- compression scene ---------------------------------------------------------------------
@@ -243,8 +247,7 @@ def punch_lines(coeffs, side: float, top_start: float, total_length: float) -> l
     the force each bead feels from the wall (column 4: f_z); summed, the force on the wall
     is minus that. S = compressive force / L² (nominal stress, initial = lateral area).
     """
-    contact = (f"granular hertz/material {coeffs.wall_modulus:.17g} 0 "
-               f"{coeffs.poisson_ratio:.17g} tangential linear_nohistory 0 0")
+    contact = _wall_contact(coeffs)
     area = side * side
     return [
         *wall_lines(coeffs, "wadsim_wall_x", f"xplane 0 {side:.17g}"),

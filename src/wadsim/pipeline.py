@@ -61,7 +61,8 @@ def frames_table(out: str | os.PathLike) -> pd.DataFrame:
     side = float(load_build(out)["box"][0])
     force = table["s_top"].to_numpy() * side * side
     gap = table["gap"].to_numpy()
-    steps = np.concatenate([[0.0], 0.5 * (force[1:] + force[:-1]) * (gap[:-1] - gap[1:])])
+    steps = np.zeros(len(table))
+    steps[1:] = 0.5 * (force[1:] + force[:-1]) * (gap[:-1] - gap[1:])
     start = np.flatnonzero(table["stage"].to_numpy() == "relaxed")
     if len(start):
         steps[: start[0] + 1] = 0.0
@@ -88,6 +89,9 @@ def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | No
     return (and write to ``out/thermo.csv``) the frames table."""
     out = Path(out)
     if (out / BUILD_FILE).is_file():
+        if not (out / SCENE_FILE).is_file():
+            raise FileFormatError(f"{out / SCENE_FILE} is missing: {out} is an incomplete "
+                                  "build; remove it and build again")
         if scene is not None and (out / SCENE_FILE).read_text() != scene.to_toml():
             raise InputError(f"{out} already holds a different scene; choose another output "
                              "folder or remove it")
