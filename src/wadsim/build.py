@@ -15,6 +15,8 @@ import os
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
+import numpy as np
+
 
 from . import deck as deckmod
 from .datafile import write_data
@@ -24,6 +26,7 @@ from .generate import generate_wad
 from .model import calibrate
 from .protocol import PUNCH_CLEARANCE, Frame, schedule
 from .scene import Scene
+from .wad import Wad
 
 DECK_FILE = "in.wad"
 DATA_FILE = "wad.data"
@@ -133,15 +136,22 @@ def compression_deck(scene: Scene, coeffs, side: float, top_start: float,
     return deck
 
 
-def build(scene: Scene, out: str | os.PathLike) -> BuildResult:
-    """Generate the wad and write every input of the run into ``out``."""
+def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> BuildResult:
+    """Generate the wad (or take ``wad``, e.g. hand-made fibres) and write every input of
+    the run into ``out``. A given wad must fit the scene's box side and bead spacing."""
     out = Path(out)
     (out / deckmod.FRAMES_DIR).mkdir(parents=True, exist_ok=True)
     g = scene.generation
     if scene.protocol.reference == "relaxed" and scene.model.representation != "bpm":
         raise InputError("reference = 'relaxed' needs representation = 'bpm': only bpm bonds "
                          "take their rest shape from the data file they are re-read from")
-    wad = generate_wad(g)
+    if wad is None:
+        wad = generate_wad(g)
+    elif not (np.isclose(wad.box[0], g.box_side) and np.isclose(wad.box[1], g.box_side)
+              and np.isclose(wad.bead_spacing, g.bead_spacing)):
+        raise InputError(f"the wad's box {wad.box[:2].tolist()} and bead spacing "
+                         f"{wad.bead_spacing:g} must match box_side {g.box_side:g} and "
+                         f"bead_spacing {g.bead_spacing:g}")
     coeffs = calibrate(g.bead_spacing, scene.model)
     side = float(wad.box[0])
     top_start = float(wad.positions[:, 2].max()) + 0.5 + PUNCH_CLEARANCE

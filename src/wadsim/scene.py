@@ -99,7 +99,7 @@ class GenerationParameters:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")
         height = total / (rho_gen * side * side)
-        if height < 4.0:
+        if height < 1.0:
             raise InputError(f"generation_density {rho_gen:g} d^-2 gives a wad only "
                              f"{height:.3g} d high; lower it or raise total_length")
         for name, value in [("persistence_length", lp), ("bead_spacing", b), ("box_side", side),
