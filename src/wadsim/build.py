@@ -64,8 +64,8 @@ class BuildResult:
                 f"{self.box[0]:.4g} x {self.box[1]:.4g} x {self.box[2]:.4g} d; "
                 f"rho·d² {self.start_density:.4g} -> rho0 {self.reference_density:.4g} -> "
                 f"{self.frames[-1].density:.4g} in {len(self.frames)} frames; "
-                f"{self.total_steps} steps, about {when} on one core here, "
-                f"~{self.estimated_memory_mib:.0f} MiB")
+                f"at most {self.total_steps} steps (holds end early once settled), "
+                f"up to about {when} on one core here, ~{self.estimated_memory_mib:.0f} MiB")
 
 
 def _setup_blocks(scene: Scene, coeffs, data_file: str, side: float, top_start: float,
