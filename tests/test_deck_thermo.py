@@ -81,3 +81,18 @@ def test_first_nonfinite_reports_step_and_column(tmp_path):
     path = tmp_path / "thermo.dat"
     path.write_text("# step ke pe\n0 1 2\n10 1 inf\n20 nan 3\n")
     assert first_nonfinite(read_thermo(path)) == (10, "pe", np.inf)
+
+
+def test_templates_are_filled_completely():
+    from wadsim.model import ModelParameters, calibrate
+
+    for rep in ("bpm", "angle"):
+        coeffs = calibrate(0.5, ModelParameters(representation=rep))
+        lines = deckmod.model_lines(coeffs, "w.data")
+        assert not any("@" in line for line in lines)
+        assert "read_data w.data" in lines
+    with pytest.raises(KeyError, match="needs a value for @side@"):
+        deckmod.template_lines("punches", wall_contact="x", top_start=1.0, total_length=1.0,
+                               area=1.0)
+    with pytest.raises(KeyError, match="no placeholder for"):
+        deckmod.template_lines("model_angle", boundary="f f f", data_file="w", extra=1)

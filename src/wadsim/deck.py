@@ -24,7 +24,9 @@ which is LAMMPS' working directory):
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Mapping
+from importlib import resources
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -164,44 +166,50 @@ NEIGHBOR_SKIN = 0.3
 _NEVER_BREAK = 1e300
 
 
+def template_lines(name: str, **values) -> list[str]:
+    """The lines of template ``lammps_inputs/<name>.in`` with every ``@key@`` filled.
+
+    Floats are written as their shortest exact representation (``repr``). A placeholder
+    without a value, or a value without a placeholder, is a programming error and raises
+    ``KeyError``.
+    """
+    text = resources.files("wadsim.lammps_inputs").joinpath(f"{name}.in").read_text()
+    used = set()
+
+    def fill(match: re.Match) -> str:
+        key = match.group(1)
+        if key not in values:
+            raise KeyError(f"template {name}.in needs a value for @{key}@")
+        used.add(key)
+        value = values[key]
+        return repr(value) if isinstance(value, float) else str(value)
+
+    text = re.sub(r"@(\w+)@", fill, text)
+    unused = set(values) - used
+    if unused:
+        raise KeyError(f"template {name}.in has no placeholder for {sorted(unused)}")
+    return text.splitlines()
+
+
 def model_lines(coeffs, data_file: str, *, boundary: str = "f f f") -> list[str]:
-    """Commands that define the fibre model from a data file (see :mod:`wadsim.model`).
+    """Commands that define the fibre model from a data file (templates ``model_bpm.in``
+    or ``model_angle.in``, then ``contacts.in``; see :mod:`wadsim.model`).
 
     ``special_bonds lj/coul 0 0 0`` removes 1-2, 1-3 and 1-4 neighbours from the pair
     neighbour list (pair granular skips weight-0 pairs); ``bead_spacing`` ≥ 0.3 d ensures
     no other bead pair of a straight fibre touches. ``comm_modify vel yes`` is required by
     pair granular; the cutoff covers a contact plus skin and a bond.
     """
-    b = coeffs.bead_spacing
-    cutoff = 1.0 + NEIGHBOR_SKIN + 2 * b
     if coeffs.representation == "bpm":
-        topology = [
-            "atom_style bpm/sphere",
-            f"read_data {data_file}",
-            "special_bonds lj/coul 0 0 0",
-            "bond_style bpm/rotational break no smooth no",
-            f"bond_coeff 1 {coeffs.bond_kr:.17g} {coeffs.bond_ks:.17g} {coeffs.bond_kt:.17g} "
-            f"{coeffs.bond_kb:.17g} {_NEVER_BREAK:g} {_NEVER_BREAK:g} {_NEVER_BREAK:g} "
-            f"{_NEVER_BREAK:g} 0 0 0 0",
-        ]
+        topology = template_lines("model_bpm", boundary=boundary, data_file=data_file,
+                                  kr=coeffs.bond_kr, ks=coeffs.bond_ks, kt=coeffs.bond_kt,
+                                  kb=coeffs.bond_kb, never=_NEVER_BREAK)
     else:
-        topology = [
-            "atom_style hybrid sphere angle",
-            "bond_style harmonic",
-            "angle_style cosine/shift",
-            f"read_data {data_file}",
-            "special_bonds lj/coul 0 0 0",
-        ]
-    return [
-        "units lj", "dimension 3", f"boundary {boundary}", *topology,
-        "pair_style granular",
-        f"pair_coeff * * hertz/material {coeffs.contact_modulus:.17g} 0 "
-        f"{coeffs.poisson_ratio:.17g} tangential linear_nohistory 0 0",
-        f"comm_modify vel yes cutoff {cutoff:.6g}",
-        f"neighbor {NEIGHBOR_SKIN} bin",
-        "neigh_modify every 1 delay 0 check yes",
-        f"timestep {coeffs.timestep:.17g}",
-    ]
+        topology = template_lines("model_angle", boundary=boundary, data_file=data_file)
+    return topology + template_lines(
+        "contacts", contact_modulus=coeffs.contact_modulus, poisson=coeffs.poisson_ratio,
+        comm_cutoff=1.0 + NEIGHBOR_SKIN + 2 * coeffs.bead_spacing, skin=NEIGHBOR_SKIN,
+        timestep=coeffs.timestep)
 
 
 def integrator_lines(coeffs, group: str = "all", fix_id: str = "wadsim_integrate") -> list[str]:
@@ -241,36 +249,16 @@ RELAX_DATA = "relaxed.data"
 
 def punch_lines(coeffs, side: float, top_start: float, total_length: float) -> list[str]:
     """Lateral walls at x, y = 0, L; a fixed bottom punch at z = 0 and a top punch that
-    starts at ``top_start`` and moves by ``v_top_dz`` (redefined by each ramp).
+    starts at ``top_start`` and moves by ``v_top_dz`` (redefined by each ramp); template
+    ``punches.in``.
 
     Both punches are ``fix wall/gran/region`` with ``contacts``, whose per-atom array holds
     the force each bead feels from the wall (column 4: f_z); summed, the force on the wall
     is minus that. S = compressive force / L² (nominal stress, initial = lateral area).
     """
-    contact = _wall_contact(coeffs)
-    area = side * side
-    return [
-        *wall_lines(coeffs, "wadsim_wall_x", f"xplane 0 {side:.17g}"),
-        *wall_lines(coeffs, "wadsim_wall_y", f"yplane 0 {side:.17g}"),
-        "region wadsim_bottom plane 0 0 0 0 0 1 side in",
-        f"fix wadsim_bottom all wall/gran/region {contact} region wadsim_bottom contacts",
-        "variable top_dz equal 0.0",
-        f"region wadsim_top plane 0 0 {top_start:.17g} 0 0 -1 side in move NULL NULL v_top_dz",
-        f"fix wadsim_top all wall/gran/region {contact} region wadsim_top contacts",
-        "compute wadsim_top_fz all reduce sum f_wadsim_top[4]",
-        "compute wadsim_bottom_fz all reduce sum f_wadsim_bottom[4]",
-        f"variable gap equal {top_start:.17g}+v_top_dz",
-        f"variable rho_d2 equal {total_length:.17g}/({area:.17g}*v_gap)",
-        f"variable s_top equal -c_wadsim_top_fz/{area:.17g}",
-        f"variable s_bottom equal c_wadsim_bottom_fz/{area:.17g}",
-        # Work done on the wad by the top punch (force on the wall × its downward speed),
-        # accumulated as a running mean of the power times the elapsed time.
-        "variable punch_speed equal 0.0",
-        "variable punch_power equal -c_wadsim_top_fz*v_punch_speed",
-        "variable wadsim_t0 equal $(time)",
-        "fix wadsim_work all ave/time 1 1 1 v_punch_power ave running",
-        "variable work equal f_wadsim_work*(time-v_wadsim_t0)",
-    ]
+    return template_lines("punches", wall_contact=_wall_contact(coeffs), side=float(side),
+                          top_start=float(top_start), total_length=float(total_length),
+                          area=float(side * side))
 
 
 def damping_lines(gamma: float, drag: float) -> list[str]:

@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import asdict, dataclass, fields
+from pathlib import Path
 from typing import Any
 
 from .errors import FileFormatError, InputError
+from .model import ModelParameters
+from .protocol import ProtocolParameters
 from .validation import check_int, reject_unknown
 from .validation import check_range as _check_range
 
@@ -124,8 +127,6 @@ class GenerationParameters:
 
 # -- the whole scene -----------------------------------------------------------------------
 
-from .model import ModelParameters  # noqa: E402  (model imports only validation)
-from .protocol import ProtocolParameters  # noqa: E402
 
 #: Scene keys that name a value differently from the parameter objects (the paper's names).
 ALIASES = {"rho0_d2": "reference_density"}
@@ -236,7 +237,6 @@ class Scene:
 
     @classmethod
     def load(cls, path) -> "Scene":
-        from pathlib import Path
         path = Path(path)
         try:
             data = tomllib.loads(path.read_text())
