@@ -78,7 +78,8 @@ def _setup_blocks(scene: Scene, coeffs, data_file: str, side: float, top_start: 
         ("model", deckmod.model_lines(coeffs, data_file) + carry,
          "fibres as calibrated bead chains (wadsim.model)"),
         ("walls and punches", deckmod.punch_lines(coeffs, side, top_start, total_length), ""),
-        ("damping", deckmod.damping_lines(p.damping, coeffs.bead_mass / p.drag_time), ""),
+        ("damping", deckmod.damping_lines(
+            p.damping, coeffs.bead_mass / p.drag_time if p.drag_time else 0.0), ""),
         ("integrator", deckmod.integrator_lines(coeffs), ""),
         ("snapshots", deckmod.snapshot_lines(header=first), ""),
         ("output", deckmod.thermo_lines(

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .validation import check_choice, check_int, check_range
 
 REFERENCES = ("unrelaxed", "relaxed")
@@ -55,10 +56,13 @@ class ProtocolParameters:
         Cundall damping coefficient γ (force fraction removed against the motion).
         Range [0, 1).
     drag_time : float
-        Time constant m/γ of a weak viscous drag on every bead [time units]. Cundall damping
-        acts only on beads that feel a force, so a fibre knocked loose would fly on; the drag
-        stops it. It biases punch forces only while beads move: frames are recorded after
-        the hold, at rest (their kinetic energy is recorded to prove it). Range [1, 1e9].
+        Time constant m/γ of an optional viscous drag on every bead [time units]; 0 (the
+        default) means none. Cundall damping acts only on beads that feel a force, so a
+        loose fibre flies on until it hits something; a drag stops it sooner but resists
+        the slow collapse of a barely connected network, which the punch then feels as a
+        force the bottom punch does not (measured on the smoke preset: with drag_time 500
+        the first loaded frames disagreed by 13-50 %, without drag by 1-6 % except the
+        very first). Range 0 or [1, 1e9].
     relax_iterations : int
         ``relaxed`` only: rest-shape resets at ρ0 (each re-reads the data file, which makes
         the current fibre shapes stress-free, then lets the contacts push apart).
@@ -76,7 +80,7 @@ class ProtocolParameters:
     force_tolerance: float = 0.02
     ke_tolerance: float = 1e-3
     damping: float = 0.5
-    drag_time: float = 500.0
+    drag_time: float = 0.0
     relax_iterations: int = 5
     thermo_every: int = 500
 
@@ -94,8 +98,11 @@ class ProtocolParameters:
         object.__setattr__(self, "ke_tolerance", check_range(
             "ke_tolerance", self.ke_tolerance, 0.0, 1.0, lo_open=True))
         object.__setattr__(self, "damping", check_range("damping", self.damping, 0.0, 0.99))
-        object.__setattr__(self, "drag_time", check_range("drag_time", self.drag_time, 1.0,
-                                                          1e9, unit=" time units"))
+        drag = check_range("drag_time", self.drag_time, 0.0, 1e9, unit=" time units")
+        if 0.0 < drag < 1.0:
+            raise InputError(f"drag_time must be 0 (no drag) or in [1, 1e9] time units, "
+                             f"got {drag:g}")
+        object.__setattr__(self, "drag_time", drag)
         check_int("relax_iterations", self.relax_iterations, 1, 100)
         check_int("thermo_every", self.thermo_every, 1, 10**7)
 
