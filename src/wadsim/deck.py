@@ -1,9 +1,11 @@
 """LAMMPS input decks, generated in one place, block by block.
 
 A :class:`Deck` is an ordered list of named blocks of LAMMPS commands. Scenes add the
-blocks they need and no others; the functions here write the blocks that every wadsim run
-shares: the thermo file the runner reads, the guards that stop a run that blows up, and
-the interruptible ``run`` commands.
+blocks they need and no others. Every LAMMPS command wadsim writes comes from this module:
+the model, contact, wall and punch blocks are filled from the templates in
+``lammps_inputs/`` (:func:`template_lines`); the blocks that depend on the run's structure
+are written here: the thermo file the runner reads, the guards that stop a run that blows
+up, the interruptible ``run`` commands and the compression frames.
 
 Contract between decks and :mod:`wadsim.runner` (all paths relative to the run folder,
 which is LAMMPS' working directory):
