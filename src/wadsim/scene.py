@@ -189,10 +189,11 @@ class Scene:
             flat["compaction_ratio"] = float(flat.pop("rho_max_d2")) / float(rho0)
         built = {}
         for group, (klass, current) in groups.items():
-            values = {**current.to_dict(), **{k: v for k, v in flat.items()
-                                              if k in _fields(klass)}}
             if klass is GenerationParameters:
                 values = _unresolved_generation(current, flat)
+            else:
+                values = {**current.to_dict(), **{k: v for k, v in flat.items()
+                                                  if k in _fields(klass)}}
             built[group] = klass(**values)
         return cls(**built)
 

@@ -103,12 +103,13 @@ class Wad:
             if not np.allclose(bonds, bead_spacing, rtol=1e-9, atol=0):
                 raise InputError(f"fibre {k} has bond lengths {bonds.min():.6g}..."
                                  f"{bonds.max():.6g}, not bead_spacing {bead_spacing:g}")
-        return cls(positions=np.concatenate(chains),
-                   fibre_id=np.concatenate([np.full(len(c), k) for k, c in enumerate(chains)]),
+        positions = np.concatenate(chains)
+        fibre_id = np.concatenate([np.full(len(c), k) for k, c in enumerate(chains)])
+        # Hand-made fibres are their own centrelines.
+        return cls(positions=positions, fibre_id=fibre_id,
                    contour=np.concatenate([np.arange(len(c)) * bead_spacing for c in chains]),
-                   box=box, bead_spacing=bead_spacing, centreline=np.concatenate(chains),
-                   centreline_fibre=np.concatenate([np.full(len(c), k)
-                                                    for k, c in enumerate(chains)]))
+                   box=box, bead_spacing=bead_spacing, centreline=positions,
+                   centreline_fibre=fibre_id)
 
     # -- derived quantities -------------------------------------------------------------
     @property
