@@ -1,4 +1,4 @@
-"""The smallest real compression, end to end: build, LAMMPS run, frames table, plots.
+"""The smallest real compression, end to end: build, LAMMPS run, contact analysis, plots.
 
     python scripts/example_compression.py [OUTDIR]      (default: runs/smoke; ~1 minute)
 
@@ -14,19 +14,21 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from wadsim.pipeline import run  # noqa: E402
-from wadsim.plotting import plot_stress, plot_wad  # noqa: E402
+from wadsim.plotting import plot_segment_length, plot_stress, plot_wad  # noqa: E402
 from wadsim.scene import Scene  # noqa: E402
 from wadsim.wad import Wad  # noqa: E402
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "runs/smoke")
-table = run(out, Scene.preset("smoke"))
-print(table[["frame", "stage", "rho_d2", "s_top", "s_bottom", "ke", "elastic_energy",
-             "settled"]].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+results = run(out, Scene.preset("smoke"))
+print(results[["frame", "stage", "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef", "settled",
+               "n_load_contacts", "lc_over_d", "n_geom_contacts", "lc_geom_over_d"]]
+      .to_string(index=False, float_format=lambda v: f"{v:.4g}"))
 
-fig, (ax_wad, ax_s) = plt.subplots(1, 2, figsize=(10, 4.5))
+fig, (ax_wad, ax_s, ax_l) = plt.subplots(1, 3, figsize=(15, 4.5))
 plot_wad(Wad.load(out / "wad.npz"), ax=ax_wad, projection="xz")
-plot_stress(table, ax=ax_s)
-ax_s.set_title("hollow: frame not settled (punch forces disagree)")
+plot_stress(results, ax=ax_s)
+ax_s.set_title("hollow: frame not settled")
+plot_segment_length(results, ax=ax_l)
 fig.tight_layout()
 fig.savefig(out / "compression.png", dpi=120)
-print(f"wrote {out / 'thermo.csv'} and {out / 'compression.png'}")
+print(f"wrote {out / 'results.csv'} and {out / 'compression.png'}")

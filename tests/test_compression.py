@@ -1,4 +1,5 @@
-"""The smoke compression end to end (build → LAMMPS → frames table), unrelaxed and relaxed.
+"""The smoke compression end to end (build → LAMMPS → frames table → contact analysis),
+unrelaxed and relaxed.
 
 Each run takes about a minute on the project's 2-core machine, so they run once per module.
 """
@@ -7,9 +8,13 @@ from __future__ import annotations
 
 import glob
 import json
+import shutil
+import subprocess
+import sys
 
 import MDAnalysis as mda
 import numpy as np
+import pandas as pd
 import pytest
 
 from wadsim import deck as deckmod
@@ -25,13 +30,15 @@ SMOKE = Scene.preset("smoke")
 @pytest.fixture(scope="module")
 def unrelaxed(tmp_path_factory):
     out = tmp_path_factory.mktemp("unrelaxed")
-    return out, run(out, SMOKE, quiet=True)
+    run(out, SMOKE, quiet=True)
+    return out, frames_table(out)
 
 
 @pytest.fixture(scope="module")
 def relaxed(tmp_path_factory):
     out = tmp_path_factory.mktemp("relaxed")
-    return out, run(out, SMOKE.with_settings(['reference="relaxed"']), quiet=True)
+    run(out, SMOKE.with_settings(['reference="relaxed"']), quiet=True)
+    return out, frames_table(out)
 
 
 def _compression(table):
@@ -88,7 +95,7 @@ def test_a_complete_run_is_not_run_again(unrelaxed):
     out, table = unrelaxed
     assert is_complete(out)
     stamp = (out / "log.lammps").stat().st_mtime
-    again = run(out, quiet=True)
+    again = run(out, quiet=True, analyse=False)
     assert (out / "log.lammps").stat().st_mtime == stamp
     assert again.equals(frames_table(out))
 
@@ -107,7 +114,8 @@ def test_relaxed_reference_carries_no_load(unrelaxed, relaxed):
 def test_the_same_deck_runs_under_mpiexec(unrelaxed, tmp_path, mpiexec, lmp_exe):
     out, serial = unrelaxed
     mpi_out = tmp_path / "mpi"
-    table = run(mpi_out, SMOKE, lmp_command=f"{mpiexec} -n 2 {lmp_exe}", quiet=True)
+    run(mpi_out, SMOKE, lmp_command=f"{mpiexec} -n 2 {lmp_exe}", quiet=True)
+    table = frames_table(mpi_out)
     assert "MPI processor grid" in (mpi_out / "log.lammps").read_text()
     assert "by 2 MPI processor grid" in (mpi_out / "log.lammps").read_text() or \
         "2 by 1 by 1" in (mpi_out / "log.lammps").read_text()
@@ -120,3 +128,46 @@ def test_the_same_deck_runs_under_mpiexec(unrelaxed, tmp_path, mpiexec, lmp_exe)
     last = table["s_top"].iloc[-1] / serial["s_top"].iloc[-1]
     assert 0.5 < last < 2.0
     assert np.all(np.diff(table.loc[table["stage"] != "compaction", "s_top"]) > 0)
+
+
+def test_run_writes_results_checked_against_lammps(unrelaxed):
+    out, table = unrelaxed
+    from wadsim.analysis import RESULT_COLUMNS, open_run
+
+    results = pd.read_csv(out / "results.csv")
+    assert tuple(results.columns) == RESULT_COLUMNS
+    assert results["step"].tolist() == table["step"].tolist()
+    # Every frame's contacts were recomputed from the snapshot and matched LAMMPS' own
+    # pair forces (pairs, forces to 1e-6, and the load-bearing crossings built from each).
+    _, _, analysis = open_run(out)
+    analysis.run()
+    assert analysis.results.frames["lammps_checked"].all()
+    assert analysis.results.frames["n_bead_contacts"].iloc[-1] > 0
+    # Compression creates contacts: the last frame has more crossings than ρ0.
+    ref = results[results["stage"] == "reference"].iloc[0]
+    last = results.iloc[-1]
+    assert last["n_geom_contacts"] > ref["n_geom_contacts"]
+    assert last["n_load_contacts"] <= last["n_geom_contacts"]
+    assert np.isfinite(last["lc_over_d"]) and last["lc_over_d"] > 0
+    assert last["rho_lc_d"] == pytest.approx(last["rho_d2"] * last["lc_over_d"])
+    segments = pd.read_csv(out / "segments.csv")
+    load_last = segments[(segments["frame"] == last["frame"]) & (segments["network"] == "load")]
+    assert len(load_last) == last["n_segments"]
+    assert load_last["length"].mean() == pytest.approx(last["lc_over_d"])
+
+
+def test_analysis_of_a_tampered_contact_dump_fails(unrelaxed, tmp_path):
+    out, _ = unrelaxed
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    path = sorted((copy / deckmod.FRAMES_DIR).glob("contacts.*.dump"))[-1]
+    lines = path.read_text().splitlines(keepends=True)
+    fields = lines[9].split()
+    fields[3] = repr(float(fields[3]) * 1.001)      # one force component off by 0.1 %
+    lines[9] = " ".join(fields) + "\n"
+    path.write_text("".join(lines))
+    proc = subprocess.run([sys.executable, "-m", "wadsim", "analyze", str(copy), "--quiet"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 1
+    assert "contact forces differ from LAMMPS'" in proc.stderr
+    assert "Traceback" not in proc.stderr

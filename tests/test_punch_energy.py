@@ -11,12 +11,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from wadsim.build import build
 from wadsim.errors import InputError
 from wadsim.model import effective_modulus
-from wadsim.pipeline import run
+from wadsim.pipeline import frames_table, run
 from wadsim.scene import Scene
 from wadsim.wad import Wad
 
@@ -40,7 +41,8 @@ def pressed_fibre(tmp_path_factory):
         f"compaction_ratio={REFERENCE_GAP / FINAL_GAP}", "n_frames=9", "n_compaction_frames=6",
         "punch_speed=0.001", "relax_steps=20000", "thermo_every=1000"])
     build(scene, out, wad=wad)
-    return run(out, quiet=True)
+    run(out, quiet=True)
+    return out
 
 
 def _hertz():
@@ -48,7 +50,7 @@ def _hertz():
 
 
 def test_punch_stress_is_the_hertz_law_of_the_pressed_beads(pressed_fibre):
-    table = pressed_fibre
+    table = frames_table(pressed_fibre)
     delta = np.clip((FIRST_CONTACT_GAP - table["gap"]) / 2, 0, None)
     expected = N_BEADS * _hertz() * delta**1.5 / SIDE**2
     loaded = expected > 0
@@ -61,12 +63,22 @@ def test_punch_stress_is_the_hertz_law_of_the_pressed_beads(pressed_fibre):
 
 
 def test_stored_energy_is_the_quasi_static_punch_work(pressed_fibre):
-    table = pressed_fibre
+    table = frames_table(pressed_fibre)
     delta = (FIRST_CONTACT_GAP - table["gap"].iloc[-1]) / 2
     exact = 2 * N_BEADS * 0.4 * _hertz() * delta**2.5
     # Trapezoidal ∫F dh over frames 0.01 d apart: for F ∝ δ^{3/2} the rule's error is
     # below 1 % of the total here (the interval where contact starts contributes most).
     assert table["elastic_energy"].iloc[-1] == pytest.approx(exact, rel=0.02)
+
+
+def test_a_lone_fibre_has_no_segments_and_says_so(pressed_fibre):
+    # One fibre touches only the punches: no crossing in any frame, so l_c is undefined
+    # (NaN in results.csv, never 0), while the stress is still reported.
+    results = pd.read_csv(pressed_fibre / "results.csv")
+    assert len(results) == len(frames_table(pressed_fibre))
+    assert (results["n_geom_contacts"] == 0).all() and (results["n_load_contacts"] == 0).all()
+    assert results["lc_over_d"].isna().all() and results["lc_geom_over_d"].isna().all()
+    assert results["S_top_over_Ef"].iloc[-1] > 0
 
 
 def test_a_given_wad_must_fit_the_scene(tmp_path):

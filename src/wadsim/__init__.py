@@ -11,8 +11,8 @@ try:
 except PackageNotFoundError:  # running from a source tree that was not installed
     __version__ = "0+unknown"
 
-from .errors import (DependencyError, FileFormatError, InputError, LammpsRunError,  # noqa: E402
-                     PlacementError, RunInterrupted, WadsimError)
+from .errors import (ConsistencyError, DependencyError, FileFormatError,  # noqa: E402
+                     InputError, LammpsRunError, PlacementError, RunInterrupted, WadsimError)
 
 __all__ = ["__version__", "WadsimError", "InputError", "DependencyError", "FileFormatError",
-           "LammpsRunError", "PlacementError", "RunInterrupted"]
+           "LammpsRunError", "PlacementError", "RunInterrupted", "ConsistencyError"]

@@ -1,8 +1,9 @@
 """Command line: ``python -m wadsim SUBCOMMAND``.
 
-Exit codes: 0 success; 1 a check failed (a required LAMMPS style is missing, or a
-verification is not as expected); 2 bad input or a missing dependency; 3 a LAMMPS run
-failed; 130 interrupted. User errors print one line, no traceback.
+Exit codes: 0 success; 1 a check failed (a required LAMMPS style is missing, a
+verification is not as expected, or the analysis disagrees with LAMMPS' own contact
+forces); 2 bad input, a missing dependency or an unreadable file; 3 a LAMMPS run failed;
+130 interrupted. User errors print one line, no traceback.
 """
 
 from __future__ import annotations
@@ -11,8 +12,8 @@ import argparse
 import os
 import sys
 
-from .errors import (DependencyError, FileFormatError, InputError, LammpsRunError,
-                     RunInterrupted, WadsimError)
+from .errors import (ConsistencyError, DependencyError, FileFormatError, InputError,
+                     LammpsRunError, RunInterrupted, WadsimError)
 
 EXIT_OK, EXIT_MISSING, EXIT_BAD_INPUT, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -72,9 +73,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
     given = args.scene or args.preset or args.set
     table = run(args.output, _scene_from_args(args) if given else None,
                 backend=args.backend, quiet=args.quiet)
-    shown = table[["frame", "stage", "rho_d2", "s_top", "s_bottom", "ke", "settled"]]
+    _print_results(table)
+    print(f"frames table written to {args.output}/thermo.csv, results to "
+          f"{args.output}/results.csv")
+    return EXIT_OK
+
+
+def _print_results(table) -> None:
+    shown = table[["frame", "stage", "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef",
+                   "settled", "n_load_contacts", "lc_over_d", "n_geom_contacts",
+                   "lc_geom_over_d"]]
     print(shown.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    print(f"frames table written to {args.output}/thermo.csv")
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    from .analysis import DEFAULT_THRESHOLD, analyze
+
+    threshold = DEFAULT_THRESHOLD if args.threshold is None else args.threshold
+    table = analyze(args.output, threshold=threshold, verbose=not args.quiet)
+    _print_results(table)
+    print(f"results written to {args.output}/results.csv (segments.csv, crossings.csv, "
+          "thresholds.csv beside it)")
     return EXIT_OK
 
 
@@ -114,6 +133,14 @@ def build_parser() -> argparse.ArgumentParser:
                      help="LAMMPS in-process (default) or as lmp/WADSIM_LMP subprocess")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
+    analyze = sub.add_parser("analyze", help="load-bearing contacts, segment lengths l_c and "
+                                             "stress of every frame of a complete run")
+    analyze.add_argument("output", help="run folder (as given to build/run -o)")
+    analyze.add_argument("--threshold", type=float,
+                         help="a crossing carries load above this fraction of the frame's "
+                              "mean crossing force (default 0.05)")
+    analyze.add_argument("--quiet", action="store_true", help="no progress bar")
+    analyze.set_defaults(func=_cmd_analyze)
     return parser
 
 
@@ -124,6 +151,9 @@ def main(argv: list[str] | None = None) -> int:
     except (InputError, FileFormatError, DependencyError) as exc:
         print(f"wadsim: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except ConsistencyError as exc:
+        print(f"wadsim: check failed: {exc}", file=sys.stderr)
+        return EXIT_MISSING
     except LammpsRunError as exc:
         print(f"wadsim: run failed: {exc}", file=sys.stderr)
         return EXIT_RUN_FAILED

@@ -63,3 +63,8 @@ class RunInterrupted(WadsimError):
     def __init__(self, message: str, *, restart_path: Path | None = None):
         super().__init__(message)
         self.restart_path = restart_path
+
+
+class ConsistencyError(WadsimError):
+    """Two independent computations of the same quantity disagree (e.g. contact forces
+    recomputed from a snapshot against the forces LAMMPS dumped for it)."""

@@ -1,4 +1,4 @@
-"""``wadsim run``: build (if needed), run LAMMPS, and tabulate the frames.
+"""``wadsim run``: build (if needed), run LAMMPS, tabulate the frames and analyse them.
 
 Idempotent: a folder whose frames are complete is not run again (signac-flow style: what
 exists on disk decides what runs).
@@ -84,9 +84,13 @@ def is_complete(out: str | os.PathLike) -> bool:
 
 
 def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | None = None,
-        lmp_command: str | None = None, quiet: bool = False) -> pd.DataFrame:
-    """Build ``scene`` into ``out`` unless already built, run it unless complete, and
-    return (and write to ``out/thermo.csv``) the frames table."""
+        lmp_command: str | None = None, quiet: bool = False,
+        analyse: bool = True) -> pd.DataFrame:
+    """Build ``scene`` into ``out`` unless already built, run it unless complete, write the
+    frames table ``out/thermo.csv`` and (``analyse``) the contact analysis
+    (:func:`wadsim.analysis.analyze`: ``results.csv``, ``segments.csv``, ...).
+
+    Returns the results table, or the frames table when ``analyse`` is false."""
     out = Path(out)
     if (out / BUILD_FILE).is_file():
         if not (out / SCENE_FILE).is_file():
@@ -106,4 +110,8 @@ def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | No
                                   f"{info['n_records']} frames")
     table = frames_table(out)
     atomic_write_text(out / THERMO_CSV, table.to_csv(index=False))
-    return table
+    if not analyse:
+        return table
+    from .analysis import analyze
+
+    return analyze(out)

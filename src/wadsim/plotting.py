@@ -39,27 +39,97 @@ def plot_wad(wad: Wad, ax=None, projection: str = "xz", max_fibres: int | None =
     return ax
 
 
-def plot_stress(table, ax=None, label: str | None = None, settled_only: bool = False):
-    """S/E_f from both punches against ρ·d² (log–log) from a frames table
-    (:func:`wadsim.pipeline.frames_table`). Unsettled frames are drawn hollow."""
+def plot_stress(results, ax=None, label: str | None = None, settled_only: bool = False):
+    """S/E_f from both punches against ρ·d² (log–log) from a results table
+    (:func:`wadsim.analysis.analyze`, ``results.csv``). Unsettled frames are hollow."""
     import matplotlib.pyplot as plt
 
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 4))
-    loaded = table[table["s_top"] > 0]
+    loaded = results[results["S_top_over_Ef"] > 0]
     if settled_only:
         loaded = loaded[loaded["settled"]]
-    line, = ax.plot(loaded["rho_d2"], loaded["s_top"], "-", label=label or "top punch")
+    line, = ax.plot(loaded["rho_d2"], loaded["S_top_over_Ef"], "-",
+                    label=label or "top punch")
     colour = line.get_color()
-    ax.plot(loaded["rho_d2"], loaded["s_bottom"].where(loaded["s_bottom"] > 0), "--",
-            color=colour, label=None if label else "bottom punch")
-    settled = loaded["settled"].to_numpy(dtype=bool)
-    ax.plot(loaded["rho_d2"][settled], loaded["s_top"][settled], "o", color=colour)
-    ax.plot(loaded["rho_d2"][~settled], loaded["s_top"][~settled], "o", mfc="none",
-            color=colour)
+    bottom = loaded["S_bottom_over_Ef"]
+    ax.plot(loaded["rho_d2"], bottom.where(bottom > 0), "--", color=colour,
+            label=None if label else "bottom punch")
+    _settled_markers(ax, loaded, "S_top_over_Ef", colour)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("ρ·d²")
     ax.set_ylabel("S / E_f")
     ax.legend()
+    return ax
+
+
+def _settled_markers(ax, table, column: str, colour) -> None:
+    settled = table["settled"].to_numpy(dtype=bool)
+    ax.plot(table["rho_d2"][settled], table[column][settled], "o", color=colour)
+    ax.plot(table["rho_d2"][~settled], table[column][~settled], "o", mfc="none",
+            color=colour)
+
+
+def plot_segment_length(results, ax=None, label: str | None = None, geometric: bool = True,
+                        guides: bool = True):
+    """l_c/d between load-bearing contacts (and, dashed, between all geometric contacts)
+    against ρ·d², log–log, with guide lines of slope −1 (ρ·d·l_c = const) and −1/2
+    (ρ·l_c² = const) through the first point. Frames without segments are skipped;
+    unsettled frames are hollow."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 4))
+    shown = results[np.isfinite(results["lc_over_d"].to_numpy(dtype=float))]
+    line, = ax.plot(shown["rho_d2"], shown["lc_over_d"], "-",
+                    label=label or "load-bearing contacts")
+    colour = line.get_color()
+    _settled_markers(ax, shown, "lc_over_d", colour)
+    if geometric:
+        ax.plot(results["rho_d2"], results["lc_geom_over_d"], ":", color=colour,
+                label=None if label else "all contacts")
+    if guides and len(shown) >= 2:
+        rho = np.array([shown["rho_d2"].min(), shown["rho_d2"].max()])
+        rho0, lc0 = shown["rho_d2"].iloc[0], shown["lc_over_d"].iloc[0]
+        for slope, style in ((-1.0, (0, (4, 2))), (-0.5, (0, (1, 2)))):
+            ax.plot(rho, lc0 * (rho / rho0) ** slope, color="grey", linewidth=0.8,
+                    linestyle=style, label=f"slope {slope:g}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("ρ·d²")
+    ax.set_ylabel("l_c / d")
+    ax.legend()
+    return ax
+
+
+def plot_network(positions, fibre_id, crossings, ax=None, projection: str = "xz",
+                 load_only: bool = True, cmap: str = "plasma", linewidth: float = 0.4):
+    """One frame: fibres in light grey, crossings as dots coloured by contact force
+    (log scale), projected on a plane. ``crossings`` is one frame of
+    ``crossings.csv`` (``load_only``: only its load-bearing rows)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import LogNorm
+
+    if len(projection) != 2 or any(c not in _AXES for c in projection):
+        raise ValueError(f"projection must be two of x, y, z (e.g. 'xz'), got {projection!r}")
+    i, j = _AXES[projection[0]], _AXES[projection[1]]
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 5))
+    positions = np.asarray(positions)
+    cut = np.flatnonzero(np.diff(fibre_id) != 0) + 1
+    chains = [c[:, [i, j]] for c in np.split(positions, cut)]
+    ax.add_collection(LineCollection(chains, colors="0.8", linewidths=linewidth))
+    shown = crossings[crossings["load_bearing"].astype(bool)] if load_only else crossings
+    shown = shown[shown["force"] > 0].sort_values("force")
+    if len(shown):
+        dots = ax.scatter(shown["xyz"[i]], shown["xyz"[j]], c=shown["force"], s=12,
+                          cmap=cmap, norm=LogNorm(), zorder=3)
+        ax.figure.colorbar(dots, ax=ax, label="contact force / (E_f·d²)")
+    ax.autoscale_view()
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"{projection[0]} / d")
+    ax.set_ylabel(f"{projection[1]} / d")
+    ax.set_title(f"{len(shown)} {'load-bearing ' if load_only else ''}crossings")
     return ax

@@ -1,0 +1,400 @@
+"""Load-bearing contact analysis of a compression run (paper, sections 2 and 3.1).
+
+:class:`LoadBearingContacts` is an MDAnalysis analysis over a Universe made from the run's
+``wad.data`` and its per-frame snapshots (:func:`open_run`); fibres are the Universe's
+fragments. For every frame it finds the bead contacts, recomputes their Hertz forces,
+checks them against the forces LAMMPS dumped, merges them into fibre crossings
+(:mod:`wadsim.contacts`), keeps the crossings that carry load, and measures the segments
+between them (:mod:`wadsim.segments`). :func:`analyze` runs it on a run folder and writes
+the tables every plot and fit reads.
+
+Load-bearing crossings: a crossing carries load when its force exceeds ``threshold`` times
+the mean crossing force of the frame. The default, :data:`DEFAULT_THRESHOLD` = 0.05,
+drops the rattlers that only graze another fibre; l_c is also reported for every value in
+:data:`SENSITIVITY_THRESHOLDS` (``thresholds.csv``), so the sensitivity is visible.
+*Geometric* contacts are all crossings, whatever their force.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from MDAnalysis.analysis.base import AnalysisBase
+
+from . import deck as deckmod
+from .contacts import (ContactLaw, crossing_labels, link_distance, load_bearing,
+                       merge_crossings, near_pairs)
+from .dumps import read_atoms_dump, read_pairs_dump
+from .errors import ConsistencyError, FileFormatError, InputError
+from .fileio import atomic_write_text
+from .segments import (contact_points, count_length, exponential_test, mean_length,
+                       segments)
+from .validation import check_range
+
+DEFAULT_THRESHOLD = 0.05
+SENSITIVITY_THRESHOLDS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
+#: Force agreement asked of the snapshot's Hertz forces against LAMMPS' own: positions
+#: round-trip exactly at %.17g, so only the rounding of r (~1e-16) differs, which moves F
+#: by 1.5e-16·F/δ; 1e-6 relative holds for every overlap δ above ~1e-10 d, and the floor
+#: (1e-9 of the frame's largest force) covers the shallower ones.
+FORCE_RTOL = 1e-6
+FORCE_FLOOR = 1e-9
+#: Pairs whose centre distance is this close to d may be in contact for one code and not
+#: the other by rounding; their force is < 1e-17 and they are left out of the comparison.
+AMBIGUOUS_GAP = 1e-12
+
+
+class LoadBearingContacts(AnalysisBase):
+    """Crossings, load-bearing contacts and segment lengths of every frame.
+
+    Parameters
+    ----------
+    atoms : MDAnalysis.AtomGroup
+        Every bead of the wad, in wad order (``universe.atoms``); its fragments are the
+        fibres, each a chain of beads bonded in contour order.
+    contour : (N,) array
+        Contour position s of every bead along its fibre [d] (``Wad.contour``).
+    law : ContactLaw
+        The model's bead-pair Hertz law (``ContactLaw.from_coefficients``).
+    bead_spacing : float
+        b [d]; sets the merge distance d + b/√2 (:mod:`wadsim.contacts`).
+    threshold : float
+        Load-bearing threshold relative to the frame's mean crossing force. [0, 10]
+    thresholds : sequence of float
+        Thresholds for the sensitivity table.
+    full_precision : bool
+        Read every frame's coordinates again in float64 from its dump file (one frame per
+        file, as wadsim runs write them) instead of MDAnalysis' float32; they are checked
+        to be the same frame. Needed for forces: see :mod:`wadsim.dumps`.
+    pair_dumps : sequence of path or None
+        LAMMPS' per-contact dump of each trajectory frame; when given, every frame's bead
+        contacts and forces must match LAMMPS' (same pairs, forces within 1e-6 relative)
+        and so must the load-bearing crossings built from either; a mismatch raises
+        :class:`~wadsim.errors.ConsistencyError`.
+    exponential_samples : int
+        Bootstrap samples of the exponential test (0: no test).
+
+    Attributes
+    ----------
+    results.frames : pandas.DataFrame
+        One row per analysed frame: ``frame`` (trajectory index), ``step``,
+        ``n_bead_contacts``, ``n_geom_contacts``, ``n_load_contacts``, ``n_self_contacts``
+        (load-bearing ones of a fibre with itself), ``mean_crossing_force`` [E_f·d²],
+        ``lc_over_d`` and ``lc_geom_over_d`` (mean segment length between load-bearing /
+        all crossings, NaN without segments), ``lc_count_over_d`` and
+        ``lc_geom_count_over_d`` (total length / contact points), ``n_segments``,
+        ``n_dangling``, ``dangling_mean_over_d``, ``segment_cv`` and ``expon_pvalue``
+        (load-bearing segments against an exponential law), ``lammps_checked``.
+    results.segments : pandas.DataFrame
+        Every segment: ``frame, network ("load" | "geometric"), fibre, s_start, s_end,
+        length`` [d].
+    results.crossings : pandas.DataFrame
+        Every crossing: ``frame`` and :data:`wadsim.contacts.CROSSING_COLUMNS`, plus
+        ``load_bearing``.
+    results.thresholds : pandas.DataFrame
+        ``frame, threshold, n_load_contacts, lc_over_d, lc_count_over_d``.
+    """
+
+    def __init__(self, atoms, contour, law: ContactLaw, bead_spacing: float, *,
+                 threshold: float = DEFAULT_THRESHOLD,
+                 thresholds=SENSITIVITY_THRESHOLDS, full_precision: bool = True,
+                 pair_dumps=None, exponential_samples: int = 199, verbose: bool = False):
+        super().__init__(atoms.universe.trajectory, verbose=verbose)
+        self.atoms = atoms
+        self.law = law
+        self.bead_spacing = float(bead_spacing)
+        self.threshold = check_range("threshold", threshold, 0.0, 10.0)
+        self.thresholds = tuple(check_range("thresholds", t, 0.0, 10.0) for t in thresholds)
+        self.full_precision = bool(full_precision)
+        self.pair_dumps = None if pair_dumps is None else [Path(p) for p in pair_dumps]
+        if self.pair_dumps is not None and len(self.pair_dumps) != len(self._trajectory):
+            raise InputError(f"pair_dumps has {len(self.pair_dumps)} files for a trajectory "
+                             f"of {len(self._trajectory)} frames")
+        self.exponential_samples = int(exponential_samples)
+        self.contour = np.asarray(contour, dtype=float)
+        if len(self.contour) != len(atoms):
+            raise InputError(f"contour has {len(self.contour)} values for {len(atoms)} atoms")
+        self.fibre_id, self.fibre_start, self.fibre_end = _fibres(atoms, self.contour)
+        self.total_length = float(np.sum(self.fibre_end - self.fibre_start))
+
+    # -- AnalysisBase hooks -------------------------------------------------------------
+    def _prepare(self):
+        self._rows, self._segments, self._crossings, self._thresholds = [], [], [], []
+
+    def _single_frame(self):
+        frame = self._ts.frame
+        step = int(self._ts.data.get("step", frame))
+        positions = self._positions(step)
+        pairs, is_contact = near_pairs(positions, self.fibre_id, self.contour,
+                                       self.bead_spacing, diameter=self.law.diameter)
+        labels = crossing_labels(pairs, self.fibre_id)
+        ci, cj = pairs.i[is_contact], pairs.j[is_contact]
+        forces = self.law.forces(positions, ci, cj)
+        crossings = merge_crossings(pairs, is_contact, forces, labels, self.fibre_id,
+                                    self.contour, positions, self.law.diameter)
+        crossings["load_bearing"] = load_bearing(crossings["force"].to_numpy(),
+                                                 self.threshold)
+        checked = False
+        if self.pair_dumps is not None:
+            self._check_lammps(self.pair_dumps[self._frame_index], frame, step, positions,
+                               pairs, is_contact, forces, labels, crossings)
+            checked = True
+
+        load = crossings[crossings["load_bearing"].to_numpy()]
+        seg, dangling = segments(*contact_points(load), self.fibre_start, self.fibre_end)
+        geo_seg, _ = segments(*contact_points(crossings), self.fibre_start, self.fibre_end)
+        lengths = seg["length"].to_numpy()
+        cv, pvalue = exponential_test(lengths, n_samples=self.exponential_samples) \
+            if self.exponential_samples else (float("nan"), float("nan"))
+        self._rows.append({
+            "frame": frame, "step": step, "n_bead_contacts": int(is_contact.sum()),
+            "n_geom_contacts": len(crossings), "n_load_contacts": len(load),
+            "n_self_contacts": int((load["fibre_a"] == load["fibre_b"]).sum()),
+            "mean_crossing_force": float(crossings["force"].mean()) if len(crossings)
+            else float("nan"),
+            "lc_over_d": mean_length(lengths),
+            "lc_geom_over_d": mean_length(geo_seg["length"].to_numpy()),
+            "lc_count_over_d": count_length(self.total_length, len(load)),
+            "lc_geom_count_over_d": count_length(self.total_length, len(crossings)),
+            "n_segments": len(seg), "n_dangling": len(dangling),
+            "dangling_mean_over_d": mean_length(dangling["length"].to_numpy()),
+            "segment_cv": cv, "expon_pvalue": pvalue, "lammps_checked": checked,
+        })
+        for network, table in (("load", seg), ("geometric", geo_seg)):
+            self._segments.append(table.assign(frame=frame, network=network))
+        self._crossings.append(crossings.assign(frame=frame))
+        force = crossings["force"].to_numpy()
+        for t in self.thresholds:
+            mask = load_bearing(force, t)
+            tseg, _ = segments(*contact_points(crossings[mask]), self.fibre_start,
+                               self.fibre_end)
+            self._thresholds.append({
+                "frame": frame, "threshold": t, "n_load_contacts": int(mask.sum()),
+                "lc_over_d": mean_length(tseg["length"].to_numpy()),
+                "lc_count_over_d": count_length(self.total_length, int(mask.sum()))})
+
+    def _conclude(self):
+        seg_cols = ["frame", "network", "fibre", "s_start", "s_end", "length"]
+        self.results.frames = pd.DataFrame(self._rows)
+        self.results.segments = pd.concat(self._segments, ignore_index=True)[seg_cols] \
+            if self._segments else pd.DataFrame(columns=seg_cols)
+        self.results.crossings = pd.concat(self._crossings, ignore_index=True) \
+            if self._crossings else pd.DataFrame()
+        if len(self.results.crossings):
+            cols = ["frame"] + [c for c in self.results.crossings.columns if c != "frame"]
+            self.results.crossings = self.results.crossings[cols]
+        self.results.thresholds = pd.DataFrame(self._thresholds)
+
+    # -- helpers ------------------------------------------------------------------------
+    def _positions(self, step: int) -> np.ndarray:
+        approx = self.atoms.positions.astype(np.float64)
+        if not self.full_precision:
+            return approx
+        path = getattr(self._trajectory, "filename", None)
+        if path is None:
+            raise InputError("full_precision needs a trajectory read from LAMMPS dump files; "
+                             "pass full_precision=False for an in-memory trajectory")
+        snap = read_atoms_dump(path)
+        if snap.step != step or len(snap.positions) != len(self.atoms.universe.atoms):
+            raise FileFormatError(f"{path} holds step {snap.step} ({len(snap.positions)} "
+                                  f"atoms), not the frame MDAnalysis read (step {step})")
+        positions = snap.positions[self.atoms.indices]
+        # float32 keeps 24 bits: the two reads of one frame agree to 2^-23 relative.
+        scale = 2.0**-22 * max(1.0, float(np.abs(positions).max()))
+        if np.max(np.abs(positions - approx)) > scale:
+            raise FileFormatError(f"{path}: coordinates differ from those MDAnalysis read "
+                                  "for the same frame")
+        return positions
+
+    def _check_lammps(self, path: Path, frame: int, step: int, positions, pairs,
+                      is_contact, forces, labels, crossings) -> None:
+        """Same contact pairs, same forces and same load-bearing crossings as LAMMPS."""
+        lmp = read_pairs_dump(path)
+        where = f"frame {frame} (step {step}), {path.name}"
+        if lmp.step != step:
+            raise ConsistencyError(f"{where}: the contact dump is step {lmp.step}")
+        d = self.law.diameter
+        n = len(positions)
+        ours_key = pairs.i[is_contact] * n + pairs.j[is_contact]
+        ours_ok = np.abs(pairs.distance[is_contact] - d) > AMBIGUOUS_GAP
+        in_range = lmp.distance < d
+        lmp_key = lmp.i * n + lmp.j
+        lmp_ok = np.abs(lmp.distance - d) > AMBIGUOUS_GAP
+        only_ours = np.setdiff1d(ours_key[ours_ok], lmp_key[in_range])
+        only_lmp = np.setdiff1d(lmp_key[in_range & lmp_ok], ours_key)
+        if len(only_ours) or len(only_lmp):
+            example = (only_ours if len(only_ours) else only_lmp)[0]
+            raise ConsistencyError(
+                f"{where}: {len(only_ours)} bead contacts found only in the snapshot and "
+                f"{len(only_lmp)} only in LAMMPS' dump (e.g. atoms {example // n + 1} and "
+                f"{example % n + 1})")
+        # Both key lists are sorted by (i, j); match LAMMPS' rows to ours.
+        lmp_forces = np.zeros_like(forces)
+        if len(lmp_key):
+            row = np.minimum(np.searchsorted(lmp_key, ours_key), len(lmp_key) - 1)
+            found = lmp_key[row] == ours_key
+            lmp_forces[found] = lmp.force[row[found]]
+        err = np.linalg.norm(forces - lmp_forces, axis=1)
+        ref = np.linalg.norm(lmp_forces, axis=1)
+        floor = FORCE_FLOOR * (ref.max() if len(ref) else 0.0)
+        bad = err > FORCE_RTOL * ref + floor
+        if np.any(bad):
+            k = int(np.argmax(np.where(bad, err / np.maximum(ref, floor + 1e-300), 0)))
+            raise ConsistencyError(
+                f"{where}: {int(bad.sum())} contact forces differ from LAMMPS' by more than "
+                f"{FORCE_RTOL:g} relative (worst: atoms {pairs.i[is_contact][k] + 1} and "
+                f"{pairs.j[is_contact][k] + 1}, {forces[k].tolist()} vs "
+                f"{lmp_forces[k].tolist()})")
+        lmp_crossings = merge_crossings(pairs, is_contact, lmp_forces, labels, self.fibre_id,
+                                        self.contour, positions, d)
+        lmp_load = load_bearing(lmp_crossings["force"].to_numpy(), self.threshold)
+        same = (len(lmp_crossings) == len(crossings)
+                and np.array_equal(lmp_crossings[["fibre_a", "fibre_b"]].to_numpy(),
+                                   crossings[["fibre_a", "fibre_b"]].to_numpy())
+                and np.array_equal(lmp_load, crossings["load_bearing"].to_numpy()))
+        if not same:
+            raise ConsistencyError(f"{where}: load-bearing crossings from the snapshot "
+                                   "differ from those built from LAMMPS' forces")
+
+
+def _fibres(atoms, contour: np.ndarray):
+    """Fibre index of every bead (its fragment), and each fibre's contour range."""
+    if len(atoms) == 0:
+        raise InputError("the analysis needs at least one bead")
+    if np.any(np.diff(atoms.indices) <= 0):
+        raise InputError("atoms must be in wad order (sorted by index)")
+    frag = np.asarray(atoms.fragindices, dtype=np.int64)
+    _, fibre_id = np.unique(frag, return_inverse=True)
+    fibre_id = fibre_id.astype(np.int64)
+    if np.any(np.diff(fibre_id) < 0) or np.any(np.diff(fibre_id) > 1):
+        raise InputError("each fibre (fragment) must be a contiguous run of atoms")
+    same = np.diff(fibre_id) == 0
+    if np.any(np.diff(contour)[same] <= 0):
+        raise InputError("contour positions must increase along every fibre")
+    first = np.concatenate([[True], ~same])
+    last = np.concatenate([~same, [True]])
+    return fibre_id, contour[first], contour[last]
+
+
+# -- run folders -------------------------------------------------------------------------
+
+RESULTS_CSV = "results.csv"
+SEGMENTS_CSV = "segments.csv"
+CROSSINGS_CSV = "crossings.csv"
+THRESHOLDS_CSV = "thresholds.csv"
+
+#: Columns of results.csv, in order (units in the names: d = 1, E_f = 1).
+RESULT_COLUMNS = (
+    "frame", "stage", "step", "h_over_d", "rho_d2", "phi", "S_over_Ef", "S_top_over_Ef",
+    "S_bottom_over_Ef", "force_mismatch", "settled", "ke_over_elastic", "n_bead_contacts",
+    "n_load_contacts", "lc_over_d", "n_geom_contacts", "lc_geom_over_d", "lc_count_over_d",
+    "lc_geom_count_over_d", "rho_lc_d", "rho_lc2", "rho_x_d3", "xi_over_d", "n_segments",
+    "n_dangling", "dangling_mean_over_d", "n_self_contacts", "segment_cv", "expon_pvalue",
+    "mean_crossing_force")
+
+
+def _snapshot(out: Path, kind: str, k: int) -> Path:
+    return out / deckmod.FRAMES_DIR / f"{kind}.{k:04d}.dump"
+
+
+def open_run(out: str | os.PathLike, **options):
+    """The Universe of a run folder (``wad.data`` + ``frames/atoms.*.dump``), the run's
+    frames table, and the analysis set up for it (with LAMMPS' contact dumps to check
+    against; ``options`` go to :class:`LoadBearingContacts`). Returns
+    ``(universe, frames, analysis)``; call ``analysis.run()``."""
+    import MDAnalysis as mda
+
+    from .build import DATA_FILE, WAD_FILE
+    from .datafile import MDANALYSIS_ATOM_STYLE
+    from .pipeline import frames_table, is_complete, load_build
+    from .wad import Wad
+
+    out = Path(out)
+    info = load_build(out)
+    if not is_complete(out):
+        raise FileFormatError(f"the run in {out} is not complete: finish it with "
+                              f"`python -m wadsim run -o {out}` before analysing it")
+    frames = frames_table(out)
+    atoms = [_snapshot(out, "atoms", k) for k in frames["frame"]]
+    pairs = [_snapshot(out, "contacts", k) for k in frames["frame"]]
+    missing = [p for p in atoms + pairs if not p.is_file()]
+    if missing:
+        raise FileFormatError(f"snapshot {missing[0]} is missing ({len(missing)} in all)")
+    wad = Wad.load(out / WAD_FILE)
+    coeffs = info["coefficients"]
+    universe = mda.Universe(str(out / DATA_FILE), [str(p) for p in atoms],
+                            format="LAMMPSDUMP", dt=float(info["timestep"]),
+                            atom_style=MDANALYSIS_ATOM_STYLE[coeffs["representation"]])
+    if len(universe.atoms) != wad.n_beads:
+        raise FileFormatError(f"{out / DATA_FILE} has {len(universe.atoms)} atoms, the wad "
+                              f"{wad.n_beads}")
+    analysis = LoadBearingContacts(universe.atoms, wad.contour,
+                                   ContactLaw.from_coefficients(coeffs), wad.bead_spacing,
+                                   pair_dumps=pairs, **options)
+    return universe, frames, analysis
+
+
+def results_table(frames: pd.DataFrame, structure: pd.DataFrame,
+                  area_fraction: float) -> pd.DataFrame:
+    """Join the run's frames table (punch forces, density) with the structure of each
+    frame, matched by step: a snapshot of another run cannot slip in."""
+    if len(frames) != len(structure) or not np.array_equal(frames["step"].to_numpy(),
+                                                           structure["step"].to_numpy()):
+        raise FileFormatError("the snapshots' steps do not match the frames table: the "
+                              "folder mixes frames of different runs")
+    t = structure.drop(columns=["frame", "step", "lammps_checked"]).reset_index(drop=True)
+    f = frames.reset_index(drop=True)
+    rho = f["rho_d2"].to_numpy()
+    lc = t["lc_over_d"].to_numpy()
+    elastic = f["elastic_energy"].to_numpy()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        table = pd.DataFrame({
+            "frame": f["frame"], "stage": f["stage"], "step": f["step"], "h_over_d": f["gap"],
+            "rho_d2": rho, "phi": rho * area_fraction,
+            "S_over_Ef": 0.5 * (f["s_top"] + f["s_bottom"]), "S_top_over_Ef": f["s_top"],
+            "S_bottom_over_Ef": f["s_bottom"], "force_mismatch": f["force_mismatch"],
+            "settled": f["settled"],
+            "ke_over_elastic": np.where(elastic > 0, f["ke"] / elastic, np.nan),
+            **{c: t[c] for c in t.columns},
+            "rho_lc_d": rho * lc, "rho_lc2": rho * lc**2, "rho_x_d3": rho / lc,
+            "xi_over_d": np.cbrt(lc / rho),
+        })
+    return table[list(RESULT_COLUMNS)]
+
+
+def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
+            verbose: bool = False) -> pd.DataFrame:
+    """Analyse every frame of the complete run in ``out`` and write, atomically,
+    ``results.csv`` (one row per frame, :data:`RESULT_COLUMNS`), ``segments.csv``,
+    ``crossings.csv`` and ``thresholds.csv``. Returns the results table.
+
+    S_over_Ef is the mean of the two punch stresses (their mismatch is a column).
+    """
+    from .model import FIBRE_DIAMETER
+
+    out = Path(out)
+    _, frames, analysis = open_run(out, threshold=threshold)
+    analysis.run(verbose=verbose)
+    table = results_table(frames, analysis.results.frames, np.pi * FIBRE_DIAMETER**2 / 4)
+    step_of = dict(zip(analysis.results.frames["frame"], analysis.results.frames["step"]))
+    record = dict(zip(frames["step"], frames["frame"]))
+
+    def by_record(df: pd.DataFrame) -> pd.DataFrame:
+        # Trajectory index → the run's frame number (they coincide for a whole run).
+        return df.assign(frame=df["frame"].map(lambda k: record[step_of[k]]))
+
+    atomic_write_text(out / RESULTS_CSV, table.to_csv(index=False))
+    atomic_write_text(out / SEGMENTS_CSV, by_record(analysis.results.segments)
+                      .to_csv(index=False))
+    atomic_write_text(out / CROSSINGS_CSV, by_record(analysis.results.crossings)
+                      .to_csv(index=False))
+    atomic_write_text(out / THRESHOLDS_CSV, by_record(analysis.results.thresholds)
+                      .to_csv(index=False))
+    return table
+
+
+__all__ = ["LoadBearingContacts", "open_run", "analyze", "results_table", "link_distance",
+           "DEFAULT_THRESHOLD", "SENSITIVITY_THRESHOLDS", "RESULT_COLUMNS"]

@@ -1,0 +1,220 @@
+"""Bead contacts and fibre crossings of one frame: pure functions on numpy arrays.
+
+Beads are indexed 0..N−1 in wad order: each fibre's beads are contiguous and in contour
+order, so the neighbours of bead i along its fibre are i ± 1.
+
+Bead contacts
+    Pairs of beads closer than d, minus the pairs the model excludes from contacts (the
+    1-2, 1-3 and 1-4 neighbours along a fibre, ``special_bonds lj/coul 0 0 0``). Their
+    force is the model's Hertz law (:class:`ContactLaw`), which LAMMPS applies to the
+    same pairs.
+
+Fibre crossings (:func:`merge_crossings`)
+    One physical contact between two fibres shows up as several bead pairs, and a bead
+    chain is bumpy: two nearly parallel fibres in line contact touch only where beads
+    meet, at intervals that can be many d long. The rule used here: two bead contacts of
+    the same pair of fibres belong to one crossing when they are joined by a chain of
+    *near* bead pairs (centre distance below ``link_distance`` = d + b/√2), each one bead
+    step (±1 on each fibre) from the next; i.e. when the two fibres do not part by more
+    than b/√2 between them. Why d + b/√2: for straight fibres crossing at any angle, the
+    bead pairs in contact lie in an ellipse of the (s_a, s_b) plane of bead positions,
+    and the digital path between any two of them stays within b/2 of that ellipse in
+    each coordinate, which moves the bead distance by at most b/√2 (the largest stretch
+    of the map (s_a, s_b) → x_a(s_a) − x_b(s_b) is √2). So every contact of one straight
+    crossing is linked, whatever the angle, and two contacts are split only where the
+    fibres open a gap wider than b/√2 between them. Along one fibre, near pairs closer
+    than ``link_distance`` + d along the contour are ignored: every fibre is "near"
+    itself there; a self-contact needs the fibre to fold back on itself.
+    A crossing's force is the vector sum of its bead-pair forces on fibre a (the lower
+    fibre index; for a self-contact, the smaller contour position); its position on each
+    fibre is the force-weighted mean contour position of its beads.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .model import FIBRE_DIAMETER, effective_modulus
+
+#: Bead pairs along one fibre that never count as contacts (1-2, 1-3 and 1-4 neighbours),
+#: as in the model's ``special_bonds lj/coul 0 0 0``.
+EXCLUDED_NEIGHBOURS = 3
+
+
+@dataclass(frozen=True)
+class ContactLaw:
+    """Frictionless Hertz between two beads of diameter d, as ``pair granular
+    hertz/material`` computes it: F = (4/3)·E_eff·√(R_eff·δ)·δ, E_eff = E/(2(1 − ν²)),
+    R_eff = d/4, δ = d − r; repulsive along the line of centres.
+
+    ``modulus`` is the pair modulus given to LAMMPS (``Coefficients.contact_modulus``).
+    """
+
+    modulus: float
+    poisson_ratio: float
+    diameter: float = FIBRE_DIAMETER
+
+    @classmethod
+    def from_coefficients(cls, coeffs: dict) -> "ContactLaw":
+        """The law of a run's calibrated coefficients (``build.json`` → ``coefficients``)."""
+        return cls(modulus=float(coeffs["contact_modulus"]),
+                   poisson_ratio=float(coeffs["poisson_ratio"]))
+
+    def magnitude(self, distance: np.ndarray) -> np.ndarray:
+        overlap = np.clip(self.diameter - np.asarray(distance, dtype=float), 0.0, None)
+        k = 4.0 / 3.0 * effective_modulus(self.modulus, self.poisson_ratio) * \
+            math.sqrt(self.diameter / 4)
+        return k * overlap**1.5
+
+    def forces(self, positions: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """(M, 3) force on bead i from bead j for each pair."""
+        delta = positions[i] - positions[j]
+        r = np.linalg.norm(delta, axis=1)
+        return delta * (self.magnitude(r) / r)[:, None]
+
+
+@dataclass(frozen=True)
+class BeadPairs:
+    """Bead pairs of one frame, i < j (0-based)."""
+
+    i: np.ndarray
+    j: np.ndarray
+    distance: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.i)
+
+    def select(self, mask: np.ndarray) -> "BeadPairs":
+        return BeadPairs(self.i[mask], self.j[mask], self.distance[mask])
+
+
+def link_distance(bead_spacing: float, diameter: float = FIBRE_DIAMETER) -> float:
+    """Centre distance under which two beads count as near for merging (d + b/√2)."""
+    return diameter + bead_spacing / math.sqrt(2)
+
+
+def near_pairs(positions: np.ndarray, fibre_id: np.ndarray, contour: np.ndarray,
+               bead_spacing: float, *, diameter: float = FIBRE_DIAMETER,
+               excluded_neighbours: int = EXCLUDED_NEIGHBOURS) -> tuple[BeadPairs, np.ndarray]:
+    """Every bead pair that matters for contacts and merging, and which are contacts.
+
+    Returns the near pairs (distance < :func:`link_distance`, sorted by (i, j)) and a
+    mask of those that are bead contacts (distance < d and not excluded neighbours).
+    Same-fibre pairs are kept only if they are contacts or lie more than
+    link_distance + d apart along the contour (see the module docstring).
+    """
+    cutoff = link_distance(bead_spacing, diameter)
+    tree = cKDTree(positions)
+    ij = tree.query_pairs(cutoff, output_type="ndarray")
+    if len(ij) == 0:
+        empty = BeadPairs(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+        return empty, np.zeros(0, bool)
+    i, j = ij[:, 0].astype(np.int64), ij[:, 1].astype(np.int64)
+    swap = i > j
+    i, j = np.where(swap, j, i), np.where(swap, i, j)
+    r = np.linalg.norm(positions[i] - positions[j], axis=1)
+    same = fibre_id[i] == fibre_id[j]
+    contact = (r < diameter) & ~(same & (j - i <= excluded_neighbours))
+    far_along = np.abs(contour[j] - contour[i]) > cutoff + diameter
+    keep = ~same | contact | far_along
+    order = np.lexsort((j[keep], i[keep]))
+    pairs = BeadPairs(i[keep][order], j[keep][order], r[keep][order])
+    return pairs, contact[keep][order]
+
+
+def crossing_labels(pairs: BeadPairs, fibre_id: np.ndarray) -> np.ndarray:
+    """Connected components of the near pairs under one-bead steps on both fibres: the
+    label of each pair (see the module docstring)."""
+    m = len(pairs)
+    if m == 0:
+        return np.zeros(0, np.int64)
+    n = len(fibre_id)
+    key = pairs.i * n + pairs.j
+    order = np.argsort(key)
+    sorted_key = key[order]
+    rows, cols = [], []
+    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        ni, nj = pairs.i + di, pairs.j + dj
+        ok = (ni >= 0) & (ni < n) & (nj >= 0) & (nj < n) & (ni < nj)
+        ok[ok] &= (fibre_id[ni[ok]] == fibre_id[pairs.i[ok]]) & \
+            (fibre_id[nj[ok]] == fibre_id[pairs.j[ok]])
+        src = np.flatnonzero(ok)
+        where = np.searchsorted(sorted_key, ni[src] * n + nj[src])
+        where = np.minimum(where, m - 1)
+        hit = sorted_key[where] == ni[src] * n + nj[src]
+        rows.append(src[hit])
+        cols.append(order[where[hit]])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(m, m))
+    _, labels = connected_components(graph, directed=False)
+    return labels.astype(np.int64)
+
+
+#: Columns of the crossings table (one row per fibre crossing).
+CROSSING_COLUMNS = ("fibre_a", "fibre_b", "s_a", "s_b", "x", "y", "z", "fx", "fy", "fz",
+                    "force", "n_pairs", "max_overlap")
+
+
+def merge_crossings(pairs: BeadPairs, is_contact: np.ndarray, forces: np.ndarray,
+                    labels: np.ndarray, fibre_id: np.ndarray, contour: np.ndarray,
+                    positions: np.ndarray, diameter: float = FIBRE_DIAMETER) -> pd.DataFrame:
+    """Fibre crossings from the bead contacts among ``pairs`` (``is_contact``), grouped by
+    ``labels`` (:func:`crossing_labels`); ``forces`` (one row per contact, on bead i).
+
+    Columns :data:`CROSSING_COLUMNS`: fibres a ≤ b, force-weighted contour positions
+    s_a, s_b [d] and point x, y, z (midpoint of the bead centres) [d], the vector sum of
+    the pair forces on fibre a, its magnitude ``force`` [E_f·d²], the number of bead pairs
+    and the deepest overlap [d]. Rows are sorted by (fibre_a, fibre_b, s_a).
+    """
+    ci, cj = pairs.i[is_contact], pairs.j[is_contact]
+    if len(ci) == 0:
+        return pd.DataFrame({c: np.zeros(0, np.int64 if c in ("fibre_a", "fibre_b",
+                                                               "n_pairs") else float)
+                             for c in CROSSING_COLUMNS})
+    _, group = np.unique(labels[is_contact], return_inverse=True)
+    k = group.max() + 1
+    mag = np.linalg.norm(forces, axis=1)
+    weight = np.bincount(group, mag, k)
+    count = np.bincount(group, minlength=k)
+    # Force-weighted means; a crossing whose pairs all carry zero force (centre distance
+    # exactly d) falls back to the plain mean.
+    w = np.where(weight[group] > 0, mag, 1.0)
+    wsum = np.bincount(group, w, k)
+    mid = 0.5 * (positions[ci] + positions[cj])
+    # Every pair of a group joins the same two fibres (crossing_labels links only those).
+    fibre_a, fibre_b = np.empty(k, np.int64), np.empty(k, np.int64)
+    fibre_a[group], fibre_b[group] = fibre_id[ci], fibre_id[cj]
+    out = {
+        "fibre_a": fibre_a,
+        "fibre_b": fibre_b,
+        "s_a": np.bincount(group, w * contour[ci], k) / wsum,
+        "s_b": np.bincount(group, w * contour[cj], k) / wsum,
+    }
+    for axis, name in enumerate("xyz"):
+        out[name] = np.bincount(group, w * mid[:, axis], k) / wsum
+    for axis, name in enumerate(("fx", "fy", "fz")):
+        out[name] = np.bincount(group, forces[:, axis], k)
+    out["force"] = np.sqrt(out["fx"]**2 + out["fy"]**2 + out["fz"]**2)
+    out["n_pairs"] = count
+    overlap = np.zeros(k)
+    np.maximum.at(overlap, group, diameter - pairs.distance[is_contact])
+    out["max_overlap"] = overlap
+    table = pd.DataFrame(out)
+    return table.sort_values(["fibre_a", "fibre_b", "s_a"], kind="stable",
+                             ignore_index=True)
+
+
+def load_bearing(crossing_force: np.ndarray, threshold: float) -> np.ndarray:
+    """Mask of crossings whose force exceeds ``threshold`` × the frame's mean crossing
+    force (threshold 0: every crossing with a non-zero force)."""
+    force = np.asarray(crossing_force, dtype=float)
+    if len(force) == 0:
+        return np.zeros(0, bool)
+    return force > threshold * force.mean()
