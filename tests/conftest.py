@@ -56,6 +56,17 @@ def lmp_exe() -> Path:
     return _venv_tool("lmp")
 
 
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory) -> Path:
+    """The smoke preset, run once per session (about a minute): build, LAMMPS, analysis."""
+    from wadsim.pipeline import run
+    from wadsim.scene import Scene
+
+    out = tmp_path_factory.mktemp("smoke")
+    run(out, Scene.preset("smoke"), quiet=True)
+    return out
+
+
 @pytest.fixture(autouse=True)
 def _no_external_lmp(monkeypatch):
     """Tests choose their backend explicitly; a user's WADSIM_LMP must not leak in."""

@@ -28,10 +28,8 @@ SMOKE = Scene.preset("smoke")
 
 
 @pytest.fixture(scope="module")
-def unrelaxed(tmp_path_factory):
-    out = tmp_path_factory.mktemp("unrelaxed")
-    run(out, SMOKE, quiet=True)
-    return out, frames_table(out)
+def unrelaxed(smoke_run):
+    return smoke_run, frames_table(smoke_run)
 
 
 @pytest.fixture(scope="module")
