@@ -6,6 +6,7 @@ OUT/wad.data     LAMMPS data file
 OUT/in.wad       LAMMPS deck: ``cd OUT && lmp -in in.wad`` (or under ``mpiexec``)
 OUT/build.json   summary and frame schedule (read by ``wadsim run`` and the analysis)
 OUT/frames/      per-frame snapshots, written by the run
+OUT/in.resume    written by ``wadsim run`` to resume a killed run from its checkpoint
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from .scene import Scene
 from .wad import Wad
 
 DECK_FILE = "in.wad"
+#: The rest of a killed run's deck, from its newest checkpoint (written by ``wadsim run``).
+RESUME_DECK_FILE = "in.resume"
 DATA_FILE = "wad.data"
 WAD_FILE = "wad.npz"
 SCENE_FILE = "scene.toml"
@@ -68,14 +71,18 @@ class BuildResult:
                 f"up to about {when} on one core here, ~{self.estimated_memory_mib:.0f} MiB")
 
 
-def _setup_blocks(scene: Scene, coeffs, data_file: str, side: float, top_start: float,
-                  total_length: float, *, first: bool) -> list[tuple[str, list[str], str]]:
-    """Everything a run needs before its first step; repeated after each rest-shape reset
-    (``first=False``: continue the thermo and frames files, keep step and time)."""
+def _setup_blocks(scene: Scene, coeffs, side: float, top_start: float, total_length: float,
+                  *, data_file: str | None = None, restart_file: str | None = None,
+                  first: bool = False) -> list[tuple[str, list[str], str]]:
+    """Everything a run needs before its first step, from the data file (``first``: the
+    run's start; otherwise a rest-shape reset, which keeps step and time) or from a
+    checkpoint (``restart_file``, which holds step and time). Only the first setup starts
+    the thermo and frames files; the others append to them."""
     p = scene.protocol
-    carry = [] if first else ["reset_timestep ${reset_step} time ${reset_time}"]
+    carry = ["reset_timestep ${reset_step} time ${reset_time}"] \
+        if data_file is not None and not first else []
     return [
-        ("model", deckmod.model_lines(coeffs, data_file) + carry,
+        ("model", deckmod.model_lines(coeffs, data_file, restart_file=restart_file) + carry,
          "fibres as calibrated bead chains (wadsim.model)"),
         ("walls and punches", deckmod.punch_lines(coeffs, side, top_start, total_length), ""),
         ("damping", deckmod.damping_lines(
@@ -85,53 +92,100 @@ def _setup_blocks(scene: Scene, coeffs, data_file: str, side: float, top_start: 
         ("output", deckmod.thermo_lines(
             p.thermo_every, {"gap": "v_gap", "rho_d2": "v_rho_d2", "s_top": "v_s_top",
                              "s_bottom": "v_s_bottom"}, append=not first), ""),
-        ("guards", deckmod.guard_lines(min(p.thermo_every, 100)), ""),
+        ("guards", deckmod.guard_lines(min(p.thermo_every, 100)) + _overlap_guard(coeffs),
+         ""),
     ]
 
 
-def compression_deck(scene: Scene, coeffs, side: float, top_start: float,
-                     total_length: float, frames: list[Frame]) -> deckmod.Deck:
-    """The deck of a compression run (see :mod:`wadsim.protocol`).
+def _overlap_guard(coeffs) -> list[str]:
+    limit = deckmod.max_overlap(coeffs.bead_spacing)
+    return deckmod.overlap_guard_lines(limit, deckmod.overlap_force_limit(coeffs, limit))
 
-    For a ``relaxed`` reference, the state at ρ0 is reset ``relax_iterations`` times: the
-    data file it is written to and re-read from makes every fibre's current shape its rest
-    shape, and a hold lets the contacts, which still press, push the fibres apart; each
-    reset removes the bending energy that hold stored. Then a frame at ρ0 is recorded
-    (stage ``relaxed``) and compression goes on from there.
+
+@dataclass
+class _Unit:
+    """The commands that take a run from checkpoint ``index − 1`` (or from the data
+    file, for ``index`` 0) to recording frame ``index`` and writing its checkpoint."""
+
+    index: int
+    blocks: list[tuple[str, list[str], str]]
+    steps: int
+
+
+def _units(scene: Scene, coeffs, side: float, top_start: float, total_length: float,
+           frames: list[Frame]) -> list[_Unit]:
+    p = scene.protocol
+    units: list[_Unit] = []
+
+    def start(k: int, gap: float) -> list[tuple[str, list[str], str]]:
+        if k == 0:
+            return _setup_blocks(scene, coeffs, side, gap, total_length, data_file=DATA_FILE,
+                                 first=True)
+        return [("reload", ["clear"], f"start over from the checkpoint of frame {k - 1}")] + \
+            _setup_blocks(scene, coeffs, side, gap, total_length,
+                          restart_file=deckmod.CHECKPOINT.format(k - 1))
+
+    gap = top_start
+    for frame in frames:
+        k = len(units)
+        frame = replace(frame, index=k)
+        blocks = start(k, gap)
+        # The top punch is defined at the previous frame's gap and moves from there.
+        blocks.append((f"{frame.stage}, rho_d2 {frame.density:.4g}", deckmod.frame_lines(
+            frame, 0.0, p.punch_speed, p.force_tolerance, p.ke_tolerance), ""))
+        if frame.stage == "reference":
+            blocks.append(("reference restart",
+                           [f"write_restart {deckmod.REFERENCE_RESTART}"], ""))
+        blocks.append(("checkpoint", deckmod.checkpoint_lines(k), ""))
+        units.append(_Unit(k, blocks, frame.ramp_steps + frame.hold_steps))
+        gap = frame.gap
+        if frame.stage != "reference" or p.reference != "relaxed":
+            continue
+        k = len(units)
+        blocks = start(k, gap)
+        for it in range(p.relax_iterations):
+            blocks.append((f"rest-shape reset {it + 1}", deckmod.reset_lines(), ""))
+            blocks += [(f"{name} (reset {it + 1})", lines, why) for name, lines, why in
+                       _setup_blocks(scene, coeffs, side, gap, total_length,
+                                     data_file=deckmod.RELAX_DATA)]
+            blocks.append((f"relax {it + 1}", deckmod.settle_lines(
+                p.relax_steps, p.force_tolerance, p.ke_tolerance), ""))
+        blocks.append(("relaxed reference", deckmod.record_lines(
+            k, deckmod.STAGE_CODES["relaxed"]), ""))
+        blocks.append(("checkpoint", deckmod.checkpoint_lines(k), ""))
+        units.append(_Unit(k, blocks, p.relax_iterations * p.relax_steps))
+    return units
+
+
+def compression_deck(scene: Scene, coeffs, side: float, top_start: float,
+                     total_length: float, frames: list[Frame], *,
+                     resume_after: int | None = None) -> deckmod.Deck:
+    """The deck of a compression run (see :mod:`wadsim.protocol`), or with
+    ``resume_after`` = k the rest of it from frame k's checkpoint.
+
+    Each frame is recorded and checkpointed; every later frame starts over from that
+    checkpoint (``clear``, ``read_restart``, setup), so a resumed run repeats exactly what
+    the uninterrupted one does. For a ``relaxed`` reference, the state at ρ0 is reset
+    ``relax_iterations`` times: the data file it is written to and re-read from makes
+    every fibre's current shape its rest shape, and a hold lets the contacts, which still
+    press, push the fibres apart; each reset removes the bending energy that hold stored.
+    Then a frame at ρ0 is recorded (stage ``relaxed``) and compression goes on from there.
     """
     p = scene.protocol
-    deck = deckmod.Deck(f"wadsim compression: {p.reference} reference, "
-                        f"rho0 {scene.generation.reference_density:g}")
-    for name, lines, why in _setup_blocks(scene, coeffs, DATA_FILE, side, top_start,
-                                          total_length, first=True):
-        deck.add(name, lines, why)
-    offset = 0.0
-    index = 0
-    for frame in frames:
-        frame = replace(frame, index=index)
-        lines = deckmod.frame_lines(frame, offset, p.punch_speed, p.force_tolerance,
-                                    p.ke_tolerance)
-        deck.add(f"frame {index} ({frame.stage}, rho_d2 {frame.density:.4g})", lines)
-        deck.total_steps += frame.ramp_steps + frame.hold_steps
-        offset -= frame.ramp_distance
-        index += 1
-        if frame.stage != "reference":
-            continue
-        deck.add("reference restart", [f"write_restart {deckmod.REFERENCE_RESTART}"])
-        if p.reference == "relaxed":
-            for it in range(p.relax_iterations):
-                deck.add(f"rest-shape reset {it + 1}", deckmod.reset_lines())
-                for name, lines, why in _setup_blocks(scene, coeffs, deckmod.RELAX_DATA,
-                                                      side, frame.gap, total_length,
-                                                      first=False):
-                    deck.add(f"{name} (reset {it + 1})", lines, why)
-                deck.add(f"relax {it + 1}", deckmod.settle_lines(
-                    p.relax_steps, p.force_tolerance, p.ke_tolerance))
-                deck.total_steps += p.relax_steps
-            deck.add("relaxed reference", deckmod.record_lines(
-                index, deckmod.STAGE_CODES["relaxed"]))
-            index += 1
-            offset = 0.0   # the top punch was redefined at the reference gap
+    units = _units(scene, coeffs, side, top_start, total_length, frames)
+    first = 0 if resume_after is None else resume_after + 1
+    if not 0 <= first <= len(units):
+        raise InputError(f"resume_after must be a recorded frame, 0..{len(units) - 1}, "
+                         f"got {resume_after}")
+    title = f"wadsim compression: {p.reference} reference, " \
+        f"rho0 {scene.generation.reference_density:g}"
+    if resume_after is not None:
+        title += f"; resumed after frame {resume_after}"
+    deck = deckmod.Deck(title)
+    for unit in units[first:]:
+        for name, lines, why in unit.blocks:
+            deck.add(f"{name} (frame {unit.index})", lines, why)
+        deck.total_steps += unit.steps
     deck.add("final", [f"write_restart {deckmod.FINAL_RESTART}"])
     deck.add("end", deckmod.end_lines())
     return deck
@@ -180,3 +234,19 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> Build
             "timestep": coeffs.timestep, "coefficients": coeffs.to_dict()}
     atomic_write_text(out / BUILD_FILE, json.dumps(info, indent=1))
     return result
+
+
+def write_resume_deck(out: str | os.PathLike, after: int) -> tuple[Path, int]:
+    """Write ``OUT/in.resume``, the deck of ``out`` from frame ``after``'s checkpoint on
+    (the scene and frames are read back from the build); returns it and its steps."""
+    out = Path(out)
+    try:
+        info = json.loads((out / BUILD_FILE).read_text())
+        scene = Scene.load(out / SCENE_FILE)
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"cannot read the build in {out}: {exc}") from exc
+    coeffs = calibrate(scene.generation.bead_spacing, scene.model)
+    frames = [Frame(**f) for f in info["frames"]]
+    deck = compression_deck(scene, coeffs, float(info["box"][0]), float(info["top_start"]),
+                            float(info["total_length"]), frames, resume_after=after)
+    return deck.write(out / RESUME_DECK_FILE), deck.total_steps

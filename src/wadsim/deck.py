@@ -39,6 +39,13 @@ THERMO_FILE = "thermo.dat"
 STOP_FILE = "wadsim.stop"
 INTERRUPT_RESTART = "interrupted.restart"
 NONFINITE_FIX = "wadsim_nonfinite"
+OVERLAP_FIX = "wadsim_overlap"
+OVERLAP_FORCE_FIX = "wadsim_overlap_force"
+#: Steps between the exact check of the deepest bead overlap (``compute pair/local`` costs
+#: about two pair-force evaluations: every 100 steps adds ~2 % on the smoke preset) and
+#: between the cheap check of the largest force on a bead, which catches fast events.
+OVERLAP_EVERY = 100
+FORCE_EVERY = 10
 STOP_FIX = "wadsim_stop"
 END_LABEL = "wadsim_end"
 
@@ -143,6 +150,50 @@ def guard_lines(every: int) -> list[str]:
     ]
 
 
+def max_overlap(bead_spacing: float, diameter: float = 1.0) -> float:
+    """Deepest bead-pair overlap a sound run may reach [d]: half of the least overlap a
+    pass-through needs. For one fibre's centreline to cross another's, a point of each
+    must coincide; each point lies within b/2 of a bead centre of its own chain, so two
+    beads come within b/√2 of each other, i.e. overlap by at least d − b/√2 (0.29 d at
+    b = d, 0.65 d at b = d/2). Hertz contacts of a quasi-static run stay far below."""
+    return 0.5 * (diameter - bead_spacing / 2**0.5)
+
+
+def overlap_force_limit(coeffs, overlap: float) -> float:
+    """Force component above which a bead must be in a contact deeper than ``overlap``:
+    the bead-pair Hertz force at that overlap (R_eff = d/4, :mod:`wadsim.model`) over √3."""
+    from .model import hertz_force
+
+    return hertz_force(overlap, 0.25, coeffs.contact_modulus, coeffs.poisson_ratio) / 3**0.5
+
+
+def overlap_guard_lines(limit: float, force_limit: float, every: int = OVERLAP_EVERY,
+                        force_every: int = FORCE_EVERY) -> list[str]:
+    """Stop the run with an error when fibres pass through each other: two beads overlap
+    by more than ``limit`` [d] (:func:`max_overlap`; checked every ``every`` steps), or a
+    force component on a bead exceeds ``force_limit`` (checked every ``force_every``
+    steps; give the contact force at that overlap over √3, which a bead being driven
+    through another feels, while a sound quasi-static run stays orders of magnitude
+    below it). The force check catches pass-throughs between two overlap checks: while
+    two crossing chains pass, their closest beads overlap beyond the limit over a
+    relative travel of 2·√((d − limit)² − b²/2) (1.2 d at b = d/2), far more than fast
+    loading moves them in ``force_every`` steps. ``compute reduce min`` of no pairs is a
+    huge number, so a wad without contacts passes."""
+    if every < 1 or force_every < 1:
+        raise InputError(f"overlap guard intervals must be >= 1 step, got {every}, "
+                         f"{force_every}")
+    return [
+        "compute wadsim_guard_dist all pair/local dist",
+        "compute wadsim_min_dist all reduce min c_wadsim_guard_dist inputs local",
+        "variable wadsim_max_overlap equal 1.0-c_wadsim_min_dist",
+        f"fix {OVERLAP_FIX} all halt {every} v_wadsim_max_overlap > {limit:.17g} "
+        "error hard message yes",
+        "variable wadsim_fmax equal fmax",
+        f"fix {OVERLAP_FORCE_FIX} all halt {force_every} v_wadsim_fmax > "
+        f"{force_limit:.17g} error hard message yes",
+    ]
+
+
 def run_lines(n_steps: int) -> list[str]:
     """A ``run`` followed by the check that turns a requested stop into a restart file."""
     if n_steps < 0:
@@ -193,16 +244,24 @@ def template_lines(name: str, **values) -> list[str]:
     return text.splitlines()
 
 
-def model_lines(coeffs, data_file: str, *, boundary: str = "f f f") -> list[str]:
+def model_lines(coeffs, data_file: str | None = None, *, boundary: str = "f f f",
+                restart_file: str | None = None) -> list[str]:
     """Commands that define the fibre model from a data file (templates ``model_bpm.in``
-    or ``model_angle.in``, then ``contacts.in``; see :mod:`wadsim.model`).
+    or ``model_angle.in``, then ``contacts.in``; see :mod:`wadsim.model`), or that read it
+    back from ``restart_file``: a restart keeps the atoms, bonds, coefficients and the bpm
+    bonds' rest state (a data file would make the current shape stress-free), and the
+    contact block is given again because pair and neighbour settings are not all kept.
 
     ``special_bonds lj/coul 0 0 0`` removes 1-2, 1-3 and 1-4 neighbours from the pair
     neighbour list (pair granular skips weight-0 pairs); ``bead_spacing`` ≥ 0.3 d ensures
     no other bead pair of a straight fibre touches. ``comm_modify vel yes`` is required by
     pair granular; the cutoff covers a contact plus skin and a bond.
     """
-    if coeffs.representation == "bpm":
+    if (data_file is None) == (restart_file is None):
+        raise ValueError("give exactly one of data_file and restart_file")
+    if restart_file is not None:
+        topology = [f"read_restart {restart_file}"]
+    elif coeffs.representation == "bpm":
         topology = template_lines("model_bpm", boundary=boundary, data_file=data_file,
                                   kr=coeffs.bond_kr, ks=coeffs.bond_ks, kt=coeffs.bond_kt,
                                   kb=coeffs.bond_kb, never=_NEVER_BREAK)
@@ -247,6 +306,10 @@ FRAME_COLUMNS = ("frame", "stage_code", "step", "time", "gap", "rho_d2", "s_top"
 MIN_HOLD_STEPS = 200
 STAGE_CODES = {"compaction": 0, "reference": 1, "compression": 2, "relaxed": 3}
 RELAX_DATA = "relaxed.data"
+#: Checkpoint of frame k, written after the frame is recorded; a run resumes from the
+#: newest one (see :func:`checkpoint_lines`).
+CHECKPOINT = "checkpoint.{:04d}.restart"
+_CHECKPOINT_TMP = "checkpoint.tmp.restart"
 
 
 def punch_lines(coeffs, side: float, top_start: float, total_length: float) -> list[str]:
@@ -310,6 +373,17 @@ def record_lines(k: int, code: int) -> list[str]:
         "c_wadsim_pair_ids[2] c_wadsim_pairs[1] c_wadsim_pairs[2] c_wadsim_pairs[3] "
         "c_wadsim_pairs[4] modify format float %.17g",
     ]
+
+
+def checkpoint_lines(k: int) -> list[str]:
+    """Write the checkpoint of frame ``k`` under a temporary name and rename it, so a run
+    killed at any moment leaves only complete checkpoints; then drop frame k − 1's.
+    (``shell mv``/``rm`` run on MPI rank 0 only.)"""
+    lines = [f"write_restart {_CHECKPOINT_TMP}",
+             f"shell mv {_CHECKPOINT_TMP} {CHECKPOINT.format(k)}"]
+    if k > 0:
+        lines.append(f"shell rm {CHECKPOINT.format(k - 1)}")
+    return lines
 
 
 def settle_lines(steps: int, force_tolerance: float, ke_tolerance: float) -> list[str]:

@@ -1,7 +1,9 @@
 """``wadsim run``: build (if needed), run LAMMPS, tabulate the frames and analyse them.
 
 Idempotent: a folder whose frames are complete is not run again (signac-flow style: what
-exists on disk decides what runs).
+exists on disk decides what runs), and a run that was killed resumes from the checkpoint
+of its last recorded frame (:func:`resume_point`), with every later output of the killed
+run removed first, so that the folder never mixes frames of two runs.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from . import deck as deckmod
-from .build import BUILD_FILE, DECK_FILE, SCENE_FILE, build
+from .build import BUILD_FILE, DECK_FILE, SCENE_FILE, build, write_resume_deck
 from .errors import FileFormatError, InputError
 from .fileio import atomic_write_text
 from .runner import run_deck
@@ -40,12 +42,12 @@ def frames_table(out: str | os.PathLike) -> pd.DataFrame:
     """The recorded frames of a run as a tidy table (one row per frame).
 
     Columns: frame, stage, step, time, gap [d], rho_d2 (ρ·d²), s_top and s_bottom (S/E_f
-    from each punch), ke (kinetic energy), work (work done by the top punch since the last
-    setup, damping losses included), elastic_energy (the stored energy as the quasi-static
-    punch work ∫F dh between frames, trapezoidal, from the first frame or, for a relaxed
-    reference, from the relaxed frame; bpm bonds and Hertz contacts tally no energy in
-    LAMMPS), settled (the hold met both settle criteria), force_mismatch
-    |S_top − S_bottom|/|S_top|.
+    from each punch), ke (kinetic energy), work (work done by the top punch during the
+    frame, which starts from the previous frame's checkpoint; damping losses included),
+    elastic_energy (the stored energy as the quasi-static punch work ∫F dh between
+    frames, trapezoidal, from the first frame or, for a relaxed reference, from the
+    relaxed frame; bpm bonds and Hertz contacts tally no energy in LAMMPS), settled (the
+    hold met both settle criteria), force_mismatch |S_top − S_bottom|/|S_top|.
     """
     path = Path(out) / deckmod.FRAMES_FILE
     table = read_thermo(path)
@@ -83,6 +85,53 @@ def is_complete(out: str | os.PathLike) -> bool:
         return False
 
 
+def resume_point(out: str | os.PathLike) -> int | None:
+    """The newest frame of ``out`` with both a complete checkpoint and its row in the
+    frames table (checkpoints are renamed into place only once complete), or None."""
+    out = Path(out)
+    pattern = deckmod.CHECKPOINT.replace("{:04d}", "*")
+    found = sorted(int(p.name.split(".")[1]) for p in out.glob(pattern)
+                   if p.name.split(".")[1].isdigit())
+    if not found or not (out / deckmod.FRAMES_FILE).is_file():
+        return None
+    try:
+        recorded = set(read_thermo(out / deckmod.FRAMES_FILE)["frame"].astype(int))
+    except (FileFormatError, KeyError):
+        return None
+    usable = [k for k in found if k in recorded]
+    return usable[-1] if usable else None
+
+
+def _roll_back(out: Path, after: int) -> None:
+    """Remove what the killed run wrote after frame ``after``'s checkpoint: later rows of
+    the frames and thermo files and later snapshots (the resumed run writes them again)."""
+    frames_path = out / deckmod.FRAMES_FILE
+    lines = frames_path.read_text().splitlines(keepends=True)
+    kept = [ln for ln in lines if ln.startswith("#") or
+            (ln.strip() and ln.endswith("\n") and int(float(ln.split()[0])) <= after)]
+    step = max(int(float(ln.split()[2])) for ln in kept if not ln.startswith("#"))
+    atomic_write_text(frames_path, "".join(kept))
+    thermo_path = out / deckmod.THERMO_FILE
+    if thermo_path.is_file():
+        rows = thermo_path.read_text().splitlines(keepends=True)
+        kept, comments = rows[:1], []
+        for ln in rows[1:]:
+            if ln.startswith("#"):
+                comments.append(ln)   # kept only if a row it heads is kept
+            elif ln.strip() and ln.endswith("\n") and int(float(ln.split()[0])) <= step:
+                kept += comments + [ln]
+                comments = []
+        atomic_write_text(thermo_path, "".join(kept))
+    for path in (out / deckmod.FRAMES_DIR).glob("*.dump"):
+        index = path.name.split(".")[1]
+        if index.isdigit() and int(index) > after:
+            path.unlink()
+    # The killed run's log, kept for a post-mortem (the resumed run writes log.lammps).
+    log = out / "log.lammps"
+    if log.is_file():
+        log.replace(out / "log.killed.lammps")
+
+
 def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | None = None,
         lmp_command: str | None = None, quiet: bool = False,
         analyse: bool = True) -> pd.DataFrame:
@@ -103,8 +152,16 @@ def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | No
         build(scene or Scene(), out)
     info = load_build(out)
     if not is_complete(out):
-        run_deck(out / DECK_FILE, out, backend=backend, lmp_command=lmp_command,
-                 quiet=quiet, total_steps=info["total_steps"])
+        after = resume_point(out)
+        if after is None:
+            deck, steps = out / DECK_FILE, info["total_steps"]
+        else:
+            _roll_back(out, after)
+            deck, steps = write_resume_deck(out, after)
+            if not quiet:
+                print(f"resuming {out} from the checkpoint of frame {after}")
+        run_deck(deck, out, backend=backend, lmp_command=lmp_command, quiet=quiet,
+                 total_steps=steps, append_thermo=after is not None)
         if not is_complete(out):
             raise FileFormatError(f"the run in {out} ended without recording all "
                                   f"{info['n_records']} frames")

@@ -154,6 +154,16 @@ def _explain(error_line: str) -> str:
         at = f" at step {step.group(1)}" if step else ""
         return (f"the run blew up: kinetic energy or force became NaN/inf{at} "
                 "(reduce the timestep or the loading rate)")
+    if f"fix-id {deckmod.OVERLAP_FIX}" in error_line or \
+            f"fix-id {deckmod.OVERLAP_FORCE_FIX}" in error_line:
+        step = _HALT_STEP.search(error_line)
+        at = f" at step {step.group(1)}" if step else ""
+        return (f"the run blew up: two beads were driven into each other deeper than a "
+                f"sound contact allows{at}, so fibres are passing through each other "
+                "(reduce punch_speed or the timestep, or raise contact_modulus_scale)")
+    if "on or inside fix wall surface" in error_line:
+        return ("the run blew up: a bead was pushed into a wall or punch (reduce "
+                "punch_speed or the timestep)")
     if "Lost atoms" in error_line:
         return ("the run blew up: atoms were lost (they flew out of the box or their "
                 "coordinates became NaN; reduce the timestep or the loading rate)")
@@ -185,11 +195,13 @@ class LammpsRunner(ABC):
         self.quiet = quiet
 
     def run(self, deck: deckmod.Deck | str | os.PathLike, workdir: str | os.PathLike, *,
-            total_steps: int | None = None, require_thermo: bool = True) -> RunResult:
+            total_steps: int | None = None, require_thermo: bool = True,
+            append_thermo: bool = False) -> RunResult:
         """Run ``deck`` (a :class:`~wadsim.deck.Deck` or a deck file) in ``workdir``.
 
         A :class:`~wadsim.deck.Deck` is written to ``workdir/in.wadsim`` first and supplies
-        ``total_steps`` for the progress bar.
+        ``total_steps`` for the progress bar. The thermo file of an earlier run is removed
+        first, unless ``append_thermo`` (a resumed deck appends to it).
 
         Raises
         ------
@@ -210,7 +222,8 @@ class LammpsRunner(ABC):
         stop_path = workdir / deckmod.STOP_FILE
         stop_path.unlink(missing_ok=True)
         thermo_path = workdir / deckmod.THERMO_FILE
-        thermo_path.unlink(missing_ok=True)
+        if not append_thermo:
+            thermo_path.unlink(missing_ok=True)
         log_path = workdir / LOG_FILE
 
         start = time.monotonic()
@@ -420,7 +433,8 @@ def make_runner(backend: str | None = None, *, lmp_command: str | list[str] | No
 def run_deck(deck: deckmod.Deck | str | os.PathLike, workdir: str | os.PathLike, *,
              backend: str | None = None, lmp_command: str | list[str] | None = None,
              quiet: bool = False, total_steps: int | None = None,
-             require_thermo: bool = True) -> RunResult:
+             require_thermo: bool = True, append_thermo: bool = False) -> RunResult:
     """Run ``deck`` in ``workdir`` with the chosen backend; see :meth:`LammpsRunner.run`."""
     runner = make_runner(backend, lmp_command=lmp_command, quiet=quiet)
-    return runner.run(deck, workdir, total_steps=total_steps, require_thermo=require_thermo)
+    return runner.run(deck, workdir, total_steps=total_steps, require_thermo=require_thermo,
+                      append_thermo=append_thermo)

@@ -1,0 +1,57 @@
+"""Runs that survive being killed, and determinism: a smoke run killed with SIGKILL halfway
+resumes from its last checkpoint and ends bit-identical to an uninterrupted run."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from wadsim import deck as deckmod
+from wadsim.build import build
+from wadsim.pipeline import is_complete, resume_point, run
+from wadsim.scene import Scene
+
+SMOKE = Scene.preset("smoke")
+
+
+def test_same_scene_and_seed_give_bit_identical_inputs(tmp_path):
+    build(SMOKE, tmp_path / "a")
+    build(SMOKE, tmp_path / "b")
+    for name in ("wad.data", "in.wad", "scene.toml", "build.json"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+
+
+def test_a_fresh_build_has_no_resume_point(tmp_path):
+    build(SMOKE, tmp_path)
+    assert resume_point(tmp_path) is None
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_a_killed_run_resumes_to_the_same_results(smoke_run, tmp_path):
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "wadsim", "run", "--preset", "smoke",
+                             "-o", str(out), "--quiet"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    checkpoint = out / deckmod.CHECKPOINT.format(3)
+    deadline = time.monotonic() + 300
+    while not checkpoint.is_file() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert checkpoint.is_file(), proc.stderr.read() if proc.poll() is not None else "timeout"
+    time.sleep(2.0)                      # into frame 4: its partial output must be undone
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not is_complete(out)
+    assert resume_point(out) >= 3
+    run(out, quiet=True)
+    assert (out / "log.killed.lammps").is_file()
+    # Every frame starts over from a checkpoint, in the uninterrupted run as in the resumed
+    # one, so the same commands run from the same state: identical to the last bit.
+    for name in (deckmod.FRAMES_FILE, deckmod.THERMO_FILE, "results.csv", "segments.csv",
+                 "crossings.csv"):
+        assert (out / name).read_bytes() == (smoke_run / name).read_bytes(), name

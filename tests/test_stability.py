@@ -1,0 +1,97 @@
+"""Runs that go wrong are stopped and explained: fibres driven through each other."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wadsim import deck as deckmod
+from wadsim.datafile import write_data
+from wadsim.errors import LammpsRunError
+from wadsim.model import calibrate
+from wadsim.runner import run_deck
+from wadsim.wad import Wad
+
+pytestmark = pytest.mark.lammps
+
+B = 0.5
+COEFFS = calibrate(B)
+
+
+LIMIT = deckmod.max_overlap(B)
+N_BEADS = 11   # short fibres: 5 d, nearly rigid, so a fast one cannot drape over the other
+
+
+def collision_deck(tmp_path, speed: float, guard: bool = True) -> deckmod.Deck:
+    """Fibre 2 (along y) falls at ``speed`` onto fibre 1 (along x), 1.5 d below it; their
+    middle beads are above each other."""
+    n = N_BEADS
+    a = np.column_stack([12.5 + np.arange(n) * B, np.full(n, 15.0), np.full(n, 10.0)])
+    b = np.column_stack([np.full(n, 15.0), 12.5 + np.arange(n) * B, np.full(n, 11.5)])
+    wad = Wad.from_fibres([a, b], box=[30.0, 30.0, 20.0], bead_spacing=B)
+    write_data(tmp_path / "wad.data", wad, COEFFS, box_lo=[0, 0, 0], box_hi=[30, 30, 20])
+    deck = deckmod.Deck("test: collision")
+    deck.add("model", deckmod.model_lines(COEFFS, "wad.data"))
+    deck.add("integrator", deckmod.integrator_lines(COEFFS))
+    deck.add("motion", ["group falling molecule 2", f"velocity falling set 0 0 {-speed}"])
+    deck.add("output", deckmod.thermo_lines(10))
+    deck.add("guards", deckmod.guard_lines(10) +
+             (deckmod.overlap_guard_lines(LIMIT, deckmod.overlap_force_limit(COEFFS, LIMIT))
+              if guard else []))
+    # Long enough for the falling fibre to travel 4 d at 1 d per time unit.
+    deck.run(int(4.0 / COEFFS.timestep))
+    deck.add("heights", ["write_dump all custom final.dump id z modify sort id"])
+    deck.add("end", deckmod.end_lines())
+    return deck
+
+
+def _height_above(path):
+    """z of fibre 2's middle bead above fibre 1's: negative once it has passed through."""
+    z = np.loadtxt(path, skiprows=9)[:, 1]
+    mid = N_BEADS // 2
+    return z[N_BEADS + mid] - z[mid]
+
+
+def test_without_the_guard_the_fast_fibre_passes_through_silently(tmp_path):
+    # The scenario is a real pass-through: unguarded, LAMMPS reports nothing and the
+    # falling fibre ends up below the other one.
+    run_deck(collision_deck(tmp_path, speed=1.5, guard=False), tmp_path, quiet=True)
+    assert _height_above(tmp_path / "final.dump") < -0.5
+
+
+def test_fibres_driven_through_each_other_stop_the_run(tmp_path):
+    with pytest.raises(LammpsRunError, match="passing through each other") as err:
+        run_deck(collision_deck(tmp_path, speed=1.5), tmp_path, quiet=True)
+    assert deckmod.OVERLAP_FIX in err.value.error_line
+
+
+def test_a_gentle_collision_bounces_within_the_overlap_limit(tmp_path):
+    # At 0.02 d per time unit the contact stops the fibre at an overlap of ~0.04 d.
+    result = run_deck(collision_deck(tmp_path, speed=0.02), tmp_path, quiet=True)
+    assert np.isfinite(result.thermo["ke"]).all()
+    assert _height_above(tmp_path / "final.dump") > 0.9     # bounced, still above
+
+
+def test_the_overlap_limit_is_half_what_a_pass_through_needs():
+    # d − b/√2 is the least overlap at which two centrelines can cross (wadsim.deck).
+    assert deckmod.max_overlap(1.0) == pytest.approx(0.5 * (1 - 1 / np.sqrt(2)))
+    assert deckmod.max_overlap(0.5) == pytest.approx(0.5 * (1 - 0.5 / np.sqrt(2)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("setting, cause", [
+    # dt = 0.9 b is past the bpm chain's stability limit (~0.6 b, `wadsim verify`).
+    ("timestep=0.9", "timestep"),
+    # The punch moves 0.1 d per step: beads cannot get out of its way.
+    ("punch_speed=1.0", "punch_speed"),
+])
+def test_a_scene_pushed_past_its_limits_stops_with_the_knob_to_change(tmp_path, setting,
+                                                                     cause):
+    from wadsim.pipeline import is_complete, run
+    from wadsim.scene import Scene
+
+    with pytest.raises(LammpsRunError, match="the run blew up") as err:
+        run(tmp_path, Scene.preset("smoke").with_settings([setting]), quiet=True)
+    assert cause in str(err.value)
+    assert not is_complete(tmp_path)
+    assert not (tmp_path / "results.csv").exists()   # nothing analysed as if it were good
