@@ -181,3 +181,16 @@ def test_impossible_density_says_which_parameter_to_change():
     with pytest.raises(PlacementError, match="lower generation_density"):
         generate_wad(persistence_length=5, total_length=3000, reference_density=0.5,
                      generation_density=0.4, seed=1)
+
+
+@pytest.mark.parametrize("b", [0.3, 0.7, 1.0])
+def test_fibres_grow_at_every_allowed_bead_spacing(b):
+    # Regression: at b = 0.3 d the contour distance 4b − b came out as 0.9000000000000001,
+    # above the self-exclusion 3b, so each fibre's 4th bead was checked against its 1st
+    # (0.9 d apart) and every fibre got stuck at 1.2 d.
+    wad = generate_wad(persistence_length=10, box_side=12, total_length=300,
+                       bead_spacing=b, reference_density=0.1, seed=1)
+    # (before the fix 233 of 272 fibres were stuck; now 6 of 36 at b = 0.3, where the
+    # tighter bead-scale bends sometimes fold a fibre onto itself)
+    assert wad.stats["fibres_stuck"] <= 0.25 * wad.stats["fibres"]
+    assert np.median(wad.fibre_lengths()) > 5.0

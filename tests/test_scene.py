@@ -103,3 +103,22 @@ def test_frames_table_of_a_run_that_recorded_nothing_yet(tmp_path):
     (tmp_path / deckmod.FRAMES_FILE).write_text("# " + " ".join(deckmod.FRAME_COLUMNS) + "\n")
     assert frames_table(tmp_path).empty
     assert not is_complete(tmp_path)
+
+
+def test_a_compression_past_solid_packing_is_refused():
+    # ρ_max·πd²/4 = 0.1·6·π/4 = 0.47 is allowed, 0.1·7·π/4 = 0.55 is past the limit 0.5.
+    Scene.preset("smoke").with_settings(["compaction_ratio=6"])
+    with pytest.raises(InputError, match="compaction_ratio 7 takes the wad to a fibre "
+                                         "volume fraction of 0.55"):
+        Scene.preset("smoke").with_settings(["compaction_ratio=7"])
+
+
+def test_a_scene_too_big_for_the_machine_is_refused_before_any_output(tmp_path, monkeypatch):
+    import wadsim.build as buildmod
+
+    monkeypatch.setattr(buildmod, "_physical_memory_bytes", lambda: 2**29)   # 0.5 GiB
+    out = tmp_path / "big"
+    with pytest.raises(InputError, match="beads and needs .* GiB, more than 80 % of this "
+                                         "machine's 0.5 GiB"):
+        build(Scene.preset("paper"), out)
+    assert not out.exists()

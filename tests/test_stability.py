@@ -95,3 +95,42 @@ def test_a_scene_pushed_past_its_limits_stops_with_the_knob_to_change(tmp_path, 
     assert cause in str(err.value)
     assert not is_complete(tmp_path)
     assert not (tmp_path / "results.csv").exists()   # nothing analysed as if it were good
+
+
+#: A small fast variant of the smoke scene (300 d of fibre in a 12 d box, 4 frames).
+EXTREME_BASE = ["box_side=12.0", "total_length=300.0", "punch_speed=0.02",
+                "relax_steps=3000", "n_frames=3", "n_compaction_frames=1"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("setting, expected", [
+    # Expected behaviour, measured on this build (serial runs are deterministic):
+    ("persistence_length=2.0", "completes"),          # very crimped
+    ("persistence_length=1000.0", "completes"),       # straight across the box
+    ("bead_spacing=0.3", "completes"),                # the allowed range's ends
+    ("bead_spacing=1.0", "completes"),
+    ("contact_modulus_scale=100.0", "completes"),     # contacts far stiffer than bending
+    # Contacts 100x softer: the punch drives beads through each other at once.
+    ("contact_modulus_scale=0.01", "raise contact_modulus_scale"),
+    # To ρ/ρ0 = 6 (volume fraction 0.47) at this punch speed: beads are driven through.
+    ("compaction_ratio=6.0", "reduce punch_speed"),
+])
+def test_extreme_scenes_complete_or_stop_with_the_knob_to_change(tmp_path, setting, expected):
+    import pandas as pd
+
+    from wadsim.pipeline import is_complete, load_build, run
+    from wadsim.scene import Scene
+
+    scene = Scene.preset("smoke").with_settings(EXTREME_BASE + [setting])
+    if expected == "completes":
+        run(tmp_path, scene, quiet=True)
+        assert is_complete(tmp_path)
+        results = pd.read_csv(tmp_path / "results.csv")
+        assert len(results) == load_build(tmp_path)["n_records"]
+        assert np.isfinite(results["S_top_over_Ef"]).all()
+        assert results["settled"].dtype == bool       # quasi-staticity is reported
+    else:
+        with pytest.raises(LammpsRunError, match="the run blew up") as err:
+            run(tmp_path, scene, quiet=True)
+        assert expected in str(err.value)
+        assert not (tmp_path / "results.csv").exists()

@@ -191,15 +191,34 @@ def compression_deck(scene: Scene, coeffs, side: float, top_start: float,
     return deck
 
 
+def _physical_memory_bytes() -> int | None:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_memory(n_beads: float) -> None:
+    """Refuse a scene whose run would not fit this machine's memory (estimate: LAMMPS'
+    per-bead memory plus the generator's and the analysis', ~3 KB per bead)."""
+    need = n_beads * (BYTES_PER_BEAD + 1000) + 200 * 2**20
+    have = _physical_memory_bytes()
+    if have is not None and need > 0.8 * have:
+        raise InputError(f"the scene has ~{n_beads:.3g} beads and needs ~{need / 2**30:.3g} "
+                         f"GiB, more than 80 % of this machine's {have / 2**30:.3g} GiB: "
+                         "lower total_length or raise bead_spacing (or build on a larger "
+                         "machine)")
+
+
 def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> BuildResult:
     """Generate the wad (or take ``wad``, e.g. hand-made fibres) and write every input of
     the run into ``out``. A given wad must fit the scene's box side and bead spacing."""
     out = Path(out)
-    (out / deckmod.FRAMES_DIR).mkdir(parents=True, exist_ok=True)
     g = scene.generation
     if scene.protocol.reference == "relaxed" and scene.model.representation != "bpm":
         raise InputError("reference = 'relaxed' needs representation = 'bpm': only bpm bonds "
                          "take their rest shape from the data file they are re-read from")
+    _check_memory(g.total_length / g.bead_spacing)
     if wad is None:
         wad = generate_wad(g)
     elif not (np.isclose(wad.box[0], g.box_side) and np.isclose(wad.box[1], g.box_side)
@@ -208,6 +227,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> Build
                          f"{wad.bead_spacing:g} must match box_side {g.box_side:g} and "
                          f"bead_spacing {g.bead_spacing:g}")
     coeffs = calibrate(g.bead_spacing, scene.model)
+    (out / deckmod.FRAMES_DIR).mkdir(parents=True, exist_ok=True)
     side = float(wad.box[0])
     top_start = float(wad.positions[:, 2].max()) + 0.5 + PUNCH_CLEARANCE
     total_length = wad.total_length

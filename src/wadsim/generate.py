@@ -35,6 +35,10 @@ _CONTACT2 = 1.0          # squared contact distance d² between bead centres
 _FAILED_STARTS = 1000    # consecutive fibres that cannot start before giving up
 
 
+#: Tolerance on contour distances [d] (they are sums of b in floating point).
+_S_TOLERANCE = 1e-9
+
+
 class _CellList:
     """Beads on a grid of cells of side d, for overlap checks against all placed beads."""
 
@@ -55,7 +59,10 @@ class _CellList:
         nx, ny, nz = self.n
         ix, iy, iz = int(x), int(y), int(z)
         cells, fx, fy, fz, ff, fs = self.cells, self.x, self.y, self.z, self.fibre, self.s
-        excl = self.exclusion
+        # Contour positions are k·b in floating point (4·0.3 − 0.3 = 0.9000000000000001):
+        # without the tolerance the neighbour exactly self_exclusion_length away would be
+        # checked, and at b = 0.3 d every fibre would be stuck after four beads.
+        excl = self.exclusion + _S_TOLERANCE
         for cx in range(max(ix - 1, 0), min(ix + 2, nx)):
             for cy in range(max(iy - 1, 0), min(iy + 2, ny)):
                 base = (cx * ny + cy) * nz

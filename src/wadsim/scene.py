@@ -6,6 +6,7 @@ which parameter is wrong and what range it must lie in.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -128,6 +129,11 @@ class GenerationParameters:
 # -- the whole scene -----------------------------------------------------------------------
 
 
+#: Largest fibre volume fraction a compression may reach. Beyond ~0.5 fibres of round
+#: cross-section are packed solid (the Toll regime and past it), contacts cover much of
+#: the surface and Hertz contacts of bead pairs no longer describe them.
+MAX_VOLUME_FRACTION = 0.5
+
 #: Scene keys that name a value differently from the parameter objects (the paper's names).
 ALIASES = {"rho0_d2": "reference_density"}
 
@@ -168,6 +174,17 @@ class Scene:
     generation: GenerationParameters = GenerationParameters()
     model: ModelParameters = ModelParameters()
     protocol: ProtocolParameters = ProtocolParameters()
+
+    def __post_init__(self) -> None:
+        rho_max = self.protocol.compaction_ratio * self.generation.reference_density
+        phi_max = rho_max * math.pi / 4
+        if phi_max > MAX_VOLUME_FRACTION:
+            limit = MAX_VOLUME_FRACTION * 4 / math.pi / self.generation.reference_density
+            raise InputError(
+                f"compaction_ratio {self.protocol.compaction_ratio:g} takes the wad to a "
+                f"fibre volume fraction of {phi_max:.3g}; at reference_density "
+                f"{self.generation.reference_density:g} it must be at most {limit:.4g} "
+                f"(volume fraction {MAX_VOLUME_FRACTION:g})")
 
     @classmethod
     def from_mapping(cls, mapping: dict[str, Any], base: "Scene | None" = None) -> "Scene":
