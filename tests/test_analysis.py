@@ -90,6 +90,28 @@ def test_known_crossings_and_segments_per_frame(hand_run):
     np.testing.assert_allclose(f, LAW.magnitude(np.array([0.98]))[0], rtol=1e-12)
 
 
+def test_a_selection_of_frames_is_checked_against_its_own_dumps(hand_run):
+    # Regression: the contact dump must be the trajectory frame's, not the n-th analysed.
+    tmp, wad, frames, u = hand_run
+    pair_dumps = [_write_pairs_dump(tmp / f"contacts.{k}.dump", 100 * (k + 1), pos,
+                                    wad.fibre_id, wad.contour) for k, pos in enumerate(frames)]
+    ana = LoadBearingContacts(u.atoms, wad.contour, LAW, B, pair_dumps=pair_dumps)
+    ana.run(frames=[1])
+    assert ana.results.frames["step"].tolist() == [200]
+    assert ana.results.frames["lammps_checked"].all()
+
+
+def test_a_force_floor_leaves_weak_networks_without_load(hand_run):
+    tmp, wad, frames, u = hand_run
+    f = LAW.magnitude(np.array([0.98]))[0]      # every crossing's force in frame 0
+    for floor, expected in ((0.5 * f, [3, 2]), (2 * f, [0, 0])):
+        res = LoadBearingContacts(u.atoms, wad.contour, LAW, B, force_floor=floor,
+                                  exponential_samples=0).run().results.frames
+        assert res["n_load_contacts"].tolist() == expected
+        assert res["n_geom_contacts"].tolist() == [3, 2]
+    assert np.isnan(res["lc_over_d"]).all()      # no load-bearing crossing: NaN, not 0
+
+
 def test_full_precision_reads_the_dump_in_float64(hand_run):
     tmp, wad, frames, u = hand_run
     snap = read_atoms_dump(tmp / "atoms.0000.dump")

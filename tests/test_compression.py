@@ -68,8 +68,12 @@ def test_density_and_gap_are_consistent_with_the_box(unrelaxed):
 def test_settled_frames_are_quasi_static(unrelaxed):
     _, table = unrelaxed
     settled = table[table["settled"]]
-    # The network carries load well by the end: the last two frames must have settled.
-    assert settled["frame"].tolist()[-2:] == table["frame"].tolist()[-2:]
+    # Load onset: the first frame whose bottom punch feels the top punch's load. The
+    # barely connected network creeps there and just after; from the second frame past
+    # onset every frame must settle (measured: all do; the one right after onset has its
+    # punch forces 23 % apart after the longest hold, 60,000 steps).
+    onset = int(table.loc[table["s_bottom"] > 0, "frame"].iloc[0])
+    assert table.loc[table["frame"] >= onset + 2, "settled"].all()
     tol = SMOKE.protocol.force_tolerance
     assert np.all(settled["force_mismatch"] <= tol + 1e-12)
     # Kinetic energy against the stored elastic energy (quasi-static ∫F dh): < 1 %.
@@ -107,6 +111,15 @@ def test_relaxed_reference_carries_no_load(unrelaxed, relaxed):
     assert abs(s_relaxed) < 0.01 * s_unrelaxed
     comp = table[table["stage"] == "compression"]
     assert np.all(np.diff(comp["s_top"]) > 0)
+    # No contact carries load in the relaxed state (the paper's case (ii)): fibres still
+    # touch, but their forces fall below the run's floor (1 % of the mean contact force
+    # at the unrelaxed reference; measured: ~3000 times below it).
+    out, _ = relaxed
+    results = pd.read_csv(out / "results.csv").set_index("stage")
+    assert results.loc["relaxed", "n_geom_contacts"] > 0
+    assert results.loc["relaxed", "n_load_contacts"] == 0
+    assert results.loc["reference", "n_load_contacts"] > 10
+    assert np.isnan(results.loc["relaxed", "lc_over_d"])
 
 
 def test_the_same_deck_runs_under_mpiexec(unrelaxed, tmp_path, mpiexec, lmp_exe):

@@ -9,6 +9,7 @@ F = n·K·δ^{3/2}, E = 2n·(2/5)·K·δ^{5/2}, K = (4/3)·E*·√(d/2). Fibres 
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -27,9 +28,7 @@ N_BEADS, SPACING, SIDE = 19, 0.5, 10.0
 FIRST_CONTACT_GAP, REFERENCE_GAP, FINAL_GAP = 1.0, 0.98, 0.9
 
 
-@pytest.fixture(scope="module")
-def pressed_fibre(tmp_path_factory):
-    out = tmp_path_factory.mktemp("pressed")
+def _pressed_scene():
     x = 0.5 + np.arange(N_BEADS) * SPACING
     fibre = np.column_stack([x, np.full(N_BEADS, SIDE / 2), np.full(N_BEADS, 0.5)])
     wad = Wad.from_fibres([fibre], box=[SIDE, SIDE, 1.0], bead_spacing=SPACING)
@@ -40,6 +39,13 @@ def pressed_fibre(tmp_path_factory):
         f"generation_density={length / (SIDE**2 * 1.3)}",
         f"compaction_ratio={REFERENCE_GAP / FINAL_GAP}", "n_frames=9", "n_compaction_frames=6",
         "punch_speed=0.001", "relax_steps=20000", "thermo_every=1000"])
+    return scene, wad
+
+
+@pytest.fixture(scope="module")
+def pressed_fibre(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pressed")
+    scene, wad = _pressed_scene()
     build(scene, out, wad=wad)
     run(out, quiet=True)
     return out
@@ -86,3 +92,24 @@ def test_a_given_wad_must_fit_the_scene(tmp_path):
     wad = Wad.from_fibres([fibre], box=[6.0, 6.0, 1.0], bead_spacing=0.5)
     with pytest.raises(InputError, match="must match box_side"):
         build(Scene.preset("smoke"), tmp_path, wad=wad)
+
+
+def test_mpi_ranks_give_the_same_stress_where_the_path_is_unique(pressed_fibre, tmp_path,
+                                                                 mpiexec, lmp_exe):
+    # On this scene the quasi-static path is unique (no contact between fibres, nothing
+    # to buckle), so two MPI ranks must reproduce the serial stresses: the punch forces
+    # are summed over both ranks' beads and the fibre's bonds cross the rank boundary.
+    # Frames settle to 2 % force agreement, which bounds any difference.
+    scene, wad = _pressed_scene()
+    build(scene, tmp_path, wad=wad)
+    run(tmp_path, lmp_command=f"{mpiexec} -n 2 {lmp_exe}", quiet=True, analyse=False)
+    grid = re.search(r"(\d+) by (\d+) by (\d+) MPI processor grid",
+                     (tmp_path / "log.lammps").read_text())
+    assert grid and math.prod(int(g) for g in grid.groups()) == 2
+    serial, mpi = frames_table(pressed_fibre), frames_table(tmp_path)
+    loaded = serial["s_top"] > 0
+    assert loaded.sum() >= 8
+    np.testing.assert_allclose(mpi.loc[loaded, "s_top"], serial.loc[loaded, "s_top"],
+                               rtol=0.02)
+    np.testing.assert_allclose(mpi.loc[loaded, "s_bottom"], serial.loc[loaded, "s_bottom"],
+                               rtol=0.02)

@@ -99,7 +99,8 @@ def test_a_scene_pushed_past_its_limits_stops_with_the_knob_to_change(tmp_path, 
 
 #: A small fast variant of the smoke scene (300 d of fibre in a 12 d box, 4 frames).
 EXTREME_BASE = ["box_side=12.0", "total_length=300.0", "punch_speed=0.02",
-                "relax_steps=3000", "n_frames=3", "n_compaction_frames=1"]
+                "relax_steps=3000", "compaction_relax_steps=3000", "n_frames=3",
+                "n_compaction_frames=1"]
 
 
 @pytest.mark.slow

@@ -9,10 +9,14 @@ between them (:mod:`wadsim.segments`). :func:`analyze` runs it on a run folder a
 the tables every plot and fit reads.
 
 Load-bearing crossings: a crossing carries load when its force exceeds ``threshold`` times
-the mean crossing force of the frame. The default, :data:`DEFAULT_THRESHOLD` = 0.05,
-drops the rattlers that only graze another fibre; l_c is also reported for every value in
-:data:`SENSITIVITY_THRESHOLDS` (``thresholds.csv``), so the sensitivity is visible.
-*Geometric* contacts are all crossings, whatever their force.
+the mean crossing force of the frame (the default, :data:`DEFAULT_THRESHOLD` = 0.05,
+drops the rattlers that only graze another fibre) and a floor of ``floor_fraction`` (default
+:data:`DEFAULT_FLOOR_FRACTION` = 0.01) times the mean crossing force of the run's reference
+frame (the loaded state at ρ0). The floor is what lets a relaxed network carry no load: its
+residual contact forces are thousands of times below the reference's but comparable to
+each other, so a threshold relative to the frame alone would count them. l_c is also
+reported for every threshold in :data:`SENSITIVITY_THRESHOLDS` (``thresholds.csv``), so
+the sensitivity is visible. *Geometric* contacts are all crossings, whatever their force.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from .segments import (contact_points, count_length, exponential_test, mean_leng
 from .validation import check_range
 
 DEFAULT_THRESHOLD = 0.05
+DEFAULT_FLOOR_FRACTION = 0.01
 SENSITIVITY_THRESHOLDS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 #: Force agreement asked of the snapshot's Hertz forces against LAMMPS' own: positions
 #: round-trip exactly at %.17g, so only the rounding of r (~1e-16) differs, which moves F
@@ -63,6 +68,9 @@ class LoadBearingContacts(AnalysisBase):
         b [d]; sets the merge distance d + b/√2 (:mod:`wadsim.contacts`).
     threshold : float
         Load-bearing threshold relative to the frame's mean crossing force. [0, 10]
+    force_floor : float
+        Absolute force a load-bearing crossing must exceed too [E_f·d²] (:func:`analyze`
+        sets it from the reference frame). [0, inf)
     thresholds : sequence of float
         Thresholds for the sensitivity table.
     full_precision : bool
@@ -99,7 +107,7 @@ class LoadBearingContacts(AnalysisBase):
     """
 
     def __init__(self, atoms, contour, law: ContactLaw, bead_spacing: float, *,
-                 threshold: float = DEFAULT_THRESHOLD,
+                 threshold: float = DEFAULT_THRESHOLD, force_floor: float = 0.0,
                  thresholds=SENSITIVITY_THRESHOLDS, full_precision: bool = True,
                  pair_dumps=None, exponential_samples: int = 199, verbose: bool = False):
         super().__init__(atoms.universe.trajectory, verbose=verbose)
@@ -107,6 +115,7 @@ class LoadBearingContacts(AnalysisBase):
         self.law = law
         self.bead_spacing = float(bead_spacing)
         self.threshold = check_range("threshold", threshold, 0.0, 10.0)
+        self.force_floor = check_range("force_floor", force_floor, 0.0, float("inf"))
         self.thresholds = tuple(check_range("thresholds", t, 0.0, 10.0) for t in thresholds)
         self.full_precision = bool(full_precision)
         self.pair_dumps = None if pair_dumps is None else [Path(p) for p in pair_dumps]
@@ -136,10 +145,10 @@ class LoadBearingContacts(AnalysisBase):
         crossings = merge_crossings(pairs, is_contact, forces, labels, self.fibre_id,
                                     self.contour, positions, self.law.diameter)
         crossings["load_bearing"] = load_bearing(crossings["force"].to_numpy(),
-                                                 self.threshold)
+                                                 self.threshold, self.force_floor)
         checked = False
         if self.pair_dumps is not None:
-            self._check_lammps(self.pair_dumps[self._frame_index], frame, step, positions,
+            self._check_lammps(self.pair_dumps[frame], frame, step, positions,
                                pairs, is_contact, forces, labels, crossings)
             checked = True
 
@@ -168,7 +177,7 @@ class LoadBearingContacts(AnalysisBase):
         self._crossings.append(crossings.assign(frame=frame))
         force = crossings["force"].to_numpy()
         for t in self.thresholds:
-            mask = load_bearing(force, t)
+            mask = load_bearing(force, t, self.force_floor)
             tseg, _ = segments(*contact_points(crossings[mask]), self.fibre_start,
                                self.fibre_end)
             self._thresholds.append({
@@ -250,7 +259,8 @@ class LoadBearingContacts(AnalysisBase):
                 f"{lmp_forces[k].tolist()})")
         lmp_crossings = merge_crossings(pairs, is_contact, lmp_forces, labels, self.fibre_id,
                                         self.contour, positions, d)
-        lmp_load = load_bearing(lmp_crossings["force"].to_numpy(), self.threshold)
+        lmp_load = load_bearing(lmp_crossings["force"].to_numpy(), self.threshold,
+                                self.force_floor)
         same = (len(lmp_crossings) == len(crossings)
                 and np.array_equal(lmp_crossings[["fibre_a", "fibre_b"]].to_numpy(),
                                    crossings[["fibre_a", "fibre_b"]].to_numpy())
@@ -293,7 +303,7 @@ RESULT_COLUMNS = (
     "n_load_contacts", "lc_over_d", "n_geom_contacts", "lc_geom_over_d", "lc_count_over_d",
     "lc_geom_count_over_d", "rho_lc_d", "rho_lc2", "rho_x_d3", "xi_over_d", "n_segments",
     "n_dangling", "dangling_mean_over_d", "n_self_contacts", "segment_cv", "expon_pvalue",
-    "mean_crossing_force")
+    "mean_crossing_force", "load_force_floor")
 
 
 def _snapshot(out: Path, kind: str, k: int) -> Path:
@@ -362,23 +372,34 @@ def results_table(frames: pd.DataFrame, structure: pd.DataFrame,
             "rho_lc_d": rho * lc, "rho_lc2": rho * lc**2, "rho_x_d3": rho / lc,
             "xi_over_d": np.cbrt(lc / rho),
         })
-    return table[list(RESULT_COLUMNS)]
+    return table[[c for c in RESULT_COLUMNS if c in table]]
 
 
 def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
+            floor_fraction: float = DEFAULT_FLOOR_FRACTION,
             verbose: bool = False) -> pd.DataFrame:
     """Analyse every frame of the complete run in ``out`` and write, atomically,
     ``results.csv`` (one row per frame, :data:`RESULT_COLUMNS`), ``segments.csv``,
     ``crossings.csv`` and ``thresholds.csv``. Returns the results table.
 
     S_over_Ef is the mean of the two punch stresses (their mismatch is a column).
+    ``floor_fraction`` × the mean crossing force of the reference frame (found in a first
+    pass over that frame) is the force floor of load-bearing crossings; it is written as
+    the column ``load_force_floor``.
     """
     from .model import FIBRE_DIAMETER
 
     out = Path(out)
+    floor_fraction = check_range("floor_fraction", floor_fraction, 0.0, 1.0)
     _, frames, analysis = open_run(out, threshold=threshold)
+    reference = np.flatnonzero(frames["stage"].to_numpy() == "reference")
+    if floor_fraction > 0 and len(reference):
+        analysis.run(frames=[int(reference[0])])
+        scale = analysis.results.frames["mean_crossing_force"].iloc[0]
+        analysis.force_floor = floor_fraction * scale if np.isfinite(scale) else 0.0
     analysis.run(verbose=verbose)
     table = results_table(frames, analysis.results.frames, np.pi * FIBRE_DIAMETER**2 / 4)
+    table["load_force_floor"] = analysis.force_floor
     step_of = dict(zip(analysis.results.frames["frame"], analysis.results.frames["step"]))
     record = dict(zip(frames["step"], frames["frame"]))
 
@@ -397,4 +418,5 @@ def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
 
 
 __all__ = ["LoadBearingContacts", "open_run", "analyze", "results_table", "link_distance",
-           "DEFAULT_THRESHOLD", "SENSITIVITY_THRESHOLDS", "RESULT_COLUMNS"]
+           "DEFAULT_THRESHOLD", "DEFAULT_FLOOR_FRACTION", "SENSITIVITY_THRESHOLDS",
+           "RESULT_COLUMNS"]

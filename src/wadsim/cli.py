@@ -90,7 +90,9 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     from .analysis import DEFAULT_THRESHOLD, analyze
 
     threshold = DEFAULT_THRESHOLD if args.threshold is None else args.threshold
-    table = analyze(args.output, threshold=threshold, verbose=not args.quiet)
+    table = analyze(args.output, threshold=threshold, verbose=not args.quiet,
+                    **({} if args.floor_fraction is None else
+                       {"floor_fraction": args.floor_fraction}))
     _print_results(table)
     print(f"results written to {args.output}/results.csv (segments.csv, crossings.csv, "
           "thresholds.csv beside it)")
@@ -139,6 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument("--threshold", type=float,
                          help="a crossing carries load above this fraction of the frame's "
                               "mean crossing force (default 0.05)")
+    analyze.add_argument("--floor-fraction", type=float,
+                         help="and above this fraction of the mean crossing force of the "
+                              "reference frame (default 0.01)")
     analyze.add_argument("--quiet", action="store_true", help="no progress bar")
     analyze.set_defaults(func=_cmd_analyze)
     return parser

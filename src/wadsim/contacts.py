@@ -211,10 +211,12 @@ def merge_crossings(pairs: BeadPairs, is_contact: np.ndarray, forces: np.ndarray
                              ignore_index=True)
 
 
-def load_bearing(crossing_force: np.ndarray, threshold: float) -> np.ndarray:
-    """Mask of crossings whose force exceeds ``threshold`` × the frame's mean crossing
-    force (threshold 0: every crossing with a non-zero force)."""
+def load_bearing(crossing_force: np.ndarray, threshold: float,
+                 floor: float = 0.0) -> np.ndarray:
+    """Mask of crossings whose force exceeds both ``threshold`` × the frame's mean
+    crossing force and the absolute ``floor`` [E_f·d²] (threshold and floor 0: every
+    crossing with a non-zero force)."""
     force = np.asarray(crossing_force, dtype=float)
     if len(force) == 0:
         return np.zeros(0, bool)
-    return force > threshold * force.mean()
+    return force > max(threshold * force.mean(), floor)

@@ -173,8 +173,8 @@ def overlap_guard_lines(limit: float, force_limit: float, every: int = OVERLAP_E
     by more than ``limit`` [d] (:func:`max_overlap`; checked every ``every`` steps), or a
     force component on a bead exceeds ``force_limit`` (checked every ``force_every``
     steps; give the contact force at that overlap over √3, which a bead being driven
-    through another feels, while a sound quasi-static run stays orders of magnitude
-    below it). The force check catches pass-throughs between two overlap checks: while
+    through another, or into a wall, feels, while a sound quasi-static run stays orders
+    of magnitude below it). The force check catches pass-throughs between two overlap checks: while
     two crossing chains pass, their closest beads overlap beyond the limit over a
     relative travel of 2·√((d − limit)² − b²/2) (1.2 d at b = d/2), far more than fast
     loading moves them in ``force_every`` steps. ``compute reduce min`` of no pairs is a

@@ -46,6 +46,10 @@ class ProtocolParameters:
     relax_steps : int
         Most steps the punch holds still at each frame; the hold ends earlier once the
         frame has settled (both criteria below). Range [0, 1e9].
+    compaction_relax_steps : int or None
+        Most steps of the hold at the frames before ρ0; ``None`` means ``relax_steps``.
+        Until the wad transmits load from punch to punch these frames cannot settle (the
+        bottom punch feels nothing), so a long hold there only costs time. Range [0, 1e9].
     force_tolerance : float
         Settled when |S_top − S_bottom| ≤ this · |S_top| (plus 1e-12 for unloaded frames).
         Range (0, 1].
@@ -77,6 +81,7 @@ class ProtocolParameters:
     n_compaction_frames: int = 4
     punch_speed: float = 0.01
     relax_steps: int = 5000
+    compaction_relax_steps: int | None = None
     force_tolerance: float = 0.02
     ke_tolerance: float = 1e-3
     damping: float = 0.5
@@ -93,6 +98,8 @@ class ProtocolParameters:
         object.__setattr__(self, "punch_speed", check_range(
             "punch_speed", self.punch_speed, 0.0, 1.0, lo_open=True, unit=" d/time"))
         check_int("relax_steps", self.relax_steps, 0, 10**9)
+        if self.compaction_relax_steps is not None:
+            check_int("compaction_relax_steps", self.compaction_relax_steps, 0, 10**9)
         object.__setattr__(self, "force_tolerance", check_range(
             "force_tolerance", self.force_tolerance, 0.0, 1.0, lo_open=True))
         object.__setattr__(self, "ke_tolerance", check_range(
@@ -141,12 +148,17 @@ def schedule(total_length: float, side: float, start_gap: float, reference_densi
     frames = []
     gap_prev = start_gap
     per_step = protocol.punch_speed * timestep
+
+    def hold(stage: str) -> int:
+        if stage == "compaction" and protocol.compaction_relax_steps is not None:
+            return protocol.compaction_relax_steps
+        return protocol.relax_steps
     densities = [(r, "compaction") for r in before] + \
         [(r, "reference" if k == 0 else "compression") for k, r in enumerate(after)]
     for k, (rho, stage) in enumerate(densities):
         gap = gap_for_density(total_length, side, rho)
         travel = gap_prev - gap
         frames.append(Frame(k, stage, float(rho), float(gap), float(travel),
-                            int(math.ceil(travel / per_step)), protocol.relax_steps))
+                            int(math.ceil(travel / per_step)), hold(stage)))
         gap_prev = gap
     return frames

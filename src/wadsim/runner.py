@@ -154,13 +154,19 @@ def _explain(error_line: str) -> str:
         at = f" at step {step.group(1)}" if step else ""
         return (f"the run blew up: kinetic energy or force became NaN/inf{at} "
                 "(reduce the timestep or the loading rate)")
-    if f"fix-id {deckmod.OVERLAP_FIX}" in error_line or \
-            f"fix-id {deckmod.OVERLAP_FORCE_FIX}" in error_line:
+    if f"fix-id {deckmod.OVERLAP_FORCE_FIX}" in error_line:
         step = _HALT_STEP.search(error_line)
         at = f" at step {step.group(1)}" if step else ""
-        return (f"the run blew up: two beads were driven into each other deeper than a "
-                f"sound contact allows{at}, so fibres are passing through each other "
-                "(reduce punch_speed or the timestep, or raise contact_modulus_scale)")
+        return (f"the run blew up: a bead was driven into another bead or a wall deeper "
+                f"than a sound contact allows{at}, so fibres are passing through each "
+                "other or through a punch (reduce punch_speed or the timestep, or raise "
+                "contact_modulus_scale)")
+    if f"fix-id {deckmod.OVERLAP_FIX}" in error_line:
+        step = _HALT_STEP.search(error_line)
+        at = f" at step {step.group(1)}" if step else ""
+        return (f"the run blew up: two beads overlap deeper than a sound contact allows"
+                f"{at}, so fibres are passing through each other (reduce punch_speed or the "
+                "timestep, or raise contact_modulus_scale)")
     if "on or inside fix wall surface" in error_line:
         return ("the run blew up: a bead was pushed into a wall or punch (reduce "
                 "punch_speed or the timestep)")

@@ -143,12 +143,14 @@ ALIASES = {"rho0_d2": "reference_density"}
 #: b = d/2) to run on a workstation.
 PRESETS: dict[str, dict] = {
     # A mat rather than a wad: at 34x the paper's density (contacts every ~6 d) a box of
-    # 2 L_p side with 800 d of fibre is a connected network that relaxes in ~10^3 steps,
-    # small enough to build, run and analyse in under 2 min.
+    # 2 L_p side with 800 d of fibre is a connected network, small enough to build, run and
+    # analyse in under 2 min. Holds of up to 60,000 steps let the frames from just past
+    # load onset settle (measured: with 20,000 the two frames after onset still had punch
+    # forces 16-50 % apart); before ρ0 the bottom punch feels nothing, so 10,000 suffice.
     "smoke": dict(persistence_length=10.0, box_side=20.0, total_length=800.0,
                   bead_spacing=1.0, reference_density=0.1, compaction_ratio=3.0,
-                  n_frames=6, n_compaction_frames=2, punch_speed=0.003, relax_steps=20000,
-                  relax_iterations=2, thermo_every=500),
+                  n_frames=6, n_compaction_frames=2, punch_speed=0.003, relax_steps=60000,
+                  compaction_relax_steps=10000, relax_iterations=2, thermo_every=500),
     "small": dict(persistence_length=20.0, total_length=6000.0, bead_spacing=0.5,
                   compaction_ratio=10.0, n_frames=16, punch_speed=0.02, relax_steps=5000),
     "paper": dict(persistence_length=50.0, bead_spacing=0.5, compaction_ratio=10.0,
