@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+from benchtools import report
 
 _CHILD = r"""
 import json, resource, sys, tempfile, time
@@ -104,13 +105,7 @@ def main() -> None:
                      **json.loads(out.stdout.splitlines()[-1])})
     table = pd.DataFrame(rows)
     table["under_5s"] = table["frame_s"] < 5
-    print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".csv.tmp")
-    table.to_csv(tmp, index=False)
-    tmp.replace(args.out)
-    print(f"written {args.out}")
-
+    report(table, args.out)
 
 if __name__ == "__main__":
     main()

@@ -17,7 +17,7 @@ import pandas as pd
 
 from . import deck as deckmod
 from .build import BUILD_FILE, DECK_FILE, SCENE_FILE, build, write_resume_deck
-from .errors import FileFormatError, InputError
+from .errors import FileFormatError, InputError, RunInterrupted
 from .fileio import atomic_write_text
 from .runner import run_deck
 from .thermo import read_thermo
@@ -160,8 +160,13 @@ def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | No
             deck, steps = write_resume_deck(out, after)
             if not quiet:
                 print(f"resuming {out} from the checkpoint of frame {after}")
-        run_deck(deck, out, backend=backend, lmp_command=lmp_command, quiet=quiet,
-                 total_steps=steps, append_thermo=after is not None)
+        try:
+            run_deck(deck, out, backend=backend, lmp_command=lmp_command, quiet=quiet,
+                     total_steps=steps, append_thermo=after is not None)
+        except RunInterrupted as exc:
+            raise RunInterrupted(f"{exc}; `python -m wadsim run -o {out}` resumes it from "
+                                 "its last recorded frame",
+                                 restart_path=exc.restart_path) from exc
         if not is_complete(out):
             raise FileFormatError(f"the run in {out} ended without recording all "
                                   f"{info['n_records']} frames")

@@ -153,6 +153,7 @@ def schedule(total_length: float, side: float, start_gap: float, reference_densi
         if stage == "compaction" and protocol.compaction_relax_steps is not None:
             return protocol.compaction_relax_steps
         return protocol.relax_steps
+
     densities = [(r, "compaction") for r in before] + \
         [(r, "reference" if k == 0 else "compression") for k, r in enumerate(after)]
     for k, (rho, stage) in enumerate(densities):

@@ -147,26 +147,27 @@ def _find_error(*texts: str) -> str | None:
     return None
 
 
+#: Why each guard of :mod:`wadsim.deck` halts a run (``{at}``: " at step N").
+_HALT_REASONS = {
+    deckmod.NONFINITE_FIX: "kinetic energy or force became NaN/inf{at} (reduce the "
+                           "timestep or the loading rate)",
+    deckmod.OVERLAP_FORCE_FIX: "a bead was driven into another bead or a wall deeper than "
+                               "a sound contact allows{at}, so fibres are passing through "
+                               "each other or through a punch (reduce punch_speed or the "
+                               "timestep, or raise contact_modulus_scale)",
+    deckmod.OVERLAP_FIX: "two beads overlap deeper than a sound contact allows{at}, so "
+                         "fibres are passing through each other (reduce punch_speed or the "
+                         "timestep, or raise contact_modulus_scale)",
+}
+
+
 def _explain(error_line: str) -> str:
     """A user-facing sentence for the LAMMPS errors that mean a blown-up run."""
-    if f"fix-id {deckmod.NONFINITE_FIX}" in error_line:
-        step = _HALT_STEP.search(error_line)
-        at = f" at step {step.group(1)}" if step else ""
-        return (f"the run blew up: kinetic energy or force became NaN/inf{at} "
-                "(reduce the timestep or the loading rate)")
-    if f"fix-id {deckmod.OVERLAP_FORCE_FIX}" in error_line:
-        step = _HALT_STEP.search(error_line)
-        at = f" at step {step.group(1)}" if step else ""
-        return (f"the run blew up: a bead was driven into another bead or a wall deeper "
-                f"than a sound contact allows{at}, so fibres are passing through each "
-                "other or through a punch (reduce punch_speed or the timestep, or raise "
-                "contact_modulus_scale)")
-    if f"fix-id {deckmod.OVERLAP_FIX}" in error_line:
-        step = _HALT_STEP.search(error_line)
-        at = f" at step {step.group(1)}" if step else ""
-        return (f"the run blew up: two beads overlap deeper than a sound contact allows"
-                f"{at}, so fibres are passing through each other (reduce punch_speed or the "
-                "timestep, or raise contact_modulus_scale)")
+    for fix_id, reason in _HALT_REASONS.items():
+        if f"fix-id {fix_id} met" in error_line:
+            step = _HALT_STEP.search(error_line)
+            at = f" at step {step.group(1)}" if step else ""
+            return "the run blew up: " + reason.format(at=at)
     if "on or inside fix wall surface" in error_line:
         return ("the run blew up: a bead was pushed into a wall or punch (reduce "
                 "punch_speed or the timestep)")
