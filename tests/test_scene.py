@@ -122,3 +122,13 @@ def test_a_scene_too_big_for_the_machine_is_refused_before_any_output(tmp_path, 
                                          "machine's 0.5 GiB"):
         build(Scene.preset("paper"), out)
     assert not out.exists()
+
+
+def test_explicit_values_survive_a_later_change_of_what_defaults_derive_from():
+    # Regression: changing ρ0 of the smoke preset reset its box (20 d) and fibre length
+    # (800 d) to the defaults 5 L_p and 1500 L_p; only derived values may follow.
+    g = Scene.preset("smoke").with_settings(["reference_density=0.2"]).generation
+    assert (g.box_side, g.total_length) == (20.0, 800.0)
+    assert g.generation_density == pytest.approx(0.1)     # derived: 0.5 ρ0, follows
+    g = Scene().with_settings(["persistence_length=20"]).generation
+    assert (g.box_side, g.total_length) == (100.0, 30000.0)

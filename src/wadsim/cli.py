@@ -99,6 +99,15 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .report import report
+
+    ranges = [tuple(r) for r in args.experiment_range or []]
+    report(args.runs, args.output, experiment=args.experiment, experiment_ranges=ranges)
+    print(f"fits and figures written to {args.output}")
+    return EXIT_OK
+
+
 def _add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", nargs="?", help="scene file (TOML)")
     parser.add_argument("--preset", help="smoke, small or paper")
@@ -146,6 +155,16 @@ def build_parser() -> argparse.ArgumentParser:
                               "reference frame (default 0.01)")
     analyze.add_argument("--quiet", action="store_true", help="no progress bar")
     analyze.set_defaults(func=_cmd_analyze)
+    rep = sub.add_parser("report", help="combine runs into cases, fit l_c(rho) and S(rho) "
+                                        "regimes, draw Figs. 2 and 4")
+    rep.add_argument("runs", nargs="+", help="run folders (realizations are grouped by scene)")
+    rep.add_argument("-o", "--output", required=True, help="folder for fits.csv and figures")
+    rep.add_argument("--experiment", help="CSV of measured stress: columns rho_over_rho0, S "
+                                          "(and S_err)")
+    rep.add_argument("--experiment-range", nargs=2, type=float, action="append",
+                     metavar=("LO", "HI"), help="fit the experiment's n over this range of "
+                                                "rho/rho0 (repeatable)")
+    rep.set_defaults(func=_cmd_report)
     return parser
 
 

@@ -133,3 +133,78 @@ def plot_network(positions, fibre_id, crossings, ax=None, projection: str = "xz"
     ax.set_ylabel(f"{projection[1]} / d")
     ax.set_title(f"{len(shown)} {'load-bearing ' if load_only else ''}crossings")
     return ax
+
+
+_MARKERS = ("o", "^", "*", "s", "D", "v")
+
+
+def plot_study_lc(cases, ax=None, guides: bool = True):
+    """The paper's Fig. 2: l_c/d (load-bearing contacts) against ρ·d², log–log, one
+    curve per case (:class:`wadsim.report.Case`), error bars = standard error over
+    realizations; guide lines of slope −1 and −1/2."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 4.5))
+    anchor = None
+    for k, case in enumerate(cases):
+        t = case.table[np.isfinite(case.table["lc_over_d"].to_numpy(dtype=float))]
+        err = t["lc_over_d_err"].where(np.isfinite(t["lc_over_d_err"]), 0)
+        ax.errorbar(t["rho_d2"], t["lc_over_d"], yerr=err, marker=_MARKERS[k % 6],
+                    linestyle="-", capsize=2, label=f"{case.label} ({len(case.runs)} runs)")
+        if anchor is None and len(t):
+            anchor = (t["rho_d2"].iloc[0], t["lc_over_d"].iloc[0], t["rho_d2"].max())
+    if guides and anchor is not None:
+        rho0, lc0, rho1 = anchor
+        rho = np.array([rho0, rho1])
+        for slope, style in ((-1.0, (0, (4, 2))), (-0.5, (0, (1, 2)))):
+            ax.plot(rho, lc0 * (rho / rho0) ** slope, color="grey", linewidth=0.8,
+                    linestyle=style, label=f"slope {slope:g}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("ρ·d²")
+    ax.set_ylabel("l_c / d")
+    ax.legend(fontsize=7)
+    return ax
+
+
+def plot_study_stress(cases, ax=None):
+    """The paper's Fig. 4: S/E_f against ρ·d², log–log, one curve per case, error bars
+    = standard error over realizations."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 4.5))
+    for k, case in enumerate(cases):
+        t = case.table[case.table["S_over_Ef"] > 0]
+        err = t["S_over_Ef_err"].where(np.isfinite(t["S_over_Ef_err"]), 0)
+        ax.errorbar(t["rho_d2"], t["S_over_Ef"], yerr=err, marker=_MARKERS[k % 6],
+                    linestyle="-", capsize=2, label=f"{case.label} ({len(case.runs)} runs)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("ρ·d²")
+    ax.set_ylabel("S / E_f")
+    ax.legend(fontsize=7)
+    return ax
+
+
+def plot_experiment(data, cases=(), ax=None):
+    """The paper's Fig. 5 normalisation: stress against ρ/ρ0, user data (columns
+    ``rho_over_rho0``, ``S``) and each simulated case, each normalised by its largest
+    stress so that shapes compare."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 4.5))
+    s = data["S"].to_numpy(dtype=float)
+    ax.plot(data["rho_over_rho0"], s / np.nanmax(s), "ks", label="experiment")
+    for k, case in enumerate(cases):
+        t = case.table[case.table["S_over_Ef"] > 0]
+        ax.plot(t["rho_d2"] / case.rho0, t["S_over_Ef"] / t["S_over_Ef"].max(),
+                marker=_MARKERS[k % 6], linestyle="-", label=case.label)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("ρ / ρ0")
+    ax.set_ylabel("S / S_max")
+    ax.legend(fontsize=7)
+    return ax

@@ -268,12 +268,19 @@ class Scene:
 
 
 def _unresolved_generation(current: GenerationParameters, flat: dict) -> dict:
-    """Generation values for a rebuilt scene: derived defaults (box_side = 5 L_p, ...)
-    follow a changed L_p or b unless they were set explicitly in ``flat``."""
+    """Generation values for a rebuilt scene: a value that was derived from L_p, b or ρ0
+    (box_side = 5 L_p, ...) follows a change of them; one that was set explicitly (it
+    differs from its derived value, e.g. a preset's box_side) is kept, and a value given
+    in ``flat`` wins over both."""
     values = current.to_dict()
-    derived = {"box_side": None, "total_length": None, "step_length": None,
-               "generation_density": None, "self_exclusion_length": None}
+    lp, b, rho0 = (current.persistence_length, current.bead_spacing,
+                   current.reference_density)
+    derived = {"box_side": 5.0 * lp, "total_length": 1500.0 * lp, "step_length": b,
+               "generation_density": GENERATION_FRACTION * rho0,
+               "self_exclusion_length": 3.0 * b}
     if any(k in flat for k in ("persistence_length", "bead_spacing", "reference_density")):
-        values.update(derived)
+        for key, value in derived.items():
+            if math.isclose(values[key], value, rel_tol=1e-12):
+                values[key] = None
     values.update({k: v for k, v in flat.items() if k in values})
     return values

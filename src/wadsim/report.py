@@ -1,0 +1,240 @@
+"""``wadsim report``: the paper's study from run folders — cases, fits, figures.
+
+Run folders are grouped into *cases* by their reference state and ρ0 (runs of one case
+differ by seed only: they are realizations). For each case the frames from ρ0 on are
+combined as mean ± standard error (:func:`wadsim.scaling.combine_realizations`), the
+local slope of log l_c vs log ρ is split into regimes of constant slope, and over each
+regime l_c is fitted as a power law of ρ and ΔS = S − S(ρ0) as K·(ρ^n − ρ0^n) with n free,
+n = 2 and n = 3 (van Wyk). Output: ``fits.csv``, Fig. 2 (l_c vs ρ) and Fig. 4 (S vs ρ) as
+PNG and PDF, and a text summary.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .errors import FileFormatError, InputError
+from .fileio import atomic_write_text
+from .scaling import (combine_realizations, detect_regimes, fit_power_law, fit_stress,
+                      local_slopes)
+
+#: Local slopes are fitted over this many consecutive frames.
+SLOPE_WINDOW = 3
+FITS_CSV = "fits.csv"
+FIT_COLUMNS = ("case", "quantity", "regime", "model", "rho_lo", "rho_hi", "n_points",
+               "slope", "slope_lo", "slope_hi", "n", "n_lo", "n_hi", "K", "K_err", "chi2_red")
+#: What the paper claims, for the summary: l_c slope by regime and the matching n.
+PAPER_CLAIMS = {"unrelaxed": "slope −1/2 (n = 2) at all strains",
+                "relaxed": "slope −1 (n = 3), then −1/2 (n = 2)"}
+
+
+@dataclass
+class Case:
+    """The realizations of one case and their combined table."""
+
+    label: str
+    reference: str
+    rho0: float
+    runs: list[Path]
+    table: pd.DataFrame
+
+
+def _read_run(out: Path) -> tuple[dict, pd.DataFrame]:
+    from .scene import Scene
+
+    results = out / "results.csv"
+    if not results.is_file():
+        raise FileFormatError(f"{results} is missing: run `python -m wadsim run -o {out}` "
+                              "(or analyze) first")
+    try:
+        table = pd.read_csv(results)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise FileFormatError(f"cannot read {results}: {exc}") from exc
+    return Scene.load(out / "scene.toml").to_flat(), table
+
+
+def load_cases(outs: list[str | os.PathLike]) -> list[Case]:
+    """Group run folders into cases (same scene but the seed) and combine each."""
+    groups: dict[tuple, list[tuple[Path, dict, pd.DataFrame]]] = {}
+    for out in map(Path, outs):
+        scene, table = _read_run(out)
+        key = tuple(sorted((k, v) for k, v in scene.items() if k != "seed"))
+        groups.setdefault(key, []).append((out, scene, table))
+    cases = []
+    for members in groups.values():
+        scene = members[0][1]
+        reference, rho0 = scene["reference"], float(scene["reference_density"])
+        start = "relaxed" if reference == "relaxed" else "reference"
+        tables = []
+        for out, _, table in members:
+            stages = table["stage"].to_numpy()
+            if start not in stages:
+                raise FileFormatError(f"{out}/results.csv has no '{start}' frame")
+            tables.append(table.iloc[int(np.flatnonzero(stages == start)[0]):]
+                          .reset_index(drop=True))
+        combined = combine_realizations(tables, ["lc_over_d", "lc_geom_over_d", "S_over_Ef"])
+        label = f"{reference}, rho0·d² = {rho0:.3g}"
+        cases.append(Case(label, reference, rho0, [m[0] for m in members], combined))
+    return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
+
+
+def _err(table: pd.DataFrame, column: str):
+    """Errors to weight the fits by: the case's median relative standard error, applied
+    to every frame. Per-frame standard errors of three realizations are too noisy to
+    weight by (for n = 3, 1/s² has no finite mean: a frame whose three values happen to
+    agree would dominate the fit). None with a single realization."""
+    value = table[column].to_numpy(dtype=float)
+    err = table[f"{column}_err"].to_numpy(dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.abs(err / value)
+    rel = rel[np.isfinite(rel) & (rel > 0)]
+    if len(rel) == 0:
+        return None
+    return np.nanmedian(rel) * np.abs(value)
+
+
+def case_fits(case: Case) -> pd.DataFrame:
+    """fits.csv rows of one case: l_c power law and stress fits over each regime, and
+    over the whole range (regime "all")."""
+    t = case.table
+    rho = t["rho_d2"].to_numpy()
+    lc = t["lc_over_d"].to_numpy()
+    rows = []
+    ok = np.flatnonzero(np.isfinite(lc) & (lc > 0))
+    lc_all_err = _err(t, "lc_over_d")
+    slopes = local_slopes(rho[ok], lc[ok], None if lc_all_err is None else lc_all_err[ok],
+                          window=SLOPE_WINDOW)
+    def fitted(idx):
+        return fit_power_law(rho[idx], lc[idx],
+                             None if lc_all_err is None else lc_all_err[idx])
+
+    # Each frame goes to the regime of the window centred on it (the ends to the first
+    # and last regime), so that regimes do not share frames across a crossover.
+    found = detect_regimes(slopes) if len(slopes) else []
+    half = SLOPE_WINDOW // 2
+    pieces = [ok[(0 if k == 0 else a + half):
+                 (len(ok) if k == len(found) - 1 else b + half + 1)]
+              for k, (a, b) in enumerate(found)]
+    # Neighbouring regimes whose power-law slopes (fitted on all their frames, so better
+    # determined than the local slopes) are not significantly different are one: their
+    # difference lies within the combined half-widths of the two 95 % intervals (Student
+    # t, so a regime of three frames is not split off on an ill-determined error).
+    k = 0
+    while k < len(pieces) - 1:
+        fa, fb = fitted(pieces[k]), fitted(pieces[k + 1])
+        half_a = (fa["slope_hi"] - fa["slope_lo"]) / 2
+        half_b = (fb["slope_hi"] - fb["slope_lo"]) / 2
+        if not abs(fa["slope"] - fb["slope"]) > np.hypot(half_a, half_b):
+            pieces[k] = np.union1d(pieces[k], pieces.pop(k + 1))
+            k = max(k - 1, 0)
+        else:
+            k += 1
+    spans = [("all", ok)] + [(str(k + 1), idx) for k, idx in enumerate(pieces)]
+    s = t["S_over_Ef"].to_numpy()
+    delta_s = s - s[0]
+    s_err = _err(t, "S_over_Ef")
+    for regime, idx in spans:
+        base = {"case": case.label, "regime": regime, "rho_lo": float(rho[idx].min()),
+                "rho_hi": float(rho[idx].max())}
+        fit = fitted(idx)
+        rows.append({**base, "quantity": "lc", "model": "power law",
+                     **{k: fit[k] for k in ("n_points", "slope", "slope_lo", "slope_hi")}})
+        # The stress fit needs ρ0 itself (ΔS = 0 there) and the regime's frames.
+        sel = np.union1d([0], idx)
+        for model, n in (("n free", None), ("n = 2", 2.0), ("n = 3 (van Wyk)", 3.0)):
+            fs = fit_stress(rho[sel], delta_s[sel], None if s_err is None else s_err[sel],
+                            rho0=float(rho[0]), n=n)
+            rows.append({**base, "quantity": "S", "model": model,
+                         **{k: fs[k] for k in ("n_points", "n", "n_lo", "n_hi", "K", "K_err",
+                                               "chi2_red")}})
+    return pd.DataFrame(rows).reindex(columns=list(FIT_COLUMNS))
+
+
+def experiment_fits(path: str | os.PathLike, ranges: list[tuple[float, float]]) \
+        -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Read user data (columns ``rho_over_rho0``, ``S``, optional ``S_err``; the paper's
+    Fig. 5 normalisation) and fit ΔS = K·((ρ/ρ0)^n − 1) with n free over each range of
+    ρ/ρ0 (the whole data if none). Returns (data, fits rows)."""
+    path = Path(path)
+    try:
+        data = pd.read_csv(path)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise FileFormatError(f"cannot read experiment file {path}: {exc}") from exc
+    missing = {"rho_over_rho0", "S"} - set(data.columns)
+    if missing:
+        raise FileFormatError(f"experiment file {path} lacks columns {sorted(missing)} "
+                              "(needs rho_over_rho0, S and optionally S_err)")
+    x = data["rho_over_rho0"].to_numpy(dtype=float)
+    s = data["S"].to_numpy(dtype=float)
+    err = data["S_err"].to_numpy(dtype=float) if "S_err" in data else None
+    rows = []
+    for lo, hi in ranges or [(float(np.nanmin(x)), float(np.nanmax(x)))]:
+        if not 0 < lo < hi:
+            raise InputError(f"experiment range must satisfy 0 < lo < hi, got {lo}, {hi}")
+        sel = (x >= lo) & (x <= hi)
+        # ρ0 of the fit is the range's first point: ΔS from there.
+        x0 = float(x[sel].min()) if sel.any() else lo
+        s0 = float(s[sel][np.argmin(x[sel])]) if sel.any() else 0.0
+        fs = fit_stress(x[sel], s[sel] - s0, None if err is None else err[sel], rho0=x0)
+        rows.append({"case": f"experiment {path.name}", "quantity": "S", "regime": "user",
+                     "model": "n free", "rho_lo": lo, "rho_hi": hi,
+                     **{k: fs[k] for k in ("n_points", "n", "n_lo", "n_hi", "K", "K_err",
+                                           "chi2_red")}})
+    return data, pd.DataFrame(rows).reindex(columns=list(FIT_COLUMNS))
+
+
+def summary(cases: list[Case], fits: pd.DataFrame) -> str:
+    lines = []
+    for case in cases:
+        lines.append(f"{case.label}: {len(case.runs)} realization(s); paper: "
+                     f"{PAPER_CLAIMS.get(case.reference, '')}")
+        for regime, group in fits[fits["case"] == case.label].groupby("regime", sort=False):
+            lc = group[group["quantity"] == "lc"].iloc[0]
+            free = group[(group["quantity"] == "S") & (group["model"] == "n free")].iloc[0]
+            lines.append(
+                f"  regime {regime}: rho·d² {lc['rho_lo']:.3g}-{lc['rho_hi']:.3g}, "
+                f"l_c slope {lc['slope']:.3g} [{lc['slope_lo']:.3g}, {lc['slope_hi']:.3g}], "
+                f"stress n {free['n']:.3g} [{free['n_lo']:.3g}, {free['n_hi']:.3g}]")
+    return "\n".join(lines)
+
+
+def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
+           experiment: str | os.PathLike | None = None,
+           experiment_ranges: list[tuple[float, float]] | None = None) -> pd.DataFrame:
+    """Fits, figures and summary of the runs ``outs``; writes ``figdir/fits.csv``,
+    ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}`` (and ``fig5_experiment`` with
+    ``experiment``) and returns the fits table."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .plotting import plot_experiment, plot_study_lc, plot_study_stress
+
+    if not outs:
+        raise InputError("report needs at least one run folder")
+    figdir = Path(figdir)
+    figdir.mkdir(parents=True, exist_ok=True)
+    cases = load_cases(outs)
+    fits = pd.concat([case_fits(c) for c in cases], ignore_index=True)
+    figures = [("fig2_lc", plot_study_lc), ("fig4_stress", plot_study_stress)]
+    for name, plot in figures:
+        ax = plot(cases)
+        for ext in ("png", "pdf"):
+            ax.figure.savefig(figdir / f"{name}.{ext}", dpi=150, bbox_inches="tight")
+        plt.close(ax.figure)
+    if experiment is not None:
+        data, rows = experiment_fits(experiment, experiment_ranges or [])
+        fits = pd.concat([fits, rows], ignore_index=True)
+        ax = plot_experiment(data, cases)
+        for ext in ("png", "pdf"):
+            ax.figure.savefig(figdir / f"fig5_experiment.{ext}", dpi=150, bbox_inches="tight")
+        plt.close(ax.figure)
+    atomic_write_text(figdir / FITS_CSV, fits.to_csv(index=False))
+    print(summary(cases, fits))
+    return fits

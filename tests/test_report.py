@@ -1,0 +1,110 @@
+"""``wadsim report`` on synthetic run folders whose scaling laws are known."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from wadsim.report import FIT_COLUMNS, report
+from wadsim.scene import Scene
+
+RHO0 = 2.93e-3
+RHO = RHO0 * np.geomspace(1.0, 10.0, 16)
+BREAK = 3 * RHO0
+NOISE = 0.03        # relative scatter of each realization (standard error 1.7 % per frame)
+
+
+def _write_run(out, reference: str, seed: int):
+    """A run folder with scene.toml and a results.csv following the paper's claims:
+    unrelaxed l_c ∝ ρ^{-1/2}, S = K(ρ² − ρ0²); relaxed l_c ∝ ρ^{-1} up to 3ρ0, then
+    ρ^{-1/2}."""
+    rng = np.random.default_rng(seed)
+    out.mkdir(parents=True)
+    scene = Scene.preset("paper").with_settings([f'reference="{reference}"', f"seed={seed}"])
+    (out / "scene.toml").write_text(scene.to_toml())
+    if reference == "unrelaxed":
+        lc = 200 * (RHO / RHO0) ** -0.5
+        stages = ["reference"] + ["compression"] * (len(RHO) - 1)
+        rho = RHO
+    else:
+        lc = np.where(RHO < BREAK, (RHO / BREAK) ** -1.0, (RHO / BREAK) ** -0.5) * 60
+        lc[0] = np.nan                                # relaxed: nothing carries load
+        stages = ["reference", "relaxed"] + ["compression"] * (len(RHO) - 1)
+        rho = np.r_[RHO0, RHO]
+        lc = np.r_[150.0, lc]
+    s = 50 * (rho**2 - RHO0**2) + (1e-9 if reference == "unrelaxed" else 0)
+    noise = lambda: 1 + NOISE * rng.normal(size=len(rho))  # noqa: E731
+    pd.DataFrame({"frame": np.arange(len(rho)), "stage": stages, "rho_d2": rho,
+                  "lc_over_d": lc * noise(), "lc_geom_over_d": lc * noise(),
+                  "S_over_Ef": s * noise()}).to_csv(out / "results.csv", index=False)
+
+
+@pytest.fixture
+def study(tmp_path):
+    outs = []
+    for reference in ("unrelaxed", "relaxed"):
+        for seed in (1, 2, 3):
+            out = tmp_path / f"{reference}{seed}"
+            _write_run(out, reference, seed)
+            outs.append(out)
+    return tmp_path, outs
+
+
+def test_report_fits_recover_the_laws_with_their_uncertainties(study):
+    tmp, outs = study
+    fits = report(outs, tmp / "figs")
+    assert tuple(pd.read_csv(tmp / "figs" / "fits.csv").columns) == FIT_COLUMNS
+    for name in ("fig2_lc", "fig4_stress"):
+        for ext in ("png", "pdf"):
+            assert (tmp / "figs" / f"{name}.{ext}").stat().st_size > 1000
+    un = fits[fits["case"].str.startswith("unrelaxed")]
+    lc = un[(un["quantity"] == "lc") & (un["regime"] == "all")].iloc[0]
+    assert lc["slope_lo"] < -0.5 < lc["slope_hi"]
+    # Three realizations with 3 % scatter: the interval must still be tight.
+    assert lc["slope_hi"] - lc["slope_lo"] < 0.1
+    s = un[(un["quantity"] == "S") & (un["regime"] == "all") & (un["model"] == "n free")]
+    assert s["n_lo"].iloc[0] < 2.0 < s["n_hi"].iloc[0]
+    n2 = un[(un["regime"] == "all") & (un["model"] == "n = 2")].iloc[0]
+    n3 = un[(un["regime"] == "all") & (un["model"].str.startswith("n = 3"))].iloc[0]
+    assert n2["chi2_red"] < n3["chi2_red"]
+    rel = fits[fits["case"].str.startswith("relaxed") & (fits["quantity"] == "lc")]
+    regimes = rel[rel["regime"] != "all"].sort_values("rho_lo")
+    assert len(regimes) == 2
+    # Each regime's slope within 3 standard errors of the truth (slope_err is not in
+    # fits.csv: recovered from the 95 % interval's half-width over Student's t).
+    from scipy import stats
+    for row, truth in zip(regimes.itertuples(), (-1.0, -0.5)):
+        half = (row.slope_hi - row.slope_lo) / 2
+        err = half / stats.t.ppf(0.975, row.n_points - 2)
+        assert abs(row.slope - truth) < 3 * err, (row.slope, truth, err)
+    assert regimes.iloc[0]["rho_hi"] < BREAK < regimes.iloc[1]["rho_lo"]
+
+
+def test_experiment_overlay_fits_its_exponent(study, tmp_path):
+    tmp, outs = study
+    x = np.geomspace(1, 8, 12)
+    pd.DataFrame({"rho_over_rho0": x, "S": 3.0 * (x**3 - 1) + 1e-3}).to_csv(
+        tmp_path / "exp.csv", index=False)
+    fits = report(outs[:3], tmp / "figs2", experiment=tmp_path / "exp.csv",
+                  experiment_ranges=[(1.0, 8.0)])
+    row = fits[fits["case"].str.startswith("experiment")].iloc[0]
+    assert row["n"] == pytest.approx(3.0, abs=0.01)
+    assert (tmp / "figs2" / "fig5_experiment.png").is_file()
+
+
+def test_report_cli_errors_are_one_line(study, tmp_path):
+    tmp, outs = study
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x,y\n1,2\n")
+    proc = subprocess.run([sys.executable, "-m", "wadsim", "report", *map(str, outs[:3]),
+                           "-o", str(tmp_path / "f"), "--experiment", str(bad)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "lacks columns" in proc.stderr and "Traceback" not in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "wadsim", "report", str(tmp_path / "none"),
+                           "-o", str(tmp_path / "f")], capture_output=True, text=True)
+    assert proc.returncode == 2 and "results.csv is missing" in proc.stderr
