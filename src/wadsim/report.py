@@ -109,6 +109,7 @@ def case_fits(case: Case) -> pd.DataFrame:
     lc_all_err = _err(t, "lc_over_d")
     slopes = local_slopes(rho[ok], lc[ok], None if lc_all_err is None else lc_all_err[ok],
                           window=SLOPE_WINDOW)
+
     def fitted(idx):
         return fit_power_law(rho[idx], lc[idx],
                              None if lc_all_err is None else lc_all_err[idx])
@@ -134,7 +135,9 @@ def case_fits(case: Case) -> pd.DataFrame:
             k = max(k - 1, 0)
         else:
             k += 1
-    spans = [("all", ok)] + [(str(k + 1), idx) for k, idx in enumerate(pieces)]
+    # Without any load-bearing frame the l_c fits are NaN; the stress still gets fitted.
+    spans = [("all", ok if len(ok) else np.arange(len(rho)))] + \
+        [(str(k + 1), idx) for k, idx in enumerate(pieces)]
     s = t["S_over_Ef"].to_numpy()
     delta_s = s - s[0]
     s_err = _err(t, "S_over_Ef")
