@@ -39,8 +39,9 @@ BUILD_FILE = "build.json"
 #: Measured throughput on the project's 2-core machine, one MPI rank (bpm chains with
 #: walls, punches and damping; issue 5): used only for the time estimate.
 ATOM_STEPS_PER_S = {"bpm": 2.5e6, "angle": 6.5e6}
-#: LAMMPS memory per bead, measured order of magnitude (bpm/sphere with neighbour lists).
-BYTES_PER_BEAD = 2000
+#: LAMMPS memory per bead (bpm/sphere, neighbour lists, wall-contact arrays), measured by
+#: scripts/bench_throughput.py: 284 MiB at 50k beads, 1096 MiB at 200k (one rank).
+BYTES_PER_BEAD = 5700
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,140 @@
+"""Throughput of the deck wadsim generates against a minimal hand-written deck of the same
+physics, by size and MPI ranks, with LAMMPS' time split and memory per bead.
+
+For each size a `paper`-preset wad (L_p = 50 d, b = d/2) is built and three runs are
+timed for ``--seconds`` of wall time each (LAMMPS ``timer timeout``), all on the first
+frame's punch ramp: the wadsim deck (``in.wad``: walls, punches with per-contact forces,
+Cundall damping, full-precision thermo, punch work, NaN/stop/overlap guards) on 1 rank,
+the same on 2 ranks (``mpiexec -n 2``), and the bare deck below on 1 rank (the same data
+file, bonds, contacts, walls, punches and damping; thermo every 1000 steps; nothing else).
+Goal (issue 8): wadsim / bare ≥ 0.9 in atom-steps/s.
+
+    python scripts/bench_throughput.py [--sizes 10000 50000 200000] [--seconds 20]
+                                       [--repeats 3]
+
+The machine is shared and noisy (the same deck varies by ~15 % from one run to the
+next), so the variants are run in turn, ``--repeats`` times, and each row is the median.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pandas as pd
+from benchtools import report
+
+from wadsim.build import build
+from wadsim.scene import Scene
+
+BIN = Path(sys.executable).parent
+
+BARE = """units lj
+atom_style bpm/sphere
+boundary f f f
+read_data wad.data
+special_bonds lj/coul 0 0 0
+bond_style bpm/rotational break no smooth no
+bond_coeff 1 {kr!r} {ks!r} {kt!r} {kb!r} 1e300 1e300 1e300 1e300 0 0 0 0
+pair_style granular
+pair_coeff * * hertz/material {ep!r} 0 {nu!r} tangential linear_nohistory 0 0
+comm_modify vel yes cutoff {cut!r}
+neighbor 0.3 bin
+neigh_modify every 1 delay 0 check yes
+timestep {dt!r}
+variable wall string "granular hertz/material {ew!r} 0 {nu!r} tangential linear_nohistory 0 0"
+fix wx all wall/gran ${{wall}} xplane 0 {side!r}
+fix wy all wall/gran ${{wall}} yplane 0 {side!r}
+region bottom plane 0 0 0 0 0 1 side in
+fix bottom all wall/gran/region ${{wall}} region bottom
+variable dz equal -{speed!r}*time
+region top plane 0 0 {top!r} 0 0 -1 side in move NULL NULL v_dz
+fix top all wall/gran/region ${{wall}} region top
+fix damp all damping/cundall {gamma!r} {gamma!r}
+fix nve all nve/bpm/sphere
+thermo 1000
+run {steps}
+"""
+
+_LOOP = re.compile(r"Loop time of ([\d.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")
+_SECTION = re.compile(r"^(Pair|Bond|Neigh|Comm|Output|Modify|Other)\s*\|.*\|\s*([\d.]+)\s*$",
+                      re.M)
+_MEMORY = re.compile(r"Per MPI rank memory allocation \(min/avg/max\) = [\d.]+ \| ([\d.]+) \|")
+
+
+def _measure(folder: Path, deck_text: str, seconds: float, ranks: int) -> dict:
+    deck = folder / "in.bench"
+    deck.write_text(f"timer timeout {seconds} every 10\n" + deck_text)
+    lmp = [str(BIN / "lmp")]
+    cmd = ([str(BIN / "mpiexec"), "-n", str(ranks)] if ranks > 1 else []) + lmp + \
+        ["-in", deck.name, "-log", "bench.log", "-screen", "none"]
+    proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
+    log = (folder / "bench.log").read_text()
+    if proc.returncode:
+        errors = [ln for ln in log.splitlines() if "ERROR" in ln] or [proc.stderr[-500:]]
+        sys.exit(f"benchmark deck failed ({ranks} ranks): {errors[0]}")
+    loop = _LOOP.search(log)            # the first run: the first frame's punch ramp
+    wall, _, steps, atoms = float(loop[1]), int(loop[2]), int(loop[3]), int(loop[4])
+    after = log[loop.end():]
+    split = {f"{name.lower()}_pct": float(pct) for name, pct in _SECTION.findall(after)[:7]}
+    memory = float(_MEMORY.search(log)[1]) * ranks
+    return {"ranks": ranks, "steps": steps, "wall_s": wall,
+            "atom_steps_per_s": atoms * steps / wall, "memory_mib": memory,
+            "bytes_per_bead": memory * 2**20 / atoms, **split}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 50_000, 200_000])
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=Path("bench_results/bench_throughput.csv"))
+    args = parser.parse_args()
+    rows = []
+    for n in args.sizes:
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = Path(tmp)
+            scene = Scene.preset("paper").with_settings([f"total_length={n * 0.5!r}"])
+            built = build(scene, folder)
+            info = json.loads((folder / "build.json").read_text())
+            c = info["coefficients"]
+            bare = BARE.format(
+                kr=c["bond_kr"], ks=c["bond_ks"], kt=c["bond_kt"], kb=c["bond_kb"],
+                ep=c["contact_modulus"], ew=c["wall_modulus"], nu=c["poisson_ratio"],
+                cut=1.0 + 0.3 + 2 * c["bead_spacing"], dt=c["timestep"],
+                side=float(built.box[0]), top=float(built.top_start),
+                speed=scene.protocol.punch_speed, gamma=scene.protocol.damping,
+                steps=10**8)
+            # The wadsim deck up to its first run, the first frame's punch ramp: the timer
+            # stops that run, and the rest of the deck expects the ramp to have finished.
+            lines = (folder / "in.wad").read_text().splitlines()
+            first_run = next(k for k, ln in enumerate(lines) if ln.startswith("run "))
+            ours = "\n".join(lines[:first_run] + ["run 100000000"]) + "\n"
+            variants = [("wadsim", ours, 1), ("wadsim", ours, 2), ("bare", bare, 1)]
+            trials = [[_measure(folder, text, args.seconds, ranks)
+                       for _, text, ranks in variants] for _ in range(args.repeats)]
+            measured = []
+            for k, (name, _, ranks) in enumerate(variants):
+                runs = pd.DataFrame([trial[k] for trial in trials])
+                median = runs.median(numeric_only=True).to_dict()
+                measured.append({"beads": built.n_beads, "deck": name, **median,
+                                 "ranks": ranks, "repeats": args.repeats,
+                                 "rate_min": runs["atom_steps_per_s"].min(),
+                                 "rate_max": runs["atom_steps_per_s"].max()})
+            bare_rate = measured[-1]["atom_steps_per_s"]
+            for row in measured:
+                row["ratio_to_bare_1rank"] = row["atom_steps_per_s"] / bare_rate
+            rows += measured
+            print(pd.DataFrame(measured)[["beads", "deck", "ranks", "atom_steps_per_s",
+                                          "ratio_to_bare_1rank"]].to_string(index=False),
+                  flush=True)
+    report(pd.DataFrame(rows), args.out)
+
+
+if __name__ == "__main__":
+    main()
