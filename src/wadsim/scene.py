@@ -25,6 +25,16 @@ PAPER_REFERENCE_DENSITY = 2.93e-3
 GENERATION_FRACTION = 0.5
 
 
+def derived_defaults(persistence_length: float, bead_spacing: float,
+                     reference_density: float) -> dict[str, float]:
+    """The generation values that default to functions of L_p, b and ρ0 (the paper's
+    proportions: L = 5 L_p, 1500 L_p of fibre)."""
+    return {"box_side": 5.0 * persistence_length,
+            "total_length": 1500.0 * persistence_length, "step_length": bead_spacing,
+            "generation_density": GENERATION_FRACTION * reference_density,
+            "self_exclusion_length": 3.0 * bead_spacing}
+
+
 @dataclass(frozen=True)
 class GenerationParameters:
     """How the fibre wad is generated (paper, section 2).
@@ -80,15 +90,16 @@ class GenerationParameters:
     def __post_init__(self) -> None:
         lp = _check_range("persistence_length", self.persistence_length, 1.0, 1e5, unit=" d")
         b = _check_range("bead_spacing", self.bead_spacing, 0.3, 1.0, unit=" d")
-        side = 5.0 * lp if self.box_side is None else _check_range(
-            "box_side", self.box_side, 4.0, 1e6, unit=" d")
-        total = 1500.0 * lp if self.total_length is None else _check_range(
-            "total_length", self.total_length, 2 * b, 1e9, unit=" d")
-        step = b if self.step_length is None else _check_range(
-            "step_length", self.step_length, 0.05, lp / 2, unit=" d (0.05 d to L_p/2)")
         rho0 = _check_range("reference_density", self.reference_density, 0.0, 0.5,
                             lo_open=True, unit=" d^-2")
-        rho_gen = GENERATION_FRACTION * rho0 if self.generation_density is None else \
+        default = derived_defaults(lp, b, rho0)
+        side = default["box_side"] if self.box_side is None else _check_range(
+            "box_side", self.box_side, 4.0, 1e6, unit=" d")
+        total = default["total_length"] if self.total_length is None else _check_range(
+            "total_length", self.total_length, 2 * b, 1e9, unit=" d")
+        step = default["step_length"] if self.step_length is None else _check_range(
+            "step_length", self.step_length, 0.05, lp / 2, unit=" d (0.05 d to L_p/2)")
+        rho_gen = default["generation_density"] if self.generation_density is None else \
             _check_range("generation_density", self.generation_density, 0.0, rho0,
                          lo_open=True, unit=f" d^-2 (below reference_density {rho0:g})")
         if rho_gen >= rho0:
@@ -96,7 +107,8 @@ class GenerationParameters:
                              f" got {rho_gen:g}")
         max_len = None if self.max_fibre_length is None else _check_range(
             "max_fibre_length", self.max_fibre_length, 2 * b, 1e9, unit=" d")
-        excl = 3.0 * b if self.self_exclusion_length is None else _check_range(
+        excl = default["self_exclusion_length"] if self.self_exclusion_length is None \
+            else _check_range(
             "self_exclusion_length", self.self_exclusion_length, b, 10.0,
             unit=f" d (bead_spacing {b:g} to 10)")
         check_int("max_attempts", self.max_attempts, 1, 10000)
@@ -273,11 +285,8 @@ def _unresolved_generation(current: GenerationParameters, flat: dict) -> dict:
     differs from its derived value, e.g. a preset's box_side) is kept, and a value given
     in ``flat`` wins over both."""
     values = current.to_dict()
-    lp, b, rho0 = (current.persistence_length, current.bead_spacing,
-                   current.reference_density)
-    derived = {"box_side": 5.0 * lp, "total_length": 1500.0 * lp, "step_length": b,
-               "generation_density": GENERATION_FRACTION * rho0,
-               "self_exclusion_length": 3.0 * b}
+    derived = derived_defaults(current.persistence_length, current.bead_spacing,
+                               current.reference_density)
     if any(k in flat for k in ("persistence_length", "bead_spacing", "reference_density")):
         for key, value in derived.items():
             if math.isclose(values[key], value, rel_tol=1e-12):
