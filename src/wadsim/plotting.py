@@ -56,12 +56,7 @@ def plot_stress(results, ax=None, label: str | None = None, settled_only: bool =
     ax.plot(loaded["rho_d2"], bottom.where(bottom > 0), "--", color=colour,
             label=None if label else "bottom punch")
     _settled_markers(ax, loaded, "S_top_over_Ef", colour)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("ρ·d²")
-    ax.set_ylabel("S / E_f")
-    ax.legend()
-    return ax
+    return _log_log(ax, "S / E_f")
 
 
 def _settled_markers(ax, table, column: str, colour) -> None:
@@ -90,16 +85,26 @@ def plot_segment_length(results, ax=None, label: str | None = None, geometric: b
         ax.plot(results["rho_d2"], results["lc_geom_over_d"], ":", color=colour,
                 label=None if label else "all contacts")
     if guides and len(shown) >= 2:
-        rho = np.array([shown["rho_d2"].min(), shown["rho_d2"].max()])
-        rho0, lc0 = shown["rho_d2"].iloc[0], shown["lc_over_d"].iloc[0]
-        for slope, style in ((-1.0, (0, (4, 2))), (-0.5, (0, (1, 2)))):
-            ax.plot(rho, lc0 * (rho / rho0) ** slope, color="grey", linewidth=0.8,
-                    linestyle=style, label=f"slope {slope:g}")
+        _slope_guides(ax, shown["rho_d2"].iloc[0], shown["lc_over_d"].iloc[0],
+                      shown["rho_d2"].max())
+    return _log_log(ax, "l_c / d")
+
+
+def _slope_guides(ax, rho0: float, lc0: float, rho1: float) -> None:
+    """Guide lines of slope −1 (ρ·d·l_c = const) and −1/2 (ρ·l_c² = const) through
+    (ρ0, l_c0), drawn up to ρ1."""
+    rho = np.array([rho0, rho1])
+    for slope, style in ((-1.0, (0, (4, 2))), (-0.5, (0, (1, 2)))):
+        ax.plot(rho, lc0 * (rho / rho0) ** slope, color="grey", linewidth=0.8,
+                linestyle=style, label=f"slope {slope:g}")
+
+
+def _log_log(ax, ylabel: str, xlabel: str = "ρ·d²", fontsize=None):
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("ρ·d²")
-    ax.set_ylabel("l_c / d")
-    ax.legend()
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=fontsize)
     return ax
 
 
@@ -155,17 +160,8 @@ def plot_study_lc(cases, ax=None, guides: bool = True):
         if anchor is None and len(t):
             anchor = (t["rho_d2"].iloc[0], t["lc_over_d"].iloc[0], t["rho_d2"].max())
     if guides and anchor is not None:
-        rho0, lc0, rho1 = anchor
-        rho = np.array([rho0, rho1])
-        for slope, style in ((-1.0, (0, (4, 2))), (-0.5, (0, (1, 2)))):
-            ax.plot(rho, lc0 * (rho / rho0) ** slope, color="grey", linewidth=0.8,
-                    linestyle=style, label=f"slope {slope:g}")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("ρ·d²")
-    ax.set_ylabel("l_c / d")
-    ax.legend(fontsize=7)
-    return ax
+        _slope_guides(ax, *anchor)
+    return _log_log(ax, "l_c / d", fontsize=7)
 
 
 def plot_study_stress(cases, ax=None):
@@ -180,12 +176,7 @@ def plot_study_stress(cases, ax=None):
         err = t["S_over_Ef_err"].where(np.isfinite(t["S_over_Ef_err"]), 0)
         ax.errorbar(t["rho_d2"], t["S_over_Ef"], yerr=err, marker=_MARKERS[k % 6],
                     linestyle="-", capsize=2, label=f"{case.label} ({len(case.runs)} runs)")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("ρ·d²")
-    ax.set_ylabel("S / E_f")
-    ax.legend(fontsize=7)
-    return ax
+    return _log_log(ax, "S / E_f", fontsize=7)
 
 
 def plot_experiment(data, cases=(), ax=None):
@@ -202,9 +193,4 @@ def plot_experiment(data, cases=(), ax=None):
         t = case.table[case.table["S_over_Ef"] > 0]
         ax.plot(t["rho_d2"] / case.rho0, t["S_over_Ef"] / t["S_over_Ef"].max(),
                 marker=_MARKERS[k % 6], linestyle="-", label=case.label)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("ρ / ρ0")
-    ax.set_ylabel("S / S_max")
-    ax.legend(fontsize=7)
-    return ax
+    return _log_log(ax, "S / S_max", xlabel="ρ / ρ0", fontsize=7)
