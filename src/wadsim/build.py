@@ -133,7 +133,7 @@ def _units(scene: Scene, coeffs, side: float, top_start: float, total_length: fl
         blocks = start(k, gap)
         # The top punch is defined at the previous frame's gap and moves from there.
         blocks.append((f"{frame.stage}, rho_d2 {frame.density:.4g}", deckmod.frame_lines(
-            frame, 0.0, p.punch_speed, p.force_tolerance, p.ke_tolerance), ""))
+            frame, p.punch_speed, p.force_tolerance, p.ke_tolerance), ""))
         if frame.stage == "reference":
             blocks.append(("reference restart",
                            [f"write_restart {deckmod.REFERENCE_RESTART}"], ""))

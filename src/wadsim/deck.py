@@ -402,18 +402,18 @@ def settle_lines(steps: int, force_tolerance: float, ke_tolerance: float) -> lis
     ]
 
 
-def frame_lines(frame, start_offset: float, speed: float, force_tolerance: float,
+def frame_lines(frame, speed: float, force_tolerance: float,
                 ke_tolerance: float) -> list[str]:
-    """Move the top punch from ``start_offset`` (its displacement so far, ≤ 0) down to the
-    frame's gap at ``speed``; hold it until the frame settles (punch forces agree within
-    ``force_tolerance``, kinetic energy below ``ke_tolerance`` × F·h) or for
-    ``frame.hold_steps``; then record the frame (row, atoms, contacts)."""
+    """Move the top punch down by ``frame.ramp_distance`` at ``speed`` (each frame's setup
+    defines the punch at the previous frame's gap); hold it until the frame settles
+    (punch forces agree within ``force_tolerance``, kinetic energy below ``ke_tolerance``
+    × F·h) or for ``frame.hold_steps``; then record the frame (row, atoms, contacts)."""
     distance = f"{frame.ramp_distance:.17g}"
     return [
         "variable ramp_t0 equal $(time)",
         f"variable ramp_travel equal {speed:.17g}*(time-v_ramp_t0)",
-        f'variable top_dz equal "{start_offset:.17g} - ternary(v_ramp_travel < {distance}, '
-        f'v_ramp_travel, {distance})"',
+        f'variable top_dz equal "-ternary(v_ramp_travel < {distance}, v_ramp_travel, '
+        f'{distance})"',
         f'variable punch_speed equal "ternary(v_ramp_travel < {distance}, {speed:.17g}, 0)"',
         *run_lines(frame.ramp_steps),
         *settle_lines(frame.hold_steps, force_tolerance, ke_tolerance),
