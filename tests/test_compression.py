@@ -130,7 +130,7 @@ TINY = SMOKE.with_settings(["box_side=12.0", "total_length=300.0", "punch_speed=
                             "n_compaction_frames=1", "compaction_ratio=2.0"])
 
 
-def test_the_same_deck_runs_under_mpiexec(tmp_path, mpiexec, lmp_exe):
+def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path, mpiexec, lmp_exe):
     run(tmp_path / "serial", TINY, quiet=True)
     serial = frames_table(tmp_path / "serial")
     mpi_out = tmp_path / "mpi"
@@ -150,6 +150,12 @@ def test_the_same_deck_runs_under_mpiexec(tmp_path, mpiexec, lmp_exe):
     last = table["s_top"].iloc[-1] / serial["s_top"].iloc[-1]
     assert 0.5 < last < 2.0
     assert (mpi_out / "results.csv").is_file()
+    # On the same number of ranks the decomposition and so the order of every sum are
+    # the same: a second run repeats the first to the last bit.
+    again = tmp_path / "mpi_again"
+    run(again, TINY, lmp_command=f"{mpiexec} -n 2 {lmp_exe}", quiet=True, analyse=False)
+    for name in (deckmod.FRAMES_FILE, deckmod.THERMO_FILE):
+        assert (again / name).read_bytes() == (mpi_out / name).read_bytes()
 
 
 def test_run_writes_results_checked_against_lammps(unrelaxed):

@@ -13,7 +13,7 @@ import pytest
 
 from wadsim import deck as deckmod
 from wadsim.build import build
-from wadsim.pipeline import is_complete, resume_point, run
+from wadsim.pipeline import frames_table, is_complete, resume_point, run
 from wadsim.scene import Scene
 
 SMOKE = Scene.preset("smoke")
@@ -47,9 +47,14 @@ def test_a_killed_run_resumes_to_the_same_results(smoke_run, tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not is_complete(out)
-    assert resume_point(out) >= 3
+    after = resume_point(out)
+    assert after >= 3
     run(out, quiet=True)
     assert (out / "log.killed.lammps").is_file()
+    # The energy guards of the resumed deck start from the punch work done before it.
+    work = frames_table(smoke_run)["work"]
+    first = (out / "in.resume").read_text().split(f"variable {deckmod.WORK_BEFORE} equal ")
+    assert float(first[1].split()[0]) == pytest.approx(work[: after + 1].sum(), rel=1e-12)
     # Every frame starts over from a checkpoint, in the uninterrupted run as in the resumed
     # one, so the same commands run from the same state: identical to the last bit.
     for name in (deckmod.FRAMES_FILE, deckmod.THERMO_FILE, "results.csv", "segments.csv",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from wadsim import deck as deckmod
@@ -132,3 +133,36 @@ def test_explicit_values_survive_a_later_change_of_what_defaults_derive_from():
     assert g.generation_density == pytest.approx(0.1)     # derived: 0.5 ρ0, follows
     g = Scene().with_settings(["persistence_length=20"]).generation
     assert (g.box_side, g.total_length) == (100.0, 30000.0)
+
+
+def test_the_initial_energy_of_a_wad_is_its_hertz_contacts():
+    from wadsim.build import _wall_stiffness, initial_energy
+    from wadsim.contacts import ContactLaw
+    from wadsim.generate import generate_wad
+    from wadsim.model import calibrate
+    from wadsim.wad import Wad
+
+    coeffs = calibrate(0.5)
+    # A generated wad keeps beads d apart and d/2 from the walls: it starts with none.
+    assert initial_energy(generate_wad(persistence_length=10, box_side=12,
+                                       total_length=200, seed=1), coeffs) == 0.0
+    # Fibre a along x crosses fibre b along y 0.9 d above it; b lies 0.1 d deep in the
+    # bottom punch. U = (2/5)·F·δ for each contact, bead-pair law and bead-wall law.
+    a = np.array([[4.0, 5.0, 1.3], [4.5, 5.0, 1.3], [5.0, 5.0, 1.3]])
+    b = np.array([[4.5, 4.5, 0.4], [4.5, 5.0, 0.4], [4.5, 5.5, 0.4]])
+    wad = Wad.from_fibres([a, b], box=[10.0, 10.0, 3.0], bead_spacing=0.5)
+    law = ContactLaw(coeffs.contact_modulus, coeffs.poisson_ratio)
+    pair = 0.4 * law.magnitude(np.array([0.9]))[0] * 0.1
+    wall = 3 * 0.4 * _wall_stiffness(coeffs) * 0.1**2.5
+    assert initial_energy(wad, coeffs) == pytest.approx(pair + wall, rel=1e-9)
+
+
+def test_unsettled_frames_from_rho0_on_are_named_in_a_warning():
+    from wadsim.pipeline import unsettled_warning
+
+    table = pd.DataFrame({"frame": [0, 1, 2, 3], "settled": [False, True, False, True],
+                          "stage": ["compaction", "reference", "compression", "compression"],
+                          "force_mismatch": [np.nan, 0.01, 0.25, 0.0]})
+    warning = unsettled_warning(table)
+    assert "1 of 3 frames" in warning and "frames 2;" in warning and "25%" in warning
+    assert unsettled_warning(table.assign(settled=True)) is None

@@ -1,4 +1,5 @@
-"""Runs that go wrong are stopped and explained: fibres driven through each other."""
+"""Runs that go wrong are stopped and explained: fibres driven through each other, energy
+from nowhere, scenes at the extremes."""
 
 from __future__ import annotations
 
@@ -115,14 +116,18 @@ EXTREME_BASE = ["box_side=12.0", "total_length=300.0", "punch_speed=0.02",
     ("contact_modulus_scale=0.01", "raise contact_modulus_scale"),
     # To ρ/ρ0 = 6 (volume fraction 0.47) at this punch speed: beads are driven through.
     ("compaction_ratio=6.0", "reduce punch_speed"),
+    # To ρ/ρ0 = 20 and 40 from ρ0·d² = 0.02 and 0.01 (to volume fraction 0.31): they run,
+    # but at this speed and these holds no frame settles, and the run says so.
+    ("reference_density=0.02 compaction_ratio=20.0", "completes"),
+    ("reference_density=0.01 compaction_ratio=40.0", "completes"),
 ])
 def test_extreme_scenes_complete_or_stop_with_the_knob_to_change(tmp_path, setting, expected):
     import pandas as pd
 
-    from wadsim.pipeline import is_complete, load_build, run
+    from wadsim.pipeline import is_complete, load_build, run, unsettled_warning
     from wadsim.scene import Scene
 
-    scene = Scene.preset("smoke").with_settings(EXTREME_BASE + [setting])
+    scene = Scene.preset("smoke").with_settings(EXTREME_BASE + setting.split())
     if expected == "completes":
         run(tmp_path, scene, quiet=True)
         assert is_complete(tmp_path)
@@ -130,8 +135,57 @@ def test_extreme_scenes_complete_or_stop_with_the_knob_to_change(tmp_path, setti
         assert len(results) == load_build(tmp_path)["n_records"]
         assert np.isfinite(results["S_top_over_Ef"]).all()
         assert results["settled"].dtype == bool       # quasi-staticity is reported
+        loaded = results[results["stage"] != "compaction"]
+        warning = unsettled_warning(results)
+        assert (warning is None) == bool(loaded["settled"].all())
+        if warning:
+            assert "raise relax_steps" in warning
     else:
         with pytest.raises(LammpsRunError, match="the run blew up") as err:
             run(tmp_path, scene, quiet=True)
         assert expected in str(err.value)
         assert not (tmp_path / "results.csv").exists()
+
+
+def _punch_work_bound_deck(tmp_path, jump: float):
+    """The pressed-fibre scene (tests/test_punch_energy.py) with the top punch made to
+    jump down by ``jump`` [d] as the first compression frame starts (the fibre is
+    pressed by ~0.01 d), a move the deck's work account (punch
+    force × the speed it was told) does not see: energy from nowhere, as a numerical
+    blow-up makes it."""
+    import sys
+    from pathlib import Path
+
+    from wadsim.build import build
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_punch_energy import _pressed_scene
+
+    scene, wad = _pressed_scene()
+    build(scene, tmp_path, wad=wad)
+    deck = (tmp_path / "in.wad").read_text()
+    head, sep, tail = deck.partition("# --- compression, rho_d2")   # the first loaded frame
+    ramp = "variable top_dz equal \"-ternary("
+    assert sep and ramp in tail
+    tail = tail.replace(ramp, f"variable top_dz equal \"-{jump!r}-ternary(", 1)
+    (tmp_path / "in.jump").write_text(head + sep + tail)
+    return tmp_path / "in.jump"
+
+
+def test_a_punch_force_the_work_cannot_pay_for_stops_the_run(tmp_path):
+    from wadsim.pipeline import resume_point
+
+    # A 0.03 d jump onto the beads (pressed by ~0.01 d) raises the punch force ~5x and
+    # the stored energy ~15x the punch work: the energy guards must stop the run, while
+    # the overlap guards (beads 0.32 d deep, a force of 0.055 per bead) see nothing.
+    with pytest.raises(LammpsRunError, match="creating energy") as err:
+        run_deck(_punch_work_bound_deck(tmp_path, 0.03), tmp_path, quiet=True)
+    assert deckmod.ENERGY_FIX in err.value.error_line or \
+        deckmod.PUNCH_FORCE_FIX in err.value.error_line
+    # The last good frame's checkpoint is kept, so the run can resume from before it.
+    assert resume_point(tmp_path) is not None
+
+
+def test_without_the_jump_the_energy_guards_stay_silent(tmp_path):
+    # The same deck with a zero jump: every bound holds along a sound trajectory.
+    run_deck(_punch_work_bound_deck(tmp_path, 0.0), tmp_path, quiet=True)

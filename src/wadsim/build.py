@@ -24,7 +24,8 @@ from .datafile import write_data
 from .errors import InputError
 from .fileio import atomic_write_text
 from .generate import generate_wad
-from .model import calibrate
+from .contacts import ContactLaw, near_pairs
+from .model import calibrate, hertz_force
 from .protocol import PUNCH_CLEARANCE, Frame, schedule
 from .scene import Scene
 from .wad import Wad
@@ -73,12 +74,14 @@ class BuildResult:
 
 
 def _setup_blocks(scene: Scene, coeffs, side: float, top_start: float, total_length: float,
-                  *, data_file: str | None = None, restart_file: str | None = None,
+                  *, energy_floor: float, data_file: str | None = None,
+                  restart_file: str | None = None,
                   first: bool = False) -> list[tuple[str, list[str], str]]:
     """Everything a run needs before its first step, from the data file (``first``: the
     run's start; otherwise a rest-shape reset, which keeps step and time) or from a
     checkpoint (``restart_file``, which holds step and time). Only the first setup starts
-    the thermo and frames files; the others append to them."""
+    the thermo and frames files; the others append to them. ``energy_floor``: the energy
+    the wad starts with (:func:`initial_energy`) plus a small allowance."""
     p = scene.protocol
     carry = ["reset_timestep ${reset_step} time ${reset_time}"] \
         if data_file is not None and not first else []
@@ -93,14 +96,40 @@ def _setup_blocks(scene: Scene, coeffs, side: float, top_start: float, total_len
         ("output", deckmod.thermo_lines(
             p.thermo_every, {"gap": "v_gap", "rho_d2": "v_rho_d2", "s_top": "v_s_top",
                              "s_bottom": "v_s_bottom"}, append=not first), ""),
-        ("guards", deckmod.guard_lines(min(p.thermo_every, 100)) + _overlap_guard(coeffs),
-         ""),
+        ("guards", deckmod.guard_lines(min(p.thermo_every, 100)) + _overlap_guard(coeffs)
+         + deckmod.energy_guard_lines(_wall_stiffness(coeffs), energy_floor), ""),
     ]
 
 
 def _overlap_guard(coeffs) -> list[str]:
     limit = deckmod.max_overlap(coeffs.bead_spacing)
     return deckmod.overlap_guard_lines(limit, deckmod.overlap_force_limit(coeffs, limit))
+
+
+def _wall_stiffness(coeffs) -> float:
+    """k of a bead–wall Hertz contact, F = k·δ^{3/2} (R = d/2, the wall modulus)."""
+    return hertz_force(1.0, 0.5, coeffs.wall_modulus, coeffs.poisson_ratio)
+
+
+#: Overlap [d] of the bead–wall contact whose energy the energy guards allow on top of the
+#: wad's initial energy: far below any contact the analysis resolves, far above roundoff.
+_ENERGY_ALLOWANCE_OVERLAP = 1e-3
+
+
+def initial_energy(wad: Wad, coeffs) -> float:
+    """Hertz energy U = (2/5)·F·δ of the wad's contacts before the run [E_f·d³]: bead
+    pairs (model exclusions as in :mod:`wadsim.contacts`) and beads against the lateral
+    walls and the bottom punch. A generated wad has none; a hand-made one may."""
+    law = ContactLaw(coeffs.contact_modulus, coeffs.poisson_ratio)
+    pairs, is_contact = near_pairs(wad.positions, wad.fibre_id, wad.contour,
+                                   wad.bead_spacing)
+    overlap = 1.0 - pairs.distance[is_contact]
+    energy = float(np.sum(0.4 * law.magnitude(pairs.distance[is_contact]) * overlap))
+    x, y, z = wad.positions.T
+    side = float(wad.box[0])
+    wall_gap = np.concatenate([x, side - x, y, side - y, z])
+    wall_overlap = np.clip(0.5 - wall_gap, 0.0, None)
+    return energy + float(np.sum(0.4 * _wall_stiffness(coeffs) * wall_overlap**2.5))
 
 
 @dataclass
@@ -114,16 +143,22 @@ class _Unit:
 
 
 def _units(scene: Scene, coeffs, side: float, top_start: float, total_length: float,
-           frames: list[Frame]) -> list[_Unit]:
+           frames: list[Frame], energy_floor: float, first: int = 0,
+           work_before: float = 0.0) -> list[_Unit]:
+    """The deck's units; unit ``first`` starts a fresh LAMMPS, whose energy account is
+    set to ``work_before`` (the others carry the previous setup's punch work)."""
     p = scene.protocol
     units: list[_Unit] = []
 
     def start(k: int, gap: float) -> list[tuple[str, list[str], str]]:
+        account = deckmod.carry_work_lines(work_before if k == first else None)
         if k == 0:
-            return _setup_blocks(scene, coeffs, side, gap, total_length, data_file=DATA_FILE,
-                                 first=True)
-        return [("reload", ["clear"], f"start over from the checkpoint of frame {k - 1}")] + \
-            _setup_blocks(scene, coeffs, side, gap, total_length,
+            return [("energy account", account, "")] + _setup_blocks(
+                scene, coeffs, side, gap, total_length, energy_floor=energy_floor,
+                data_file=DATA_FILE, first=True)
+        return [("reload", account + ["clear"],
+                 f"start over from the checkpoint of frame {k - 1}")] + \
+            _setup_blocks(scene, coeffs, side, gap, total_length, energy_floor=energy_floor,
                           restart_file=deckmod.CHECKPOINT.format(k - 1))
 
     gap = top_start
@@ -148,7 +183,7 @@ def _units(scene: Scene, coeffs, side: float, top_start: float, total_length: fl
             blocks.append((f"rest-shape reset {it + 1}", deckmod.reset_lines(), ""))
             blocks += [(f"{name} (reset {it + 1})", lines, why) for name, lines, why in
                        _setup_blocks(scene, coeffs, side, gap, total_length,
-                                     data_file=deckmod.RELAX_DATA)]
+                                     energy_floor=energy_floor, data_file=deckmod.RELAX_DATA)]
             blocks.append((f"relax {it + 1}", deckmod.settle_lines(
                 p.relax_steps, p.force_tolerance, p.ke_tolerance), ""))
         blocks.append(("relaxed reference", deckmod.record_lines(
@@ -159,10 +194,12 @@ def _units(scene: Scene, coeffs, side: float, top_start: float, total_length: fl
 
 
 def compression_deck(scene: Scene, coeffs, side: float, top_start: float,
-                     total_length: float, frames: list[Frame], *,
-                     resume_after: int | None = None) -> deckmod.Deck:
+                     total_length: float, frames: list[Frame], *, energy_floor: float,
+                     resume_after: int | None = None,
+                     work_before: float = 0.0) -> deckmod.Deck:
     """The deck of a compression run (see :mod:`wadsim.protocol`), or with
-    ``resume_after`` = k the rest of it from frame k's checkpoint.
+    ``resume_after`` = k the rest of it from frame k's checkpoint (``work_before``: the
+    top punch's work up to there, for the energy guards).
 
     Each frame is recorded and checkpointed; every later frame starts over from that
     checkpoint (``clear``, ``read_restart``, setup), so a resumed run repeats exactly what
@@ -173,8 +210,9 @@ def compression_deck(scene: Scene, coeffs, side: float, top_start: float,
     Then a frame at ρ0 is recorded (stage ``relaxed``) and compression goes on from there.
     """
     p = scene.protocol
-    units = _units(scene, coeffs, side, top_start, total_length, frames)
     first = 0 if resume_after is None else resume_after + 1
+    units = _units(scene, coeffs, side, top_start, total_length, frames, energy_floor,
+                   first, work_before)
     if not 0 <= first <= len(units):
         raise InputError(f"resume_after must be a recorded frame, 0..{len(units) - 1}, "
                          f"got {resume_after}")
@@ -239,7 +277,10 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> Build
     write_data(out / DATA_FILE, wad, coeffs, box_lo=[0.0, 0.0, 0.0],
                box_hi=[side, side, top_start + 1.0],
                allow_inexact=scene.model.allow_inexact)
-    deck = compression_deck(scene, coeffs, side, top_start, total_length, frames)
+    energy_floor = initial_energy(wad, coeffs) + 0.4 * _wall_stiffness(coeffs) * \
+        _ENERGY_ALLOWANCE_OVERLAP**2.5
+    deck = compression_deck(scene, coeffs, side, top_start, total_length, frames,
+                            energy_floor=energy_floor)
     deck.write(out / DECK_FILE)
     atomic_write_text(out / SCENE_FILE, scene.to_toml())
     rate = ATOM_STEPS_PER_S[coeffs.representation]
@@ -252,14 +293,17 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> Build
     info = {**{k: v for k, v in asdict(result).items() if k not in ("out", "frames")},
             "frames": [asdict(f) for f in frames], "total_length": total_length,
             "n_records": len(frames) + (scene.protocol.reference == "relaxed"),
-            "timestep": coeffs.timestep, "coefficients": coeffs.to_dict()}
+            "timestep": coeffs.timestep, "coefficients": coeffs.to_dict(),
+            "energy_floor": energy_floor}
     atomic_write_text(out / BUILD_FILE, json.dumps(info, indent=1))
     return result
 
 
-def write_resume_deck(out: str | os.PathLike, after: int) -> tuple[Path, int]:
+def write_resume_deck(out: str | os.PathLike, after: int,
+                      work_before: float) -> tuple[Path, int]:
     """Write ``OUT/in.resume``, the deck of ``out`` from frame ``after``'s checkpoint on
-    (the scene and frames are read back from the build); returns it and its steps."""
+    (the scene and frames are read back from the build; ``work_before``: the punch work
+    of frames 0..after); returns it and its steps."""
     out = Path(out)
     try:
         info = json.loads((out / BUILD_FILE).read_text())
@@ -269,5 +313,7 @@ def write_resume_deck(out: str | os.PathLike, after: int) -> tuple[Path, int]:
     coeffs = calibrate(scene.generation.bead_spacing, scene.model)
     frames = [Frame(**f) for f in info["frames"]]
     deck = compression_deck(scene, coeffs, float(info["box"][0]), float(info["top_start"]),
-                            float(info["total_length"]), frames, resume_after=after)
+                            float(info["total_length"]), frames,
+                            energy_floor=float(info["energy_floor"]), resume_after=after,
+                            work_before=work_before)
     return deck.write(out / RESUME_DECK_FILE), deck.total_steps

@@ -41,6 +41,15 @@ INTERRUPT_RESTART = "interrupted.restart"
 NONFINITE_FIX = "wadsim_nonfinite"
 OVERLAP_FIX = "wadsim_overlap"
 OVERLAP_FORCE_FIX = "wadsim_overlap_force"
+ENERGY_FIX = "wadsim_energy"
+PUNCH_FORCE_FIX = "wadsim_punch_force"
+#: Variable holding the top punch's work before the current setup: the punch-work fix
+#: starts from zero at each setup, and ``clear`` keeps variables, so each setup adds the
+#: last one's work to it (:func:`carry_work_lines`).
+WORK_BEFORE = "wadsim_work_before"
+#: A sound run never has more energy than the punch put in; the guards allow twice that
+#: (Verlet's energy fluctuations at the default timestep are a few per cent).
+ENERGY_MARGIN = 2.0
 #: Steps between the exact check of the deepest bead overlap (``compute pair/local`` costs
 #: about two pair-force evaluations: every 100 steps adds ~2 % on the smoke preset) and
 #: between the cheap check of the largest force on a bead, which catches fast events.
@@ -191,6 +200,51 @@ def overlap_guard_lines(limit: float, force_limit: float, every: int = OVERLAP_E
         "variable wadsim_fmax equal fmax",
         f"fix {OVERLAP_FORCE_FIX} all halt {force_every} v_wadsim_fmax > "
         f"{force_limit:.17g} error hard message yes",
+    ]
+
+
+def carry_work_lines(work_before: float | None = None) -> list[str]:
+    """Before a ``clear``: add the current setup's punch work to :data:`WORK_BEFORE`; or,
+    with ``work_before``, set it (a run's start: 0; a resumed run: the frames table's sum)."""
+    if work_before is not None:
+        return [f"variable {WORK_BEFORE} equal {float(work_before):.17g}"]
+    return [f"variable {WORK_BEFORE} equal $(v_{WORK_BEFORE}+v_work:%.17g)"]
+
+
+def energy_guard_lines(wall_stiffness: float, energy_floor: float,
+                       every: int = OVERLAP_EVERY) -> list[str]:
+    """Stop the run with an error when it has more energy than the top punch put in.
+
+    Nothing else does work on the wad (the bottom punch and the lateral walls are fixed;
+    damping and drag only remove energy) and a generated wad starts at rest without
+    overlaps, so kinetic plus stored energy can never exceed the punch work
+    W = :data:`WORK_BEFORE` + ``v_work``: energy from elsewhere is a numerical blow-up.
+    Two checks, every ``every`` steps, with :data:`ENERGY_MARGIN` on W plus
+    ``energy_floor`` (for a wad that starts with tiny contacts):
+
+    - kinetic energy ≤ margin·W + floor;
+    - each punch's force F = Σ F_i ≤ n^{2/5}·k^{2/5}·(5U/2)^{3/5} with U = margin·W +
+      floor, n the beads touching it and k = ``wall_stiffness`` (F_i = k·δ_i^{3/2}). A
+      Hertz contact stores U_i = (2/5)·k^{-2/3}·F_i^{5/3}, and by Hölder's inequality n
+      contacts storing U in all press with at most that force: a punch-force jump that
+      the work done cannot pay for.
+
+    Both bounds hold for any sound trajectory however far from equilibrium; they catch
+    runs that create energy, not runs that are merely too fast (the settle test measures
+    those).
+    """
+    budget = f"({ENERGY_MARGIN:.17g}*(v_{WORK_BEFORE}+v_work)+{energy_floor:.17g})"
+    factor = f"{wall_stiffness:.17g}^0.4*(2.5*{budget})^0.6"
+    return [
+        f"variable wadsim_energy_excess equal \"ke > {budget}\"",
+        f"fix {ENERGY_FIX} all halt {every} v_wadsim_energy_excess > 0 error hard message yes",
+        "compute wadsim_top_n all reduce sum f_wadsim_top[1]",
+        "compute wadsim_bottom_n all reduce sum f_wadsim_bottom[1]",
+        "variable wadsim_punch_excess equal "
+        f"\"(abs(c_wadsim_top_fz) > c_wadsim_top_n^0.4*{factor}) || "
+        f"(abs(c_wadsim_bottom_fz) > c_wadsim_bottom_n^0.4*{factor})\"",
+        f"fix {PUNCH_FORCE_FIX} all halt {every} v_wadsim_punch_excess > 0 "
+        "error hard message yes",
     ]
 
 
@@ -356,6 +410,7 @@ def reset_lines() -> list[str]:
         f"write_data {RELAX_DATA} nocoeff",
         "variable reset_step equal $(step)",
         "variable reset_time equal $(time)",
+        *carry_work_lines(),
         "clear",
     ]
 

@@ -74,6 +74,22 @@ def frames_table(out: str | os.PathLike) -> pd.DataFrame:
     return table[order]
 
 
+def unsettled_warning(table: pd.DataFrame) -> str | None:
+    """A one-line warning when frames from ρ0 on did not settle within their hold (the
+    frames before ρ0 cannot: the bottom punch feels nothing yet), or None. Takes the frames
+    or the results table."""
+    mismatch = "force_mismatch"
+    loaded = table[table["stage"] != "compaction"]
+    bad = loaded[~loaded["settled"].astype(bool)]
+    if bad.empty:
+        return None
+    worst = np.nanmax(bad[mismatch].to_numpy()) if bad[mismatch].notna().any() else np.nan
+    return (f"{len(bad)} of {len(loaded)} frames from rho0 on did not settle (frames "
+            f"{', '.join(str(int(k)) for k in bad['frame'])}; punch forces up to "
+            f"{worst:.0%} apart): they are not quasi-static; raise relax_steps or lower "
+            "punch_speed")
+
+
 def is_complete(out: str | os.PathLike) -> bool:
     """True if the run in ``out`` recorded every frame and wrote its final restart."""
     out = Path(out)
@@ -157,7 +173,8 @@ def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | No
             deck, steps = out / DECK_FILE, info["total_steps"]
         else:
             _roll_back(out, after)
-            deck, steps = write_resume_deck(out, after)
+            work = float(read_thermo(out / deckmod.FRAMES_FILE)["work"].sum())
+            deck, steps = write_resume_deck(out, after, work)
             if not quiet:
                 print(f"resuming {out} from the checkpoint of frame {after}")
         try:

@@ -158,6 +158,11 @@ _HALT_REASONS = {
     deckmod.OVERLAP_FIX: "two beads overlap deeper than a sound contact allows{at}, so "
                          "fibres are passing through each other (reduce punch_speed or the "
                          "timestep, or raise contact_modulus_scale)",
+    deckmod.ENERGY_FIX: "the kinetic energy grew beyond the work the punch has done{at}, "
+                        "so the integration is creating energy (reduce the timestep)",
+    deckmod.PUNCH_FORCE_FIX: "a punch force jumped beyond what the work done on the wad can "
+                             "produce{at}, so the integration is creating energy (reduce "
+                             "the timestep or punch_speed)",
 }
 
 
