@@ -30,14 +30,20 @@ CASES = (("unrelaxed_rho0", "unrelaxed", 1.0), ("relaxed_rho0", "relaxed", 1.0),
          ("relaxed_2rho0", "relaxed", 2.0))
 
 
-def tasks(preset: str, settings: list[str], realizations: int, study: Path):
+def tasks(preset: str, settings: list[str], realizations: int, study: Path,
+          same_final_density: bool = False):
+    """(run folder, scene) of every run. With ``same_final_density`` every case ends at the
+    first case's ρ_max (the 2·ρ0 case then has half the compaction ratio)."""
     base = Scene.preset(preset).with_settings(settings)
     rho0 = base.generation.reference_density
+    ratio = base.protocol.compaction_ratio
     for name, reference, factor in CASES:
         for seed in range(1, realizations + 1):
             scene = base.with_settings([f'reference="{reference}"',
                                         f"reference_density={rho0 * factor!r}",
-                                        f"seed={seed}"])
+                                        f"seed={seed}"]
+                                       + ([f"compaction_ratio={ratio / factor!r}"]
+                                          if same_final_density else []))
             yield study / name / f"seed{seed}", scene
 
 
@@ -48,6 +54,9 @@ def main() -> int:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="scene override for every run (repeatable)")
     parser.add_argument("--realizations", type=int, default=3)
+    parser.add_argument("--same-final-density", action="store_true",
+                        help="end every case at the first case's rho_max (the 2 rho0 case "
+                             "then compresses by half the ratio)")
     parser.add_argument("--task", type=int, help="run only this run (0-based index)")
     parser.add_argument("--lmp", help="LAMMPS command, e.g. 'mpiexec -n 8 lmp' (default: "
                                       "LAMMPS in-process)")
@@ -55,7 +64,8 @@ def main() -> int:
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args()
     try:
-        todo = list(tasks(args.preset, args.set, args.realizations, args.output))
+        todo = list(tasks(args.preset, args.set, args.realizations, args.output,
+                          args.same_final_density))
         if args.task is not None:
             if not 0 <= args.task < len(todo):
                 raise WadsimError(f"--task must be in [0, {len(todo) - 1}], got {args.task}")
@@ -66,8 +76,7 @@ def main() -> int:
                 run(out, scene, lmp_command=args.lmp, quiet=args.quiet)
                 print(f"{out}: done ({time.monotonic() - start:.0f} s)", flush=True)
         if args.task is None:
-            report([out for out, _ in tasks(args.preset, args.set, args.realizations,
-                                            args.output)], args.output / "report")
+            report([out for out, _ in todo], args.output / "report")
     except WadsimError as exc:
         print(f"reproduce_paper: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,239 @@
+"""What each approximation knob costs and what it buys: one knob at a time around a reference.
+
+Every variant is the base scene (default: the ``smoke`` preset) with the reference settings
+(:data:`REFERENCE`, the accurate end of each axis) and one knob changed (:data:`VARIANTS`),
+run for seeds 1..n; each run is a ``wadsim run`` folder ``OUT/<variant>/seed<k>`` (a
+complete one is not run again, so the benchmark resumes where it stopped). Measured per
+variant, averaged over seeds:
+
+- cost: LAMMPS wall time of the run (without the analysis), steps, atom-steps/s, and the
+  wall time ``wadsim build`` estimated (every hold to its end), as estimate / measured;
+- error against the reference, over the frames from ρ0 on (every variant records them at
+  the same densities): mean and max relative difference of the seed-averaged S(ρ) (where
+  the reference's S is at least 10 % of its final value) and l_c(ρ), and the change of
+  the l_c slope d log l_c / d log ρ and of the stress exponent n (ΔS = K(ρ^n − ρ0^n), n
+  free) fitted over those frames;
+- the noise floor: the reference's own seed-to-seed relative standard error, frame by
+  frame (mean and max). A difference of two n-seed means has noise √2 times that, so an
+  error below ~2√2 × the floor is not resolved by this many seeds;
+- quasi-staticity: the fraction of those frames that settled;
+- the Pareto front over (wall time, larger of the two mean errors).
+
+    python scripts/bench_accuracy.py -o bench/accuracy [--seeds 3] [--jobs 2]
+    python scripts/bench_accuracy.py -o bench/accuracy --only reference bead_spacing=1.0
+
+Writes ``OUT/accuracy.csv`` (one row per variant) and prints it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from benchtools import report
+
+from wadsim.errors import LammpsRunError
+from wadsim.scaling import combine_realizations, fit_power_law, fit_stress
+from wadsim.scene import Scene
+
+#: The accurate end of every axis (the base preset's other keys stay as they are).
+REFERENCE = {"bead_spacing": 0.5, "representation": "bpm", "axial_stiffness_scale": 1.0,
+             "timestep_fraction": 0.1, "punch_speed": 0.003, "force_tolerance": 0.01,
+             "damping": 0.5}
+#: One knob changed from the reference in each variant.
+VARIANTS = [
+    ("bead_spacing", 2 / 3), ("bead_spacing", 1.0),
+    ("representation", "angle"),                 # cosine/shift: inexact for crimped fibres
+    ("axial_stiffness_scale", 0.1),
+    ("timestep_fraction", 0.2), ("timestep_fraction", 0.4),
+    ("punch_speed", 0.01),
+    ("force_tolerance", 0.05),
+    ("damping", 0.8),
+]
+BENCH_FILE = "bench.json"
+
+
+def _label(knob: str, value) -> str:
+    return "reference" if knob == "reference" else \
+        f"{knob}={value:.4g}" if isinstance(value, float) else f"{knob}={value}"
+
+
+def _scene(base: Scene, knob: str, value, seed: int) -> Scene:
+    settings = {**REFERENCE, "seed": seed}
+    if knob != "reference":
+        settings[knob] = value
+    if settings["representation"] == "angle":
+        settings["allow_inexact"] = True
+    def toml(v) -> str:
+        return ("true" if v else "false") if isinstance(v, bool) else \
+            f'"{v}"' if isinstance(v, str) else repr(v)
+
+    return base.with_settings([f"{k}={toml(v)}" for k, v in settings.items()])
+
+
+def _run_one(out: Path, scene: Scene) -> dict:
+    """Run (unless done before) and analyse one variant and seed; its timing is kept in
+    ``bench.json`` so a resumed benchmark does not need to rerun it."""
+    from wadsim.analysis import analyze
+    from wadsim.pipeline import load_build, run
+
+    record = out / BENCH_FILE
+    if record.is_file():
+        return json.loads(record.read_text())
+    start = time.perf_counter()
+    try:
+        table = run(out, scene, quiet=True, analyse=False)
+    except LammpsRunError as exc:
+        info = {"status": f"failed: {str(exc).split(':')[0]}"}
+    else:
+        wall = time.perf_counter() - start
+        analyze(out)
+        build = load_build(out)
+        steps = int(table["step"].iloc[-1])
+        info = {"status": "ok", "wall_s": wall, "steps": steps, "n_beads": build["n_beads"],
+                "estimated_wall_s": build["estimated_wall_s"],
+                "atom_steps_per_s": build["n_beads"] * steps / wall}
+    record.write_text(json.dumps(info))
+    return info
+
+
+def _loaded(results: pd.DataFrame) -> pd.DataFrame:
+    return results[results["stage"] != "compaction"].reset_index(drop=True)
+
+
+def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.abs(a - b) / np.abs(b)
+    return r[np.isfinite(r)]
+
+
+#: S is compared where the reference's S is at least this fraction of its last frame's: near
+#: the onset of load transmission S is a small difference of large fluctuations, and
+#: relative errors there say nothing about the knob.
+S_COMPARED_FRACTION = 0.1
+
+
+def _compared(ref: pd.DataFrame, column: str) -> np.ndarray:
+    """Frames of the reference over which ``column`` is compared."""
+    values = ref[column].to_numpy()
+    if column != "S_over_Ef":
+        return np.isfinite(values)
+    return values >= S_COMPARED_FRACTION * values[-1]
+
+
+def _summary(values: np.ndarray) -> tuple[float, float]:
+    return (float(np.mean(values)), float(np.max(values))) if len(values) else (np.nan, np.nan)
+
+
+def _fits(combined: pd.DataFrame) -> tuple[float, float]:
+    rho = combined["rho_d2"].to_numpy()
+    slope = fit_power_law(rho, combined["lc_over_d"].to_numpy())["slope"]
+    s = combined["S_over_Ef"].to_numpy()
+    n = fit_stress(rho, s - s[0], rho0=rho[0])["n"]
+    return slope, n
+
+
+def evaluate(out: Path, labels: list[str], seeds: int) -> pd.DataFrame:
+    """The accuracy table from the finished runs under ``out``."""
+    columns = ["S_over_Ef", "lc_over_d", "settled"]
+    combined, costs = {}, {}
+    for label in labels:
+        infos = [json.loads((out / label / f"seed{k}" / BENCH_FILE).read_text())
+                 for k in range(1, seeds + 1)]
+        costs[label] = infos
+        if all(i["status"] == "ok" for i in infos):
+            tables = [_loaded(pd.read_csv(out / label / f"seed{k}" / "results.csv"))
+                      for k in range(1, seeds + 1)]
+            for t in tables:
+                t["settled"] = t["settled"].astype(float)
+            combined[label] = combine_realizations(tables, columns)
+    ref = combined.get("reference")
+    rows = []
+    for label in labels:
+        infos = costs[label]
+        row = {"variant": label, "status": next((i["status"] for i in infos
+                                                 if i["status"] != "ok"), "ok")}
+        ok = [i for i in infos if i["status"] == "ok"]
+        if ok:
+            wall = np.mean([i["wall_s"] for i in ok])
+            row.update(wall_s=wall, steps=np.mean([i["steps"] for i in ok]),
+                       n_beads=np.mean([i["n_beads"] for i in ok]),
+                       M_atom_steps_per_s=np.mean([i["atom_steps_per_s"] for i in ok]) / 1e6,
+                       estimate_over_measured=np.mean([i["estimated_wall_s"] / i["wall_s"]
+                                                       for i in ok]))
+        if label in combined and ref is not None:
+            c = combined[label]
+            row["settled_fraction"] = float(c["settled"].mean())
+            for name, col in (("S", "S_over_Ef"), ("lc", "lc_over_d")):
+                keep = _compared(ref, col)
+                row[f"{name}_err_mean"], row[f"{name}_err_max"] = _summary(
+                    _relative(c[col].to_numpy()[keep], ref[col].to_numpy()[keep]))
+            slope, n = _fits(c)
+            ref_slope, ref_n = _fits(ref)
+            row.update(lc_slope=slope, d_lc_slope=slope - ref_slope, n=n, d_n=n - ref_n)
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    if ref is not None:
+        for name, col in (("S", "S_over_Ef"), ("lc", "lc_over_d")):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                floor = (ref[f"{col}_err"] / ref[col].abs()).to_numpy()[_compared(ref, col)]
+            table[f"{name}_noise_mean"], table[f"{name}_noise_max"] = _summary(
+                floor[np.isfinite(floor)])
+        table["pareto"] = _pareto(table)
+    return table
+
+
+def _pareto(table: pd.DataFrame) -> pd.Series:
+    """True for variants that no other variant beats in both wall time and error (the
+    larger of the mean S and l_c errors; the reference has error 0)."""
+    err = table[["S_err_mean", "lc_err_mean"]].max(axis=1).to_numpy()
+    wall = table["wall_s"].to_numpy() if "wall_s" in table else np.full(len(table), np.nan)
+    ok = np.isfinite(err) & np.isfinite(wall)
+    front = np.zeros(len(table), bool)
+    for i in np.flatnonzero(ok):
+        beaten = ok & (wall <= wall[i]) & (err <= err[i]) & ((wall < wall[i]) | (err < err[i]))
+        front[i] = not beaten.any()
+    return pd.Series(front, index=table.index)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("-o", "--output", type=Path, required=True)
+    parser.add_argument("--preset", default="smoke", help="base scene (default: smoke)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="change the base scene (repeatable)")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--jobs", type=int, default=2, help="runs at once (one core each)")
+    parser.add_argument("--only", nargs="+", help="variant labels to run (default: all)")
+    args = parser.parse_args()
+    base = Scene.preset(args.preset).with_settings(args.set)
+    variants = [("reference", None)] + VARIANTS
+    labels = [_label(k, v) for k, v in variants]
+    if args.only:
+        unknown = set(args.only) - set(labels)
+        if unknown:
+            print(f"bench_accuracy: --only must name variants of {labels}, got "
+                  f"{sorted(unknown)}", file=sys.stderr)
+            return 2
+        variants = [kv for kv, label in zip(variants, labels) if label in args.only]
+        labels = [_label(k, v) for k, v in variants]
+    todo = [(args.output / _label(k, v) / f"seed{s}", _scene(base, k, v, s))
+            for k, v in variants for s in range(1, args.seeds + 1)]
+    # Slowest first, so that the last runs to finish are short ones.
+    todo.sort(key=lambda t: -t[1].generation.total_length / t[1].generation.bead_spacing**2)
+    with ProcessPoolExecutor(args.jobs, max_tasks_per_child=1) as pool:
+        for (out, _), info in zip(todo, pool.map(_run_one, *zip(*todo))):
+            print(f"{out}: {info['status']}"
+                  + (f" ({info['wall_s']:.0f} s)" if "wall_s" in info else ""), flush=True)
+    report(evaluate(args.output, labels, args.seeds), args.output / "accuracy.csv")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
