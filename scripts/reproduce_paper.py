@@ -61,6 +61,8 @@ def main() -> int:
     parser.add_argument("--lmp", help="LAMMPS command, e.g. 'mpiexec -n 8 lmp' (default: "
                                       "LAMMPS in-process)")
     parser.add_argument("--report-only", action="store_true")
+    parser.add_argument("--settled-only", action="store_true",
+                        help="report only frames that settled in every realization")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args()
     try:
@@ -76,7 +78,8 @@ def main() -> int:
                 run(out, scene, lmp_command=args.lmp, quiet=args.quiet)
                 print(f"{out}: done ({time.monotonic() - start:.0f} s)", flush=True)
         if args.task is None:
-            report([out for out, _ in todo], args.output / "report")
+            report([out for out, _ in todo], args.output / "report",
+                   settled_only=args.settled_only)
     except WadsimError as exc:
         print(f"reproduce_paper: {exc}", file=sys.stderr)
         return 2

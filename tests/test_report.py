@@ -108,3 +108,25 @@ def test_report_cli_errors_are_one_line(study, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "wadsim", "report", str(tmp_path / "none"),
                            "-o", str(tmp_path / "f")], capture_output=True, text=True)
     assert proc.returncode == 2 and "results.csv is missing" in proc.stderr
+
+
+def test_settled_only_keeps_rho0_and_the_frames_settled_in_every_realization(study):
+    from wadsim.errors import InputError
+
+    tmp, outs = study
+    unrelaxed = [o for o in outs if o.name.startswith("unrelaxed")]
+    with pytest.raises(InputError, match="settled"):
+        report(unrelaxed, tmp / "none", settled_only=True)   # no settled column yet
+    for k, out in enumerate(unrelaxed):
+        table = pd.read_csv(out / "results.csv")
+        settled = np.ones(len(table), bool)
+        settled[[0, 1 + k]] = False        # ρ0 never settles; one other frame per seed
+        table.assign(settled=settled).to_csv(out / "results.csv", index=False)
+    every = report(unrelaxed, tmp / "all")
+    kept = report(unrelaxed, tmp / "settled", settled_only=True)
+
+    def points(fits):
+        return fits[(fits["quantity"] == "lc") & (fits["regime"] == "all")]["n_points"].iloc[0]
+
+    # Frames 1, 2 and 3 each failed in one realization: 3 of 16 frames go, ρ0 stays.
+    assert points(every) == len(RHO) and points(kept) == len(RHO) - 3

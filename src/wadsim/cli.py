@@ -108,7 +108,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from .report import report
 
     ranges = [tuple(r) for r in args.experiment_range or []]
-    report(args.runs, args.output, experiment=args.experiment, experiment_ranges=ranges)
+    report(args.runs, args.output, experiment=args.experiment, experiment_ranges=ranges,
+           settled_only=args.settled_only)
     print(f"fits and figures written to {args.output}")
     return EXIT_OK
 
@@ -169,6 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--experiment-range", nargs=2, type=float, action="append",
                      metavar=("LO", "HI"), help="fit the experiment's n over this range of "
                                                 "rho/rho0 (repeatable)")
+    rep.add_argument("--settled-only", action="store_true",
+                     help="fit and draw only the frames that settled in every realization")
     rep.set_defaults(func=_cmd_report)
     return parser
 

@@ -58,8 +58,11 @@ def _read_run(out: Path) -> tuple[dict, pd.DataFrame]:
     return Scene.load(out / "scene.toml").to_flat(), table
 
 
-def load_cases(outs: list[str | os.PathLike]) -> list[Case]:
-    """Group run folders into cases (same scene but the seed) and combine each."""
+def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False) -> list[Case]:
+    """Group run folders into cases (same scene but the seed) and combine each. The
+    combined table has ``settled`` (the fraction of realizations whose frame settled)
+    when the results have it; ``settled_only`` keeps only the first frame (ρ0, the zero
+    of ΔS) and the frames that settled in every realization."""
     groups: dict[tuple, list[tuple[Path, dict, pd.DataFrame]]] = {}
     for out in map(Path, outs):
         scene, table = _read_run(out)
@@ -77,7 +80,17 @@ def load_cases(outs: list[str | os.PathLike]) -> list[Case]:
                 raise FileFormatError(f"{out}/results.csv has no '{start}' frame")
             tables.append(table.iloc[int(np.flatnonzero(stages == start)[0]):]
                           .reset_index(drop=True))
-        combined = combine_realizations(tables, ["lc_over_d", "lc_geom_over_d", "S_over_Ef"])
+        columns = ["lc_over_d", "lc_geom_over_d", "S_over_Ef"]
+        if all("settled" in t for t in tables):
+            tables = [t.assign(settled=t["settled"].astype(float)) for t in tables]
+            columns.append("settled")
+        combined = combine_realizations(tables, columns)
+        if settled_only:
+            if "settled" not in combined:
+                raise InputError(f"settled_only needs results with a 'settled' column; "
+                                 f"{members[0][0]}/results.csv has none")
+            keep = (combined.index == 0) | (combined["settled"] == 1.0)
+            combined = combined[keep].reset_index(drop=True)
         label = f"{reference}, rho0·d² = {rho0:.3g}"
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
@@ -194,7 +207,11 @@ def experiment_fits(path: str | os.PathLike, ranges: list[tuple[float, float]]) 
 def summary(cases: list[Case], fits: pd.DataFrame) -> str:
     lines = []
     for case in cases:
-        lines.append(f"{case.label}: {len(case.runs)} realization(s); paper: "
+        settled = ""
+        if "settled" in case.table:
+            done = int((case.table["settled"] == 1.0).sum())
+            settled = f", {done} of {len(case.table)} frames settled in every realization"
+        lines.append(f"{case.label}: {len(case.runs)} realization(s){settled}; paper: "
                      f"{PAPER_CLAIMS.get(case.reference, '')}")
         for regime, group in fits[fits["case"] == case.label].groupby("regime", sort=False):
             lc = group[group["quantity"] == "lc"].iloc[0]
@@ -208,10 +225,12 @@ def summary(cases: list[Case], fits: pd.DataFrame) -> str:
 
 def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
            experiment: str | os.PathLike | None = None,
-           experiment_ranges: list[tuple[float, float]] | None = None) -> pd.DataFrame:
+           experiment_ranges: list[tuple[float, float]] | None = None,
+           settled_only: bool = False) -> pd.DataFrame:
     """Fits, figures and summary of the runs ``outs``; writes ``figdir/fits.csv``,
     ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}`` (and ``fig5_experiment`` with
-    ``experiment``) and returns the fits table."""
+    ``experiment``) and returns the fits table. ``settled_only``: fit and draw only the
+    frames that settled in every realization (see :func:`load_cases`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -223,7 +242,7 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
         raise InputError("report needs at least one run folder")
     figdir = Path(figdir)
     figdir.mkdir(parents=True, exist_ok=True)
-    cases = load_cases(outs)
+    cases = load_cases(outs, settled_only=settled_only)
     fits = pd.concat([case_fits(c) for c in cases], ignore_index=True)
     figures = [("fig2_lc", plot_study_lc), ("fig4_stress", plot_study_stress)]
     for name, plot in figures:
