@@ -7,7 +7,7 @@ complete one is not run again, so the benchmark resumes where it stopped). Measu
 variant, averaged over seeds:
 
 - cost: LAMMPS wall time of the run (without the analysis), steps, atom-steps/s, and the
-  wall time ``wadsim build`` estimated (every hold to its end), as estimate / measured;
+  wall time ``wadsim build`` estimates for it, as estimate / measured;
 - error against the reference, over the frames from ρ0 on (every variant records them at
   the same densities): mean and max relative difference of the seed-averaged S(ρ) (where
   the reference's S is at least 10 % of its final value) and l_c(ρ), and the change of
@@ -97,10 +97,22 @@ def _run_one(out: Path, scene: Scene) -> dict:
         build = load_build(out)
         steps = int(table["step"].iloc[-1])
         info = {"status": "ok", "wall_s": wall, "steps": steps, "n_beads": build["n_beads"],
-                "estimated_wall_s": build["estimated_wall_s"],
                 "atom_steps_per_s": build["n_beads"] * steps / wall}
     record.write_text(json.dumps(info))
     return info
+
+
+def _estimate_s(out: Path) -> float:
+    """What ``wadsim build`` estimates for the run in ``out`` (computed again from its
+    build, so that a changed estimate can be checked against runs made before)."""
+    from wadsim.build import ATOM_STEPS_PER_S, expected_steps
+    from wadsim.pipeline import load_build
+    from wadsim.protocol import Frame
+
+    build = load_build(out)
+    frames = [Frame(**f) for f in build["frames"]]
+    rate = ATOM_STEPS_PER_S[build["coefficients"]["representation"]]
+    return expected_steps(frames, build["total_steps"]) * build["n_beads"] / rate
 
 
 def _loaded(results: pd.DataFrame) -> pd.DataFrame:
@@ -146,6 +158,9 @@ def evaluate(out: Path, labels: list[str], seeds: int) -> pd.DataFrame:
     for label in labels:
         infos = [json.loads((out / label / f"seed{k}" / BENCH_FILE).read_text())
                  for k in range(1, seeds + 1)]
+        for k, info in enumerate(infos, start=1):
+            if info["status"] == "ok":
+                info["estimated_wall_s"] = _estimate_s(out / label / f"seed{k}")
         costs[label] = infos
         if all(i["status"] == "ok" for i in infos):
             tables = [_loaded(pd.read_csv(out / label / f"seed{k}" / "results.csv"))

@@ -95,6 +95,14 @@ def test_build_writes_a_complete_run_folder(tmp_path):
     assert result.start_density * 20.0 * 20.0 * result.top_start == pytest.approx(
         wad_length, abs=1.0)
     assert "fibres" in result.summary() and "steps" in result.summary()
+    # The run time estimate: every ramp, and part of every hold (frame holds and the
+    # relaxation holds at rho0 alike), never more than all of them.
+    ramps = sum(f.ramp_steps for f in result.frames)
+    holds = sum(f.hold_steps for f in result.frames) + \
+        scene.protocol.relax_iterations * scene.protocol.relax_steps
+    assert result.total_steps == ramps + holds
+    assert ramps < result.expected_steps < result.total_steps
+    assert result.estimated_wall_s < result.max_wall_s
 
 
 def test_frames_table_of_a_run_that_recorded_nothing_yet(tmp_path):

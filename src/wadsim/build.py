@@ -40,6 +40,9 @@ BUILD_FILE = "build.json"
 #: Measured throughput on the project's 2-core machine, one MPI rank (bpm chains with
 #: walls, punches and damping; issue 5): used only for the time estimate.
 ATOM_STEPS_PER_S = {"bpm": 2.5e6, "angle": 6.5e6}
+#: Fraction of the hold steps a run takes on average (holds end once the frame settles):
+#: 0.41-0.78 over the smoke preset and the nine runs of the README's reduced study.
+HOLD_FRACTION = 0.6
 #: LAMMPS memory per bead (bpm/sphere, neighbour lists, wall-contact arrays), measured by
 #: scripts/bench_throughput.py: 284 MiB at 50k beads, 1096 MiB at 200k (one rank).
 BYTES_PER_BEAD = 5700
@@ -57,20 +60,31 @@ class BuildResult:
     start_density: float
     top_start: float
     frames: list[Frame]
-    total_steps: int
-    estimated_wall_s: float
+    total_steps: int             # every hold to its end
+    expected_steps: int          # holds taking HOLD_FRACTION of their steps
+    estimated_wall_s: float      # of expected_steps, one core here
+    max_wall_s: float            # of total_steps
     estimated_memory_mib: float
 
     def summary(self) -> str:
-        h = self.estimated_wall_s
-        when = f"{h:.0f} s" if h < 120 else f"{h / 60:.0f} min" if h < 7200 else \
-            f"{h / 3600:.1f} h"
+        def when(h: float) -> str:
+            return f"{h:.0f} s" if h < 120 else f"{h / 60:.0f} min" if h < 7200 else \
+                f"{h / 3600:.1f} h"
+
         return (f"{self.n_fibres} fibres, {self.n_beads} beads, box "
                 f"{self.box[0]:.4g} x {self.box[1]:.4g} x {self.box[2]:.4g} d; "
                 f"rho·d² {self.start_density:.4g} -> rho0 {self.reference_density:.4g} -> "
                 f"{self.frames[-1].density:.4g} in {len(self.frames)} frames; "
-                f"at most {self.total_steps} steps (holds end early once settled), "
-                f"up to about {when} on one core here, ~{self.estimated_memory_mib:.0f} MiB")
+                f"~{self.expected_steps} steps, about {when(self.estimated_wall_s)} on one "
+                f"core here (at most {self.total_steps} steps, {when(self.max_wall_s)}, if "
+                f"no hold ends early), ~{self.estimated_memory_mib:.0f} MiB")
+
+
+def expected_steps(frames: list[Frame], total_steps: int) -> int:
+    """Steps a run is expected to take: every ramp, and :data:`HOLD_FRACTION` of the hold
+    steps (``total_steps`` minus the ramps: frame holds and relaxation holds)."""
+    ramps = sum(f.ramp_steps for f in frames)
+    return int(round(ramps + HOLD_FRACTION * (total_steps - ramps)))
 
 
 def _setup_blocks(scene: Scene, coeffs, side: float, top_start: float, total_length: float,
@@ -284,11 +298,14 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> Build
     deck.write(out / DECK_FILE)
     atomic_write_text(out / SCENE_FILE, scene.to_toml())
     rate = ATOM_STEPS_PER_S[coeffs.representation]
+    expected = expected_steps(frames, deck.total_steps)
     result = BuildResult(out=out, n_fibres=wad.n_fibres, n_beads=wad.n_beads,
                          box=(side, side, top_start), reference_density=g.reference_density,
                          start_density=total_length / (side * side * top_start),
                          top_start=top_start, frames=frames, total_steps=deck.total_steps,
-                         estimated_wall_s=deck.total_steps * wad.n_beads / rate,
+                         expected_steps=expected,
+                         estimated_wall_s=expected * wad.n_beads / rate,
+                         max_wall_s=deck.total_steps * wad.n_beads / rate,
                          estimated_memory_mib=wad.n_beads * BYTES_PER_BEAD / 2**20 + 50)
     info = {**{k: v for k, v in asdict(result).items() if k not in ("out", "frames")},
             "frames": [asdict(f) for f in frames], "total_length": total_length,
