@@ -47,8 +47,9 @@ PUNCH_FORCE_FIX = "wadsim_punch_force"
 #: starts from zero at each setup, and ``clear`` keeps variables, so each setup adds the
 #: last one's work to it (:func:`carry_work_lines`).
 WORK_BEFORE = "wadsim_work_before"
-#: A sound run never has more energy than the punch put in; the guards allow twice that
-#: (Verlet's energy fluctuations at the default timestep are a few per cent).
+#: A sound run never has more energy than the punch put in; the guards allow twice that,
+#: far above the integrator's own energy error (`wadsim verify`: drift ~1e-7 of the
+#: energy of an undamped vibration) and the rectangle rule of the work sum.
 ENERGY_MARGIN = 2.0
 #: Steps between the exact check of the deepest bead overlap (``compute pair/local`` costs
 #: about two pair-force evaluations: every 100 steps adds ~2 % on the smoke preset) and

@@ -78,12 +78,12 @@ def unsettled_warning(table: pd.DataFrame) -> str | None:
     """A one-line warning when frames from ρ0 on did not settle within their hold (the
     frames before ρ0 cannot: the bottom punch feels nothing yet), or None. Takes the frames
     or the results table."""
-    mismatch = "force_mismatch"
     loaded = table[table["stage"] != "compaction"]
     bad = loaded[~loaded["settled"].astype(bool)]
     if bad.empty:
         return None
-    worst = np.nanmax(bad[mismatch].to_numpy()) if bad[mismatch].notna().any() else np.nan
+    mismatch = bad["force_mismatch"]
+    worst = np.nanmax(mismatch.to_numpy()) if mismatch.notna().any() else np.nan
     return (f"{len(bad)} of {len(loaded)} frames from rho0 on did not settle (frames "
             f"{', '.join(str(int(k)) for k in bad['frame'])}; punch forces up to "
             f"{worst:.0%} apart): they are not quasi-static; raise relax_steps or lower "
