@@ -39,6 +39,7 @@ import pandas as pd
 from benchtools import report
 
 from wadsim.errors import LammpsRunError
+from wadsim.fileio import atomic_write_text
 from wadsim.scaling import combine_realizations, fit_power_law, fit_stress
 from wadsim.scene import Scene
 
@@ -64,17 +65,19 @@ def _label(knob: str, value) -> str:
         f"{knob}={value:.4g}" if isinstance(value, float) else f"{knob}={value}"
 
 
+def _toml(value) -> str:
+    """A value as ``--set`` parses it (TOML)."""
+    return ("true" if value else "false") if isinstance(value, bool) else \
+        f'"{value}"' if isinstance(value, str) else repr(value)
+
+
 def _scene(base: Scene, knob: str, value, seed: int) -> Scene:
     settings = {**REFERENCE, "seed": seed}
     if knob != "reference":
         settings[knob] = value
     if settings["representation"] == "angle":
-        settings["allow_inexact"] = True
-    def toml(v) -> str:
-        return ("true" if v else "false") if isinstance(v, bool) else \
-            f'"{v}"' if isinstance(v, str) else repr(v)
-
-    return base.with_settings([f"{k}={toml(v)}" for k, v in settings.items()])
+        settings["allow_inexact"] = True    # refused for crimped fibres otherwise
+    return base.with_settings([f"{k}={_toml(v)}" for k, v in settings.items()])
 
 
 def _run_one(out: Path, scene: Scene) -> dict:
@@ -98,7 +101,7 @@ def _run_one(out: Path, scene: Scene) -> dict:
         steps = int(table["step"].iloc[-1])
         info = {"status": "ok", "wall_s": wall, "steps": steps, "n_beads": build["n_beads"],
                 "atom_steps_per_s": build["n_beads"] * steps / wall}
-    record.write_text(json.dumps(info))
+    atomic_write_text(record, json.dumps(info))
     return info
 
 

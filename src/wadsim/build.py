@@ -20,11 +20,11 @@ import numpy as np
 
 
 from . import deck as deckmod
+from .contacts import ContactLaw, near_pairs
 from .datafile import write_data
 from .errors import InputError
 from .fileio import atomic_write_text
 from .generate import generate_wad
-from .contacts import ContactLaw, near_pairs
 from .model import calibrate, hertz_force
 from .protocol import PUNCH_CLEARANCE, Frame, schedule
 from .scene import Scene
