@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from test_punch_energy import _pressed_scene
 from wadsim import deck as deckmod
+from wadsim.build import build
 from wadsim.datafile import write_data
 from wadsim.errors import LammpsRunError
 from wadsim.model import calibrate
@@ -150,17 +152,8 @@ def test_extreme_scenes_complete_or_stop_with_the_knob_to_change(tmp_path, setti
 def _punch_work_bound_deck(tmp_path, jump: float):
     """The pressed-fibre scene (tests/test_punch_energy.py) with the top punch made to
     jump down by ``jump`` [d] as the first compression frame starts (the fibre is
-    pressed by ~0.01 d), a move the deck's work account (punch
-    force × the speed it was told) does not see: energy from nowhere, as a numerical
-    blow-up makes it."""
-    import sys
-    from pathlib import Path
-
-    from wadsim.build import build
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from test_punch_energy import _pressed_scene
-
+    pressed by ~0.01 d), a move the deck's work account (punch force × the speed it was
+    told) does not see: energy from nowhere, as a numerical blow-up makes it."""
     scene, wad = _pressed_scene()
     build(scene, tmp_path, wad=wad)
     deck = (tmp_path / "in.wad").read_text()
