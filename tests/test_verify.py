@@ -52,17 +52,21 @@ def test_fast_scenes_full_diameter_spacing(scene, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: at b = d a crimp of wavelength 10 d has only "
-                   "10 beads per wave and the bpm chain is ~9 % stiffer in extension than the "
-                   "smooth fibre; use b = d/2 for crimp this tight")
 def test_crimped_extension_bpm_at_full_diameter(tmp_path):
-    _assert_all_pass(verify.crimp_extension(BPM[1.0], tmp_path))
+    checks = verify.crimp_extension(BPM[1.0], tmp_path)
+    _assert_all_pass(checks)
+    model, sampling = checks
+    # The beads' chords cut the sine's crests, so the polyline the chain is has less crimp
+    # and is stiffer in extension than the sine it samples; at 10 beads per wavelength the
+    # frames differ by ~4 %, which is why that row is information, not a model check.
+    assert sampling.expected == "info"
+    assert sampling.theory > model.theory
 
 
 @pytest.mark.slow
 def test_angle_model_has_the_crimp_zero_mode_and_bpm_does_not(tmp_path):
-    angle, = verify.crimp_extension(ANGLE[0.5], tmp_path / "angle")
-    bpm, = verify.crimp_extension(BPM[0.5], tmp_path / "bpm")
+    angle, _ = verify.crimp_extension(ANGLE[0.5], tmp_path / "angle")
+    bpm, _ = verify.crimp_extension(BPM[0.5], tmp_path / "bpm")
     assert angle.expected == "fail" and not angle.passed
     # Same fibre, same load: angle potentials let the crimp unbend by rotating about the
     # bonds, so the compliance is many times the beam's; bpm stays within 3 % of it.

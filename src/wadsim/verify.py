@@ -127,17 +127,27 @@ def _beam_omega(coeffs: Coefficients, length: float, factor: float) -> float:
     return factor**2 * math.sqrt(coeffs.bending_rigidity / (coeffs.mass_per_length * length**4))
 
 
-def _continuum_frame(chain: np.ndarray, load_bead: int, load: tuple[float, float, float]):
-    """Displacement of bead ``load_bead`` of the crimped fibre the chain discretises,
-    computed as a converged Euler–Bernoulli frame (elements ≤ 0.02 d) of the smooth sine
-    centreline between the chain's end beads, pinned at the first and on a roller (v = 0)
-    at the last. The smooth fibre, not the bead polyline, is the reference: a frame on the
-    polyline has sharper corners than the fibre and is itself off by ~9 % at b = d."""
+def _crimp_frames(coeffs: Coefficients, chain: np.ndarray, load_bead: int,
+                  load: tuple[float, float, float]) -> dict[str, np.ndarray]:
+    """Linear Euler–Bernoulli frames (numpy) for the crimped fibre ``chain``, pinned at its
+    first bead and on a roller (v = 0) at its last, loaded at ``load_bead``; returns the
+    load point's (u, v) in each frame.
+
+    ``"polyline"``: straight elements between the beads, the fibre whose shape the chain
+    *is* (a generated wad's fibres are bead polylines): the model's check. ``"smooth"``:
+    the sine centreline the beads sample, elements ≤ 0.02 d (converged): how far the
+    bead polyline is from that curve, a sampling error that shrinks with b."""
+    def solve(nodes, k, last):
+        disp = solve_frame(nodes, coeffs.axial_rigidity, coeffs.bending_rigidity,
+                           fixed={0: (True, True, False), last: (False, True, False)},
+                           loads={k: load})
+        return disp[k, :2]
+
     x_end, x_load = float(chain[-1, 0]), float(chain[load_bead, 0])
     x = np.union1d(np.linspace(0.0, x_end, int(x_end / 0.02) + 1), [x_load, x_end])
-    nodes = np.column_stack([x, CRIMP_AMPLITUDE * np.sin(2 * np.pi * x / CRIMP_WAVELENGTH)])
-    k = int(np.argmin(np.abs(x - x_load)))
-    return nodes, k, load
+    smooth = np.column_stack([x, CRIMP_AMPLITUDE * np.sin(2 * np.pi * x / CRIMP_WAVELENGTH)])
+    return {"polyline": solve(chain[:, :2], load_bead, len(chain) - 1),
+            "smooth": solve(smooth, int(np.argmin(np.abs(x - x_load))), len(x) - 1)}
 
 
 # -- scenes --------------------------------------------------------------------------------
@@ -192,22 +202,36 @@ def _crimp(coeffs: Coefficients, length: float) -> np.ndarray:
     return chain[:n]
 
 
+def _crimp_checks(scene: str, quantity: str, coeffs: Coefficients, theory: dict[str, float],
+                  measured: float, note: str, expect_fail: bool = False) -> list[Check]:
+    """The model's check against the frame on the bead polyline, and the sampling error
+    against the smooth fibre as information (see :func:`_crimp_frames`)."""
+    return [_check(scene, quantity, coeffs, theory["polyline"], measured, BEAM_TOLERANCE,
+                   note or "theory: Euler-Bernoulli frame on the bead polyline (numpy)",
+                   expect_fail=expect_fail),
+            _check(scene, quantity.replace("[", "vs smooth sine ["), coeffs, theory["smooth"],
+                   measured, None, "information: sampling of the sine by beads at spacing b")]
+
+
 def three_point_crimped(coeffs: Coefficients, workdir: Path) -> list[Check]:
-    """Simply supported crimped fibre, central force: vs a numpy Euler–Bernoulli frame."""
+    """Simply supported crimped fibre, central force: vs numpy Euler–Bernoulli frames."""
     b = coeffs.bead_spacing
     chain = _crimp(coeffs, BEAM_LENGTH)
     force, _, mid, thermo = _three_point(coeffs, workdir, chain, f"3pb_crimped_b{b:g}")
-    nodes, k, load = _continuum_frame(chain, mid, (0.0, -force, 0.0))
-    disp = solve_frame(nodes, coeffs.axial_rigidity, coeffs.bending_rigidity,
-                       fixed={0: (True, True, False), len(nodes) - 1: (False, True, False)},
-                       loads={k: load})
-    return [_check("three-point bending, crimped", "midspan deflection [d]", coeffs,
-                   -disp[k, 1], -thermo["mid_dy"].iloc[-1], BEAM_TOLERANCE,
-                   _static_note(thermo["mid_dy"]) or "theory: Euler-Bernoulli frame (numpy)")]
+    frames = _crimp_frames(coeffs, chain, mid, (0.0, -force, 0.0))
+    return _crimp_checks("three-point bending, crimped", "midspan deflection [d]", coeffs,
+                         {k: -uv[1] for k, uv in frames.items()}, -thermo["mid_dy"].iloc[-1],
+                         _static_note(thermo["mid_dy"]))
+
+
+#: End displacement of the crimp extension scene / span. Linear theory needs it small: the
+#: crimp straightens and stiffens under load, and the bpm chain's secant compliance was
+#: measured 6 % below the linear frame's at 1e-3, 1.2 % at 1e-4 and 0.14 % at 1e-5 (b = d).
+CRIMP_EXTENSION = 1e-5
 
 
 def crimp_extension(coeffs: Coefficients, workdir: Path) -> list[Check]:
-    """Crimped fibre pulled along its axis (pin–roller): compliance vs the numpy frame.
+    """Crimped fibre pulled along its axis (pin–roller): compliance vs numpy frames.
 
     The chain is perturbed out of plane by 0.001 d so that a zero-energy unbending mode,
     if the model has one, is excited: the ``angle`` representation fails this check.
@@ -215,6 +239,8 @@ def crimp_extension(coeffs: Coefficients, workdir: Path) -> list[Check]:
     b = coeffs.bead_spacing
     chain = _crimp(coeffs, 2.5 * BEAM_LENGTH)
     n = len(chain)
+    frames = _crimp_frames(coeffs, chain, n - 1, (1.0, 0.0, 0.0))
+    compliance = {k: uv[0] for k, uv in frames.items()}   # end displacement per unit force
     rng = np.random.default_rng(1)
     chain = chain.copy()
     # Perturb interior beads out of plane, then restore exact bond lengths along the chain.
@@ -222,16 +248,12 @@ def crimp_extension(coeffs: Coefficients, workdir: Path) -> list[Check]:
     for i in range(1, n):
         step = chain[i] - chain[i - 1]
         chain[i] = chain[i - 1] + step * (b / np.linalg.norm(step))
-    nodes, k, load = _continuum_frame(chain, n - 1, (1.0, 0.0, 0.0))
-    frame = solve_frame(nodes, coeffs.axial_rigidity, coeffs.bending_rigidity,
-                        fixed={0: (True, True, False), k: (False, True, False)},
-                        loads={k: load})
-    compliance = frame[k, 0]                      # end displacement per unit force
-    force = 1e-3 * (chain[-1, 0] - chain[0, 0]) / compliance   # 0.1 % extension
+    span = float(chain[-1, 0] - chain[0, 0])
+    force = CRIMP_EXTENSION * span / compliance["polyline"]
     # Slowest modes: the crimp spring k = 1/compliance against the chain's mass, and the
     # chain's own bending between the supports (in and out of plane).
-    span = float(chain[-1, 0] - chain[0, 0])
-    omega = min(math.sqrt(1.0 / compliance / (coeffs.mass_per_length * (n - 1) * b / 3)),
+    chain_mass = coeffs.mass_per_length * (n - 1) * b
+    omega = min(math.sqrt(1.0 / compliance["polyline"] / (chain_mass / 3)),
                 _beam_omega(coeffs, span, math.pi))
     gamma, steps = _relaxation(coeffs, omega)
     thermo = _run(workdir, f"crimp_extension_{coeffs.representation}_b{b:g}", [chain], coeffs, [
@@ -240,12 +262,11 @@ def crimp_extension(coeffs: Coefficients, workdir: Path) -> list[Check]:
         f"fix pull end addforce {force:.17g} 0 0", f"fix drag all viscous {gamma:.17g}",
         f"variable end_dx equal x[{n}]-{chain[-1, 0]:.17g}",
     ], {"end_dx": "v_end_dx"}, steps, allow_inexact=True)
-    measured = thermo["end_dx"].iloc[-1] / force
     is_angle = coeffs.representation == "angle"
     note = _static_note(thermo["end_dx"]) if not is_angle else ""
-    return [_check("crimped fibre extension", "axial compliance [d/force]", coeffs, compliance,
-                   measured, BEAM_TOLERANCE, note or "theory: Euler-Bernoulli frame (numpy)",
-                   expect_fail=is_angle)]
+    return _crimp_checks("crimped fibre extension", "axial compliance [d/force]", coeffs,
+                         compliance, thermo["end_dx"].iloc[-1] / force, note,
+                         expect_fail=is_angle)
 
 
 def euler_buckling(coeffs: Coefficients, workdir: Path) -> list[Check]:
