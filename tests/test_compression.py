@@ -20,6 +20,7 @@ import pandas as pd
 import pytest
 
 from wadsim import deck as deckmod
+from wadsim.build import build
 from wadsim.datafile import MDANALYSIS_ATOM_STYLE
 from wadsim.pipeline import frames_table, is_complete, run
 from wadsim.scene import Scene
@@ -70,12 +71,14 @@ def test_density_and_gap_are_consistent_with_the_box(unrelaxed):
 def test_settled_frames_are_quasi_static(unrelaxed):
     _, table = unrelaxed
     settled = table[table["settled"]]
-    # Load onset: the first frame whose bottom punch feels the top punch's load. The
-    # barely connected network creeps there and just after; from the second frame past
-    # onset every frame must settle (measured: all do; the one right after onset has its
-    # punch forces 23 % apart after the longest hold, 60,000 steps).
-    onset = int(table.loc[table["s_bottom"] > 0, "frame"].iloc[0])
-    assert table.loc[table["frame"] >= onset + 2, "settled"].all()
+    # The first load-bearing frame: the first whose bottom punch carries at least half of
+    # the top punch's load (before it the wad is a loose pile that the top punch pushes
+    # into; at ρ0 the bottom punch feels 1.5 % of it). Every frame past it must settle
+    # (measured: the load-bearing frame itself ends its 60,000-step hold with the punch
+    # forces 23 % apart, creeping at the onset of rigidity; all later ones settle).
+    bearing = table[(table["s_top"] > 0) & (table["s_bottom"] >= 0.5 * table["s_top"])]
+    past = table[table["frame"] > int(bearing["frame"].iloc[0])]
+    assert len(past) >= 3 and past["settled"].all()
     tol = SMOKE.protocol.force_tolerance
     assert np.all(settled["force_mismatch"] <= tol + 1e-12)
     # Kinetic energy against the stored elastic energy (quasi-static ∫F dh): < 1 %.
@@ -146,7 +149,8 @@ def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path,
     # another nearby equilibrium: small networks like this differ by 15-25 % in S between
     # such runs (measured on the smoke preset), so only what MPI can break outright is
     # checked here (punch forces summed on one rank only, or contacts counted twice, are
-    # factors of 2); tests/test_punch_energy.py compares ranks where the path is unique.
+    # factors of 2); tests/test_punch_energy.py compares ranks where the path is unique,
+    # and the next test shows why it cannot be compared here.
     last = table["s_top"].iloc[-1] / serial["s_top"].iloc[-1]
     assert 0.5 < last < 2.0
     assert (mpi_out / "results.csv").is_file()
@@ -156,6 +160,32 @@ def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path,
     run(again, TINY, lmp_command=f"{mpiexec} -n 2 {lmp_exe}", quiet=True, analyse=False)
     for name in (deckmod.FRAMES_FILE, deckmod.THERMO_FILE):
         assert (again / name).read_bytes() == (mpi_out / name).read_bytes()
+
+
+def test_a_wad_path_is_not_unique_so_ranks_cannot_agree_within_2_percent(tmp_path):
+    # Moving one bead by 1e-12 d, the size of the rounding differences two ranks make,
+    # sends this serial run to other equilibria (snap-throughs of the sparse network), so
+    # no decomposition can reproduce S(ρ) within 2 %: measured 24 % at the first
+    # load-bearing frame and 4 % at the last.
+    tables = []
+    for name, shift in (("exact", 0.0), ("shifted", 1e-12)):
+        out = tmp_path / name
+        build(TINY, out)
+        if shift:
+            data = out / "wad.data"
+            lines = data.read_text().splitlines()
+            first = lines.index(next(ln for ln in lines if ln.startswith("Atoms"))) + 2
+            fields = lines[first].split()            # id mol type diameter density x y z
+            fields[5] = repr(float(fields[5]) + shift)
+            lines[first] = " ".join(fields)
+            data.write_text("\n".join(lines) + "\n")
+        run(out, quiet=True, analyse=False)
+        tables.append(frames_table(out))
+    exact, shifted = tables
+    np.testing.assert_allclose(shifted["gap"], exact["gap"], rtol=1e-12)
+    loaded = exact["s_top"] > 0
+    change = np.abs(shifted["s_top"][loaded] / exact["s_top"][loaded] - 1)
+    assert change.max() > 0.02
 
 
 def test_run_writes_results_checked_against_lammps(unrelaxed):
