@@ -130,3 +130,35 @@ def test_settled_only_keeps_rho0_and_the_frames_settled_in_every_realization(stu
 
     # Frames 1, 2 and 3 each failed in one realization: 3 of 16 frames go, ρ0 stays.
     assert points(every) == len(RHO) and points(kept) == len(RHO) - 3
+
+
+def test_load_transmission_marks_where_the_wad_starts_bearing_load(study, capsys):
+    from wadsim.report import CURVES_CSV, load_bearing_from, load_cases
+
+    tmp, outs = study
+    # Bottom punch force / top punch force rising through 1/2 between frames 4 and 5 of
+    # the unrelaxed runs (and dipping back at frame 2, so the onset is where it stays);
+    # the relaxed runs' relaxed frame has no load and a noise ratio of 0.9 (their
+    # unrelaxed reference frame, 0.5, is not part of the case).
+    rise = np.array([0.1, 0.6, 0.2, 0.3, 0.45] + [0.55] + [0.9] * (len(RHO) - 6))
+    for out in outs:
+        table = pd.read_csv(out / "results.csv")
+        ratio = np.r_[0.5, 0.9, 0.1, np.ones(len(RHO) - 2)] if out.name.startswith("relaxed") \
+            else rise
+        top = np.maximum(table["S_over_Ef"], 1e-12)
+        table.assign(S_top_over_Ef=top, S_bottom_over_Ef=ratio * top).to_csv(
+            out / "results.csv", index=False)
+    cases = {c.reference: c for c in load_cases(outs)}
+    np.testing.assert_allclose(cases["unrelaxed"].table["transmission"], rise)
+    assert load_bearing_from(cases["unrelaxed"].table) == pytest.approx(RHO[5])
+    # Relaxed: the relaxed frame (0.9, noise) is skipped; its first compression frame
+    # (0.1) is not load-bearing, the second one is.
+    assert load_bearing_from(cases["relaxed"].table) == pytest.approx(RHO[2])
+    assert load_bearing_from(cases["unrelaxed"].table, threshold=0.95) is None
+    report(outs, tmp / "figs")
+    assert f"from rho·d² {RHO[5]:.3g} on" in capsys.readouterr().out
+    written = pd.read_csv(tmp / "figs" / CURVES_CSV)
+    assert set(written["case"]) == {c.label for c in cases.values()}
+    assert (written["realizations"] == 3).all()
+    assert {"rho_d2", "lc_over_d", "lc_over_d_err", "S_over_Ef", "transmission"} <= \
+        set(written.columns)

@@ -5,8 +5,8 @@ differ by seed only: they are realizations). For each case the frames from ρ0 o
 combined as mean ± standard error (:func:`wadsim.scaling.combine_realizations`), the
 local slope of log l_c vs log ρ is split into regimes of constant slope, and over each
 regime l_c is fitted as a power law of ρ and ΔS = S − S(ρ0) as K·(ρ^n − ρ0^n) with n free,
-n = 2 and n = 3 (van Wyk). Output: ``fits.csv``, Fig. 2 (l_c vs ρ) and Fig. 4 (S vs ρ) as
-PNG and PDF, and a text summary.
+n = 2 and n = 3 (van Wyk). Output: ``fits.csv``, ``curves.csv`` (the combined curves the
+figures show), Fig. 2 (l_c vs ρ) and Fig. 4 (S vs ρ) as PNG and PDF, and a text summary.
 """
 
 from __future__ import annotations
@@ -26,6 +26,10 @@ from .scaling import (combine_realizations, detect_regimes, fit_power_law, fit_s
 #: Local slopes are fitted over this many consecutive frames.
 SLOPE_WINDOW = 3
 FITS_CSV = "fits.csv"
+CURVES_CSV = "curves.csv"
+#: A frame is load-bearing when the bottom punch carries at least this fraction of the top
+#: punch's force: the wad then transmits the load rather than being pushed into as a pile.
+LOAD_BEARING_TRANSMISSION = 0.5
 FIT_COLUMNS = ("case", "quantity", "regime", "model", "rho_lo", "rho_hi", "n_points",
                "slope", "slope_lo", "slope_hi", "n", "n_lo", "n_hi", "K", "K_err", "chi2_red")
 #: What the paper claims, for the summary: l_c slope by regime and the matching n.
@@ -81,6 +85,9 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False) -> 
             tables.append(table.iloc[int(np.flatnonzero(stages == start)[0]):]
                           .reset_index(drop=True))
         columns = ["lc_over_d", "lc_geom_over_d", "S_over_Ef"]
+        if all({"S_top_over_Ef", "S_bottom_over_Ef"} <= set(t) for t in tables):
+            tables = [t.assign(transmission=_transmission(t)) for t in tables]
+            columns.append("transmission")
         if all("settled" in t for t in tables):
             tables = [t.assign(settled=t["settled"].astype(float)) for t in tables]
             columns.append("settled")
@@ -94,6 +101,33 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False) -> 
         label = f"{reference}, rho0·d² = {rho0:.3g}"
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
+
+
+def _transmission(table: pd.DataFrame) -> np.ndarray:
+    """S_bottom / S_top per frame (NaN where the top punch feels no load)."""
+    top = table["S_top_over_Ef"].to_numpy(dtype=float)
+    bottom = table["S_bottom_over_Ef"].to_numpy(dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(top > 0, bottom / top, np.nan)
+
+
+def load_bearing_from(table: pd.DataFrame,
+                      threshold: float = LOAD_BEARING_TRANSMISSION) -> float | None:
+    """ρ·d² of the first frame from which on every frame is load-bearing (mean
+    ``transmission`` ≥ ``threshold``); None if the last frame is not. The relaxed frame
+    is left out: it carries no load by construction, so its ratio is one of noise."""
+    table = table[table["stage"] != "relaxed"]
+    ok = table["transmission"].to_numpy(dtype=float) >= threshold
+    if not ok[-1]:
+        return None
+    first = len(ok) - int(np.argmin(ok[::-1])) if not ok.all() else 0
+    return float(table["rho_d2"].iloc[first])
+
+
+def curves(cases: list[Case]) -> pd.DataFrame:
+    """The combined curves of all cases, one row per case and frame (``curves.csv``)."""
+    return pd.concat([c.table.assign(case=c.label, realizations=len(c.runs))
+                      for c in cases], ignore_index=True)
 
 
 def _err(table: pd.DataFrame, column: str):
@@ -213,6 +247,11 @@ def summary(cases: list[Case], fits: pd.DataFrame) -> str:
             settled = f", {done} of {len(case.table)} frames settled in every realization"
         lines.append(f"{case.label}: {len(case.runs)} realization(s){settled}; paper: "
                      f"{PAPER_CLAIMS.get(case.reference, '')}")
+        if "transmission" in case.table:
+            rho = load_bearing_from(case.table)
+            lines.append(f"  load-bearing (bottom punch >= {LOAD_BEARING_TRANSMISSION:g} of "
+                         "the top one's force) " + ("at no frame up to the last" if rho is None
+                                                    else f"from rho·d² {rho:.3g} on"))
         for regime, group in fits[fits["case"] == case.label].groupby("regime", sort=False):
             lc = group[group["quantity"] == "lc"].iloc[0]
             free = group[(group["quantity"] == "S") & (group["model"] == "n free")].iloc[0]
@@ -228,7 +267,7 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
            experiment_ranges: list[tuple[float, float]] | None = None,
            settled_only: bool = False) -> pd.DataFrame:
     """Fits, figures and summary of the runs ``outs``; writes ``figdir/fits.csv``,
-    ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}`` (and ``fig5_experiment`` with
+    ``curves.csv``, ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}`` (and ``fig5_experiment`` with
     ``experiment``) and returns the fits table. ``settled_only``: fit and draw only the
     frames that settled in every realization (see :func:`load_cases`)."""
     import matplotlib
@@ -258,5 +297,6 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
             ax.figure.savefig(figdir / f"fig5_experiment.{ext}", dpi=150, bbox_inches="tight")
         plt.close(ax.figure)
     atomic_write_text(figdir / FITS_CSV, fits.to_csv(index=False))
+    atomic_write_text(figdir / CURVES_CSV, curves(cases).to_csv(index=False))
     print(summary(cases, fits))
     return fits
