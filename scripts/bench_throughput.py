@@ -2,7 +2,10 @@
 physics, by size and MPI ranks, with LAMMPS' time split and memory per bead.
 
 For each size a `paper`-preset wad (L_p = 50 d, b = d/2) is built and three runs are
-timed for ``--seconds`` of wall time each (LAMMPS ``timer timeout``), all on the first
+timed for ``--seconds`` of wall time each (LAMMPS ``timer timeout``; longer where that
+would give fewer than ``--min-steps`` steps at 2.5 M atom-steps/s: a run of a 200k-bead
+wad must not be a hundred steps long, or setup and the timeout's 10-step granularity
+show in the rate), all on the first
 frame's punch ramp: the wadsim deck (``in.wad``: walls, punches with per-contact forces,
 Cundall damping, full-precision thermo, punch work, NaN/stop/overlap guards) on 1 rank,
 the same on 2 ranks (``mpiexec -n 2``), and the bare deck below on 1 rank (the same data
@@ -10,7 +13,7 @@ file, bonds, contacts, walls, punches and damping; thermo every 1000 steps; noth
 Goal (issue 8): wadsim / bare ≥ 0.9 in atom-steps/s.
 
     python scripts/bench_throughput.py [--sizes 10000 50000 200000] [--seconds 20]
-                                       [--repeats 3]
+                                       [--min-steps 500] [--repeats 3]
 
 The machine is shared and noisy (the same deck varies by ~15 % from one run to the
 next), so the variants are run in turn, ``--repeats`` times, and each row is the median.
@@ -92,6 +95,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 50_000, 200_000])
     parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--min-steps", type=int, default=500)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", type=Path, default=Path("bench_results/bench_throughput.csv"))
     args = parser.parse_args()
@@ -116,7 +120,8 @@ def main() -> None:
             first_run = next(k for k, ln in enumerate(lines) if ln.startswith("run "))
             ours = "\n".join(lines[:first_run] + ["run 100000000"]) + "\n"
             variants = [("wadsim", ours, 1), ("wadsim", ours, 2), ("bare", bare, 1)]
-            trials = [[_measure(folder, text, args.seconds, ranks)
+            seconds = max(args.seconds, args.min_steps * built.n_beads / 2.5e6)
+            trials = [[_measure(folder, text, seconds, ranks)
                        for _, text, ranks in variants] for _ in range(args.repeats)]
             measured = []
             for k, (name, _, ranks) in enumerate(variants):
