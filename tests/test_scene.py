@@ -174,3 +174,17 @@ def test_unsettled_frames_from_rho0_on_are_named_in_a_warning():
     warning = unsettled_warning(table)
     assert "1 of 3 frames" in warning and "frames 2;" in warning and "25%" in warning
     assert unsettled_warning(table.assign(settled=True)) is None
+
+
+def test_a_reference_state_that_bears_no_load_is_warned_about():
+    from wadsim.pipeline import unloaded_reference_warning
+
+    table = pd.DataFrame({"stage": ["compaction", "reference", "compression"],
+                          "s_top": [1e-7, 1e-6, 2e-6], "s_bottom": [0.0, 3e-7, 1.9e-6]})
+    warning = unloaded_reference_warning(table)
+    assert "bottom punch carries 30% of the top punch's force" in warning
+    assert unloaded_reference_warning(table.assign(s_bottom=[0.0, 6e-7, 2e-6])) is None
+    # Results tables name the stresses differently; a wad with no load at all warns too.
+    results = pd.DataFrame({"stage": ["reference"], "S_top_over_Ef": [0.0],
+                            "S_bottom_over_Ef": [0.0]})
+    assert "carries 0%" in unloaded_reference_warning(results)

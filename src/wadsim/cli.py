@@ -80,15 +80,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _print_results(table) -> None:
-    from .pipeline import unsettled_warning
+    from .pipeline import unloaded_reference_warning, unsettled_warning
 
     shown = table[["frame", "stage", "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef",
                    "settled", "n_load_contacts", "lc_over_d", "n_geom_contacts",
                    "lc_geom_over_d"]]
     print(shown.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    warning = unsettled_warning(table)
-    if warning:
-        print(f"wadsim: warning: {warning}", file=sys.stderr)
+    for warning in (unloaded_reference_warning(table), unsettled_warning(table)):
+        if warning:
+            print(f"wadsim: warning: {warning}", file=sys.stderr)
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
