@@ -21,6 +21,16 @@ variant, averaged over seeds:
 
     python scripts/bench_accuracy.py -o bench/accuracy [--seeds 3] [--jobs 2]
     python scripts/bench_accuracy.py -o bench/accuracy --only reference bead_spacing=1.0
+    python scripts/bench_accuracy.py -o bench/woodpile --woodpile
+
+A random wad's quasi-static path is not unique (moving one bead by 1e-12 d changes its S by
+~25 %, ``tests/test_compression.py``), so on a small wad each knob's error hides under
+seed-to-seed scatter. ``--woodpile`` runs the knobs on a deterministic base instead
+(:data:`WOODPILE`: straight fibres in crossed layers whose inner spans bend between their
+contacts, :func:`wadsim.geometry.woodpile`), one run per variant, at the price of a
+structure simpler than a wad (no crimp). Its frictionless fibres can still slide sideways
+and along their axes, so it too has a floor: the variant ``shift=1e-12`` is the reference
+with one bead moved by 1e-12 d, and its errors are what no knob can be resolved below.
 
 Writes ``OUT/accuracy.csv`` (one row per variant) and prints it.
 """
@@ -58,6 +68,37 @@ VARIANTS = [
     ("damping", 0.8),
 ]
 BENCH_FILE = "bench.json"
+#: The deterministic base: 4 layers of 3 fibres in a 36 d box (12 d spans; 408 d of
+#: fibre), compressed from gap 3.9 d (all layers in contact) to 3.0 d in 6 frames.
+WOODPILE = {"side": 36.0, "span": 12.0, "n_layers": 4, "gap_reference": 3.9,
+            "gap_final": 3.0}
+
+
+def woodpile_scene() -> Scene:
+    """The scene of the woodpile base (its wad is made by :func:`woodpile_wad`)."""
+    w = WOODPILE
+    total = w["side"] / w["span"] * w["n_layers"] * (w["side"] - 2.0)
+    return Scene.preset("smoke").with_settings([
+        f"box_side={w['side']!r}", f"total_length={total!r}",
+        f"reference_density={total / (w['side'] ** 2 * w['gap_reference'])!r}",
+        f"compaction_ratio={w['gap_reference'] / w['gap_final']!r}",
+        "n_frames=6", "n_compaction_frames=1"])
+
+
+def woodpile_wad(bead_spacing: float, shift: float = 0.0):
+    """The woodpile at ``bead_spacing``, its first fibre moved by ``shift`` along x [d]."""
+    from wadsim.geometry import woodpile
+    from wadsim.wad import Wad
+
+    w = WOODPILE
+    fibres = woodpile(w["side"], w["span"], w["n_layers"], bead_spacing)
+    fibres[0] = fibres[0] + np.array([shift, 0.0, 0.0])
+    return Wad.from_fibres(fibres, box=[w["side"], w["side"], float(w["n_layers"])],
+                           bead_spacing=bead_spacing)
+
+
+#: The woodpile's noise floor: the reference with bead 1 moved by this much along x [d].
+WOODPILE_SHIFT = ("shift", 1e-12)
 
 
 def _label(knob: str, value) -> str:
@@ -73,22 +114,27 @@ def _toml(value) -> str:
 
 def _scene(base: Scene, knob: str, value, seed: int) -> Scene:
     settings = {**REFERENCE, "seed": seed}
-    if knob != "reference":
+    if knob not in ("reference", WOODPILE_SHIFT[0]):
         settings[knob] = value
     if settings["representation"] == "angle":
         settings["allow_inexact"] = True    # refused for crimped fibres otherwise
     return base.with_settings([f"{k}={_toml(v)}" for k, v in settings.items()])
 
 
-def _run_one(out: Path, scene: Scene) -> dict:
+def _run_one(out: Path, scene: Scene, hand_made: bool = False) -> dict:
     """Run (unless done before) and analyse one variant and seed; its timing is kept in
-    ``bench.json`` so a resumed benchmark does not need to rerun it."""
+    ``bench.json`` so a resumed benchmark does not need to rerun it. ``hand_made``: the
+    wad is the woodpile at the scene's bead spacing (shifted for the ``shift`` variant)."""
     from wadsim.analysis import analyze
-    from wadsim.pipeline import load_build, run
+    from wadsim.build import build
+    from wadsim.pipeline import BUILD_FILE, load_build, run
 
     record = out / BENCH_FILE
     if record.is_file():
         return json.loads(record.read_text())
+    if hand_made and not (out / BUILD_FILE).is_file():
+        shift = WOODPILE_SHIFT[1] if out.parent.name == _label(*WOODPILE_SHIFT) else 0.0
+        build(scene, out, wad=woodpile_wad(scene.generation.bead_spacing, shift))
     start = time.perf_counter()
     try:
         table = run(out, scene, quiet=True, analyse=False)
@@ -229,9 +275,14 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--jobs", type=int, default=2, help="runs at once (one core each)")
     parser.add_argument("--only", nargs="+", help="variant labels to run (default: all)")
+    parser.add_argument("--woodpile", action="store_true",
+                        help="deterministic woodpile base, one run per variant")
     args = parser.parse_args()
-    base = Scene.preset(args.preset).with_settings(args.set)
-    variants = [("reference", None)] + VARIANTS
+    if args.woodpile:
+        base, args.seeds = woodpile_scene().with_settings(args.set), 1
+    else:
+        base = Scene.preset(args.preset).with_settings(args.set)
+    variants = [("reference", None)] + ([WOODPILE_SHIFT] if args.woodpile else []) + VARIANTS
     labels = [_label(k, v) for k, v in variants]
     if args.only:
         unknown = set(args.only) - set(labels)
@@ -246,7 +297,8 @@ def main() -> int:
     # Slowest first, so that the last runs to finish are short ones.
     todo.sort(key=lambda t: -t[1].generation.total_length / t[1].generation.bead_spacing**2)
     with ProcessPoolExecutor(args.jobs, max_tasks_per_child=1) as pool:
-        for (out, _), info in zip(todo, pool.map(_run_one, *zip(*todo))):
+        runs = pool.map(_run_one, *zip(*todo), [args.woodpile] * len(todo))
+        for (out, _), info in zip(todo, runs):
             print(f"{out}: {info['status']}"
                   + (f" ({info['wall_s']:.0f} s)" if "wall_s" in info else ""), flush=True)
     report(evaluate(args.output, labels, args.seeds), args.output / "accuracy.csv")

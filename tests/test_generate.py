@@ -194,3 +194,27 @@ def test_fibres_grow_at_every_allowed_bead_spacing(b):
     # tighter bead-scale bends sometimes fold a fibre onto itself)
     assert wad.stats["fibres_stuck"] <= 0.25 * wad.stats["fibres"]
     assert np.median(wad.fibre_lengths()) > 5.0
+
+
+@pytest.mark.parametrize("b", [0.5, 2 / 3, 1.0])
+def test_woodpile_spans_are_loaded_midway_between_their_supports(b):
+    from wadsim.geometry import woodpile
+    from wadsim.wad import Wad
+
+    side, span = 36.0, 12.0
+    fibres = woodpile(side, span, 4, b)
+    wad = Wad.from_fibres(fibres, box=[side, side, 4.0], bead_spacing=b)  # checks bonds
+    assert len(fibres) == 4 * 3
+    # The same fibre length at every spacing, so variants record the same densities.
+    assert wad.total_length == pytest.approx(12 * (side - 2))
+    pos = wad.positions
+    assert pos[:, :2].min() >= 0.5 and pos[:, :2].max() <= side - 0.5     # inside the walls
+    across = [f[0, 1] if np.ptp(f[:, 0]) > 0 else f[0, 0] for f in fibres]
+    lay = [np.array(across[3 * k:3 * k + 3]) for k in range(4)]
+    for k in (1, 2):
+        # Supports (layer below) and loads (layer above) alternate half a span apart.
+        np.testing.assert_allclose(np.abs(lay[k + 1] - lay[k - 1]), span / 2)
+    starts = np.array([min(f[0, 0], f[0, 1]) for f in fibres]) - 0.5
+    registry = np.sort((starts / b) % 1.0)
+    # Crossings sample the bead registry: no gap of a quarter period is left unsampled.
+    assert np.diff(np.r_[registry, registry[0] + 1]).max() < 0.25

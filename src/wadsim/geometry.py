@@ -66,3 +66,43 @@ def bend_angles(chain: np.ndarray) -> np.ndarray:
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     cos = np.einsum("ij,ij->i", -u[:-1], u[1:])
     return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+#: Golden-ratio step: fibre k's bead registry is frac(k·φ), spread evenly over [0, 1).
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def woodpile(side: float, span: float, n_layers: int, spacing: float,
+             layer_pitch: float = 1.0) -> list[np.ndarray]:
+    """Straight fibres in layers of alternating direction (x, y, x, ...) between lateral
+    walls at 0 and ``side`` [d]: a "woodpile", the regular structure whose quasi-static
+    path under compression is unique.
+
+    Layer k (at height 0.5 + k·``layer_pitch``) holds ``side / span`` fibres, at span/4 +
+    i·span across its direction, shifted by span/2 in every other layer of the same
+    direction: every fibre of an inner layer rests on the layer below at points ``span``
+    apart and is loaded by the layer above midway between them (three-point-bending
+    spans), so its loaded equilibrium is stable (the load sits where the span is softest).
+    Every fibre is ``side`` − 2 long (the same for any ``spacing`` that divides it) and
+    starts at 0.5 + frac(k·φ) [d], k its index, so the crossings sample the bead registries
+    evenly (bead chains are bumpy at the scale b)."""
+    per_layer = side / span
+    if per_layer < 1 or abs(per_layer - round(per_layer)) > 1e-9:
+        raise ValueError(f"side ({side:g}) must be a positive multiple of span ({span:g})")
+    length = side - 2.0
+    n_bonds = length / spacing
+    if abs(n_bonds - round(n_bonds)) > 1e-9:
+        raise ValueError(f"spacing ({spacing:g}) must divide the fibre length {length:g}")
+    along = np.arange(int(round(n_bonds)) + 1) * (length / round(n_bonds))
+    fibres = []
+    for layer in range(n_layers):
+        shift = span / 2 if (layer // 2) % 2 else 0.0
+        z = 0.5 + layer * layer_pitch
+        for i in range(int(round(per_layer))):
+            across = span / 4 + shift + i * span
+            start = 0.5 + (len(fibres) * _GOLDEN) % 1.0
+            axis = start + along
+            other = np.full_like(axis, across)
+            x, y = (axis, other) if layer % 2 == 0 else (other, axis)
+            fibres.append(np.column_stack([x, y, np.full_like(axis, z)]))
+    return fibres
