@@ -163,10 +163,18 @@ PRESETS: dict[str, dict] = {
                   bead_spacing=1.0, reference_density=0.1, compaction_ratio=3.0,
                   n_frames=6, n_compaction_frames=2, punch_speed=0.003, relax_steps=60000,
                   compaction_relax_steps=10000, relax_iterations=2, thermo_every=500),
+    # small and paper follow the accuracy benchmark (README, docs/bench/): b = d/2 (b ≥ 2d/3
+    # moves S by 25-98 % on the deterministic woodpile, bumpy contacts), bpm, full axial
+    # stiffness, Cundall damping 0.5, settle tolerance 2 %, and the two knobs that buy time
+    # within 5 % mean S error there (floor 1.8 %): dt = 0.2·b (3.7 %, 1.6x; 0.4·b sits at
+    # 1.25x the stability limit) and punch speed 0.01 (3.8 %, 1.5x; 0.02 is unmeasured).
+    # Holds as long as the benchmark's reference (60,000 steps); near the onset of load
+    # transmission even these do not settle, and frames say so.
     "small": dict(persistence_length=20.0, total_length=6000.0, bead_spacing=0.5,
-                  compaction_ratio=10.0, n_frames=16, punch_speed=0.02, relax_steps=5000),
+                  compaction_ratio=10.0, n_frames=16, punch_speed=0.01, relax_steps=60000,
+                  timestep_fraction=0.2),
     "paper": dict(persistence_length=50.0, bead_spacing=0.5, compaction_ratio=10.0,
-                  n_frames=24, punch_speed=0.01, relax_steps=20000),
+                  n_frames=24, punch_speed=0.01, relax_steps=60000, timestep_fraction=0.2),
 }
 
 
