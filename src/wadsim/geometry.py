@@ -75,8 +75,9 @@ _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 def woodpile(side: float, span: float, n_layers: int, spacing: float,
              layer_pitch: float = 1.0) -> list[np.ndarray]:
     """Straight fibres in layers of alternating direction (x, y, x, ...) between lateral
-    walls at 0 and ``side`` [d]: a "woodpile", the regular structure whose quasi-static
-    path under compression is unique.
+    walls at 0 and ``side`` [d]: a "woodpile", a regular structure whose quasi-static path
+    under compression is nearly unique (its frictionless fibres can still slide a little
+    sideways and along their axes: a 1e-12 d shift changes S by 2 % on average).
 
     Layer k (at height 0.5 + k·``layer_pitch``) holds ``side / span`` fibres, at span/4 +
     i·span across its direction, shifted by span/2 in every other layer of the same
