@@ -30,7 +30,7 @@ seed-to-seed scatter. ``--woodpile`` runs the knobs on a deterministic base inst
 contacts, :func:`wadsim.geometry.woodpile`), one run per variant, at the price of a
 structure simpler than a wad (no crimp). Its frictionless fibres can still slide sideways
 and along their axes, so it too has a floor: the variant ``shift=1e-12`` is the reference
-with one bead moved by 1e-12 d, and its errors are what no knob can be resolved below.
+with its first fibre moved by 1e-12 d, and its errors are what no knob is resolved below.
 
 Writes ``OUT/accuracy.csv`` (one row per variant) and prints it.
 """
@@ -97,7 +97,7 @@ def woodpile_wad(bead_spacing: float, shift: float = 0.0):
                            bead_spacing=bead_spacing)
 
 
-#: The woodpile's noise floor: the reference with bead 1 moved by this much along x [d].
+#: The woodpile's noise floor: the reference with fibre 1 moved by this much along x [d].
 WOODPILE_SHIFT = ("shift", 1e-12)
 
 

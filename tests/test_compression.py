@@ -23,6 +23,7 @@ from wadsim import deck as deckmod
 from wadsim.build import build
 from wadsim.datafile import MDANALYSIS_ATOM_STYLE
 from wadsim.pipeline import frames_table, is_complete, run
+from wadsim.report import LOAD_BEARING_TRANSMISSION
 from wadsim.scene import Scene
 
 pytestmark = [pytest.mark.lammps, pytest.mark.slow]
@@ -76,7 +77,8 @@ def test_settled_frames_are_quasi_static(unrelaxed):
     # into; at ρ0 the bottom punch feels 1.5 % of it). Every frame past it must settle
     # (measured: the load-bearing frame itself ends its 60,000-step hold with the punch
     # forces 23 % apart, creeping at the onset of rigidity; all later ones settle).
-    bearing = table[(table["s_top"] > 0) & (table["s_bottom"] >= 0.5 * table["s_top"])]
+    share = LOAD_BEARING_TRANSMISSION                  # 1/2, as `wadsim report` uses
+    bearing = table[(table["s_top"] > 0) & (table["s_bottom"] >= share * table["s_top"])]
     past = table[table["frame"] > int(bearing["frame"].iloc[0])]
     assert len(past) >= 3 and past["settled"].all()
     tol = SMOKE.protocol.force_tolerance
