@@ -24,7 +24,7 @@ variant, averaged over seeds:
     python scripts/bench_accuracy.py -o bench/woodpile --woodpile
 
 A random wad's quasi-static path is not unique (moving one bead by 1e-12 d changes its S by
-~25 %, ``tests/test_compression.py``), so on a small wad each knob's error hides under
+up to 24 %, ``tests/test_compression.py``), so on a small wad each knob's error hides under
 seed-to-seed scatter. ``--woodpile`` runs the knobs on a deterministic base instead
 (:data:`WOODPILE`: straight fibres in crossed layers whose inner spans bend between their
 contacts, :func:`wadsim.geometry.woodpile`), one run per variant, at the price of a
