@@ -63,6 +63,8 @@ def main() -> int:
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--settled-only", action="store_true",
                         help="report only frames that settled in every realization")
+    parser.add_argument("--load-bearing-only", action="store_true",
+                        help="report only frames from the load-bearing density on")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args()
     try:
@@ -79,7 +81,7 @@ def main() -> int:
                 print(f"{out}: done ({time.monotonic() - start:.0f} s)", flush=True)
         if args.task is None:
             report([out for out, _ in todo], args.output / "report",
-                   settled_only=args.settled_only)
+                   settled_only=args.settled_only, load_bearing_only=args.load_bearing_only)
     except WadsimError as exc:
         print(f"reproduce_paper: {exc}", file=sys.stderr)
         return 2

@@ -132,24 +132,31 @@ def test_settled_only_keeps_rho0_and_the_frames_settled_in_every_realization(stu
     assert points(every) == len(RHO) and points(kept) == len(RHO) - 3
 
 
+#: Bottom punch force / top punch force of the unrelaxed runs: rising through 1/2 between
+#: frames 4 and 5 (and dipping back at frame 2, so the onset is where it stays).
+RISE = np.array([0.1, 0.6, 0.2, 0.3, 0.45] + [0.55] + [0.9] * (len(RHO) - 6))
+
+
+def _with_punch_stresses(outs):
+    """Add punch stresses to the synthetic results: the unrelaxed runs' transmission is
+    RISE; the relaxed runs' relaxed frame has no load and a noise ratio of 0.9 (their
+    unrelaxed reference frame, 0.5, is not part of the case) and the next one 0.1."""
+    for out in outs:
+        table = pd.read_csv(out / "results.csv")
+        ratio = np.r_[0.5, 0.9, 0.1, np.ones(len(RHO) - 2)] if out.name.startswith("relaxed") \
+            else RISE
+        top = np.maximum(table["S_over_Ef"], 1e-12)
+        table.assign(S_top_over_Ef=top, S_bottom_over_Ef=ratio * top).to_csv(
+            out / "results.csv", index=False)
+
+
 def test_load_transmission_marks_where_the_wad_starts_bearing_load(study, capsys):
     from wadsim.report import CURVES_CSV, load_bearing_from, load_cases
 
     tmp, outs = study
-    # Bottom punch force / top punch force rising through 1/2 between frames 4 and 5 of
-    # the unrelaxed runs (and dipping back at frame 2, so the onset is where it stays);
-    # the relaxed runs' relaxed frame has no load and a noise ratio of 0.9 (their
-    # unrelaxed reference frame, 0.5, is not part of the case).
-    rise = np.array([0.1, 0.6, 0.2, 0.3, 0.45] + [0.55] + [0.9] * (len(RHO) - 6))
-    for out in outs:
-        table = pd.read_csv(out / "results.csv")
-        ratio = np.r_[0.5, 0.9, 0.1, np.ones(len(RHO) - 2)] if out.name.startswith("relaxed") \
-            else rise
-        top = np.maximum(table["S_over_Ef"], 1e-12)
-        table.assign(S_top_over_Ef=top, S_bottom_over_Ef=ratio * top).to_csv(
-            out / "results.csv", index=False)
+    _with_punch_stresses(outs)
     cases = {c.reference: c for c in load_cases(outs)}
-    np.testing.assert_allclose(cases["unrelaxed"].table["transmission"], rise)
+    np.testing.assert_allclose(cases["unrelaxed"].table["transmission"], RISE)
     assert load_bearing_from(cases["unrelaxed"].table) == pytest.approx(RHO[5])
     # Relaxed: the relaxed frame (0.9, noise) is skipped; its first compression frame
     # (0.1) is not load-bearing, the second one is.
@@ -162,3 +169,29 @@ def test_load_transmission_marks_where_the_wad_starts_bearing_load(study, capsys
     assert (written["realizations"] == 3).all()
     assert {"rho_d2", "lc_over_d", "lc_over_d_err", "S_over_Ef", "transmission"} <= \
         set(written.columns)
+
+
+def test_load_bearing_only_fits_from_the_onset_with_rho0_as_the_stress_zero(study):
+    from wadsim.errors import InputError
+    from wadsim.report import load_cases
+
+    tmp, outs = study
+    _with_punch_stresses(outs)
+    case = next(c for c in load_cases(outs, load_bearing_only=True)
+                if c.reference == "unrelaxed")
+    # ρ0 (frame 0) and frames 5.. stay; ρ0 keeps S but not its l_c (a pile's).
+    np.testing.assert_allclose(case.table["rho_d2"], np.r_[RHO[0], RHO[5:]])
+    assert np.isnan(case.table["lc_over_d"].iloc[0]) and case.table["S_over_Ef"].iloc[0] > 0
+    fits = report(outs, tmp / "lb", load_bearing_only=True)
+    un = fits[fits["case"].str.startswith("unrelaxed") & (fits["regime"] == "all")]
+    lc = un[un["quantity"] == "lc"].iloc[0]
+    assert lc["rho_lo"] == pytest.approx(RHO[5]) and lc["n_points"] == len(RHO) - 5
+    s = un[(un["quantity"] == "S") & (un["model"] == "n free")].iloc[0]
+    assert s["n_lo"] < 2.0 < s["n_hi"]          # the synthetic law, still found
+    unrelaxed = [o for o in outs if o.name.startswith("unrelaxed")]
+    for out in unrelaxed:                     # a wad that never carries the load through
+        table = pd.read_csv(out / "results.csv")
+        table.assign(S_bottom_over_Ef=0.1 * table["S_top_over_Ef"]).to_csv(
+            out / "results.csv", index=False)
+    with pytest.raises(InputError, match="no frames from which on it is load-bearing"):
+        load_cases(unrelaxed, load_bearing_only=True)

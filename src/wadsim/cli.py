@@ -109,7 +109,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     ranges = [tuple(r) for r in args.experiment_range or []]
     report(args.runs, args.output, experiment=args.experiment, experiment_ranges=ranges,
-           settled_only=args.settled_only)
+           settled_only=args.settled_only, load_bearing_only=args.load_bearing_only)
     print(f"fits and figures written to {args.output}")
     return EXIT_OK
 
@@ -172,6 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                 "rho/rho0 (repeatable)")
     rep.add_argument("--settled-only", action="store_true",
                      help="fit and draw only the frames that settled in every realization")
+    rep.add_argument("--load-bearing-only", action="store_true",
+                     help="fit and draw only the frames from the density on where the bottom "
+                          "punch carries at least half of the top punch's force")
     rep.set_defaults(func=_cmd_report)
     return parser
 

@@ -62,11 +62,15 @@ def _read_run(out: Path) -> tuple[dict, pd.DataFrame]:
     return Scene.load(out / "scene.toml").to_flat(), table
 
 
-def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False) -> list[Case]:
+def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
+               load_bearing_only: bool = False) -> list[Case]:
     """Group run folders into cases (same scene but the seed) and combine each. The
     combined table has ``settled`` (the fraction of realizations whose frame settled)
     when the results have it; ``settled_only`` keeps only the first frame (ρ0, the zero
-    of ΔS) and the frames that settled in every realization."""
+    of ΔS) and the frames that settled in every realization. ``load_bearing_only`` keeps
+    the first frame and the frames from the case's load-bearing density on
+    (:func:`load_bearing_from`); below it the first frame keeps its S (the zero of ΔS)
+    but not its l_c, which is a pile's."""
     groups: dict[tuple, list[tuple[Path, dict, pd.DataFrame]]] = {}
     for out in map(Path, outs):
         scene, table = _read_run(out)
@@ -92,13 +96,24 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False) -> 
             tables = [t.assign(settled=t["settled"].astype(float)) for t in tables]
             columns.append("settled")
         combined = combine_realizations(tables, columns)
+        label = f"{reference}, rho0·d² = {rho0:.3g}"
+        keep = np.ones(len(combined), bool)
         if settled_only:
             if "settled" not in combined:
                 raise InputError(f"settled_only needs results with a 'settled' column; "
                                  f"{members[0][0]}/results.csv has none")
-            keep = (combined.index == 0) | (combined["settled"] == 1.0)
-            combined = combined[keep].reset_index(drop=True)
-        label = f"{reference}, rho0·d² = {rho0:.3g}"
+            keep &= combined["settled"].to_numpy() == 1.0
+        if load_bearing_only:
+            onset = load_bearing_from(combined) if "transmission" in combined else None
+            if onset is None:
+                raise InputError(f"load_bearing_only: {label} has no frames from which on it "
+                                 "is load-bearing (or its results have no punch stresses)")
+            keep &= combined["rho_d2"].to_numpy() >= onset
+            if combined["rho_d2"].iloc[0] < onset:
+                lc = [c for c in combined if c.startswith(("lc_", "n_lc_"))]
+                combined.loc[0, lc] = np.nan
+        keep[0] = True
+        combined = combined[keep].reset_index(drop=True)
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
 
@@ -265,11 +280,12 @@ def summary(cases: list[Case], fits: pd.DataFrame) -> str:
 def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
            experiment: str | os.PathLike | None = None,
            experiment_ranges: list[tuple[float, float]] | None = None,
-           settled_only: bool = False) -> pd.DataFrame:
+           settled_only: bool = False, load_bearing_only: bool = False) -> pd.DataFrame:
     """Fits, figures and summary of the runs ``outs``; writes ``figdir/fits.csv``,
-    ``curves.csv``, ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}`` (and ``fig5_experiment`` with
-    ``experiment``) and returns the fits table. ``settled_only``: fit and draw only the
-    frames that settled in every realization (see :func:`load_cases`)."""
+    ``curves.csv``, ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}`` (and
+    ``fig5_experiment`` with ``experiment``) and returns the fits table. ``settled_only``,
+    ``load_bearing_only``: fit and draw only the frames that settled in every
+    realization, or those from the load-bearing density on (see :func:`load_cases`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -281,7 +297,7 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
         raise InputError("report needs at least one run folder")
     figdir = Path(figdir)
     figdir.mkdir(parents=True, exist_ok=True)
-    cases = load_cases(outs, settled_only=settled_only)
+    cases = load_cases(outs, settled_only=settled_only, load_bearing_only=load_bearing_only)
     fits = pd.concat([case_fits(c) for c in cases], ignore_index=True)
     figures = [("fig2_lc", plot_study_lc), ("fig4_stress", plot_study_stress)]
     for name, plot in figures:
