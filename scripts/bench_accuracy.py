@@ -121,10 +121,11 @@ def _scene(base: Scene, knob: str, value, seed: int) -> Scene:
     return base.with_settings([f"{k}={_toml(v)}" for k, v in settings.items()])
 
 
-def _run_one(out: Path, scene: Scene, hand_made: bool = False) -> dict:
+def _run_one(out: Path, scene: Scene, woodpile_shift: float | None = None) -> dict:
     """Run (unless done before) and analyse one variant and seed; its timing is kept in
-    ``bench.json`` so a resumed benchmark does not need to rerun it. ``hand_made``: the
-    wad is the woodpile at the scene's bead spacing (shifted for the ``shift`` variant)."""
+    ``bench.json`` so a resumed benchmark does not need to rerun it. ``woodpile_shift``:
+    the wad is the woodpile at the scene's bead spacing, shifted by this much (None: the
+    scene's generated wad)."""
     from wadsim.analysis import analyze
     from wadsim.build import build
     from wadsim.pipeline import BUILD_FILE, load_build, run
@@ -132,9 +133,8 @@ def _run_one(out: Path, scene: Scene, hand_made: bool = False) -> dict:
     record = out / BENCH_FILE
     if record.is_file():
         return json.loads(record.read_text())
-    if hand_made and not (out / BUILD_FILE).is_file():
-        shift = WOODPILE_SHIFT[1] if out.parent.name == _label(*WOODPILE_SHIFT) else 0.0
-        build(scene, out, wad=woodpile_wad(scene.generation.bead_spacing, shift))
+    if woodpile_shift is not None and not (out / BUILD_FILE).is_file():
+        build(scene, out, wad=woodpile_wad(scene.generation.bead_spacing, woodpile_shift))
     start = time.perf_counter()
     try:
         table = run(out, scene, quiet=True, analyse=False)
@@ -292,13 +292,15 @@ def main() -> int:
             return 2
         variants = [kv for kv, label in zip(variants, labels) if label in args.only]
         labels = [_label(k, v) for k, v in variants]
-    todo = [(args.output / _label(k, v) / f"seed{s}", _scene(base, k, v, s))
+    def shift(knob, value):
+        return None if not args.woodpile else value if knob == WOODPILE_SHIFT[0] else 0.0
+
+    todo = [(args.output / _label(k, v) / f"seed{s}", _scene(base, k, v, s), shift(k, v))
             for k, v in variants for s in range(1, args.seeds + 1)]
     # Slowest first, so that the last runs to finish are short ones.
     todo.sort(key=lambda t: -t[1].generation.total_length / t[1].generation.bead_spacing**2)
     with ProcessPoolExecutor(args.jobs, max_tasks_per_child=1) as pool:
-        runs = pool.map(_run_one, *zip(*todo), [args.woodpile] * len(todo))
-        for (out, _), info in zip(todo, runs):
+        for (out, _, _), info in zip(todo, pool.map(_run_one, *zip(*todo))):
             print(f"{out}: {info['status']}"
                   + (f" ({info['wall_s']:.0f} s)" if "wall_s" in info else ""), flush=True)
     report(evaluate(args.output, labels, args.seeds), args.output / "accuracy.csv")
