@@ -17,20 +17,25 @@ variant, averaged over seeds:
   frame (mean and max). A difference of two n-seed means has noise √2 times that, so an
   error below ~2√2 × the floor is not resolved by this many seeds;
 - quasi-staticity: the fraction of those frames that settled;
+- the density offset at equal stress: how much denser the variant must be to carry the
+  reference's S (a knob that changes the contact geometry shifts S(ρ) along ρ);
 - the Pareto front over (wall time, larger of the two mean errors).
 
     python scripts/bench_accuracy.py -o bench/accuracy [--seeds 3] [--jobs 2]
     python scripts/bench_accuracy.py -o bench/accuracy --only reference bead_spacing=1.0
-    python scripts/bench_accuracy.py -o bench/woodpile --woodpile
+    python scripts/bench_accuracy.py -o bench/accuracy --only bead_spacing=0.3333  # 15 min
+    python scripts/bench_accuracy.py -o bench/woodpile --woodpile [large]
 
 A random wad's quasi-static path is not unique (moving one bead by 1e-12 d changes its S by
 up to 24 %, ``tests/test_compression.py``), so on a small wad each knob's error hides under
 seed-to-seed scatter. ``--woodpile`` runs the knobs on a deterministic base instead
-(:data:`WOODPILE`: straight fibres in crossed layers whose inner spans bend between their
+(:data:`WOODPILES`: straight fibres in crossed layers whose inner spans bend between their
 contacts, :func:`wadsim.geometry.woodpile`), one run per variant, at the price of a
 structure simpler than a wad (no crimp). Its frictionless fibres can still slide sideways
 and along their axes, so it too has a floor: the variant ``shift=1e-12`` is the reference
 with its first fibre moved by 1e-12 d, and its errors are what no knob is resolved below.
+Its holds are a fixed time (:data:`WOODPILE_HOLD_TIME`), so variants of b and dt hold as
+long as the reference.
 
 Writes ``OUT/accuracy.csv`` (one row per variant) and prints it.
 """
@@ -59,6 +64,7 @@ REFERENCE = {"bead_spacing": 0.5, "representation": "bpm", "axial_stiffness_scal
              "damping": 0.5}
 #: One knob changed from the reference in each variant.
 VARIANTS = [
+    ("bead_spacing", 1 / 3),          # the finest the model allows: is b = d/2 converged?
     ("bead_spacing", 2 / 3), ("bead_spacing", 1.0),
     ("representation", "angle"),                 # cosine/shift: inexact for crimped fibres
     ("axial_stiffness_scale", 0.1),
@@ -67,30 +73,48 @@ VARIANTS = [
     ("force_tolerance", 0.05),
     ("damping", 0.8),
 ]
+#: Run on a wad only when named with --only: three seeds of it take a quarter of an hour,
+#: which would take the default benchmark past an hour, and the wad's seed-to-seed noise
+#: (~40 % in S) hides what it measures (the woodpile runs it by default).
+WAD_ONLY_ON_REQUEST = [("bead_spacing", 1 / 3)]
 BENCH_FILE = "bench.json"
-#: The deterministic base: 4 layers of 3 fibres in a 36 d box (12 d spans; 408 d of
-#: fibre), compressed from gap 3.9 d (all layers in contact) to 3.0 d in 6 frames.
-WOODPILE = {"side": 36.0, "span": 12.0, "n_layers": 4, "gap_reference": 3.9,
-            "gap_final": 3.0}
+#: The deterministic bases: layers of fibres crossing at right angles every ``span`` d (the
+#: inner spans bend between their contacts), compressed from gap_reference (every layer in
+#: contact) to gap_final, as fractions of the stack's height, in 6 frames. ``small``: 4
+#: layers of 3 fibres in a 36 d box (408 d of fibre); ``large``: 8 layers of 6 in 72 d
+#: (3,360 d, 8x the beads), the same spans and strains.
+WOODPILES = {"small": {"side": 36.0, "span": 12.0, "n_layers": 4},
+             "large": {"side": 72.0, "span": 12.0, "n_layers": 8}}
+WOODPILE_GAPS = (0.975, 0.75)
+#: Most time a woodpile frame holds still [time units] (``relax_time``), the same for every
+#: variant, so that a variant's dt or b leave the physical protocol alone (holds counted in
+#: steps would not): 1500 = 4 periods 2π/ω of a 12 d span's slowest bending mode,
+#: ω = (π/l)²·√(EI/ρA) = 0.017; the reference's slowest frame settles in 1,040. Before ρ0
+#: (no load path yet): 500.
+WOODPILE_HOLD_TIME = (1500.0, 500.0)
 
 
-def woodpile_scene() -> Scene:
-    """The scene of the woodpile base (its wad is made by :func:`woodpile_wad`)."""
-    w = WOODPILE
+def woodpile_scene(size: str = "small") -> Scene:
+    """The scene of a woodpile base (its wad is made by :func:`woodpile_wad`)."""
+    w = WOODPILES[size]
     total = w["side"] / w["span"] * w["n_layers"] * (w["side"] - 2.0)
+    gap_reference, gap_final = (g * w["n_layers"] for g in WOODPILE_GAPS)
     return Scene.preset("smoke").with_settings([
         f"box_side={w['side']!r}", f"total_length={total!r}",
-        f"reference_density={total / (w['side'] ** 2 * w['gap_reference'])!r}",
-        f"compaction_ratio={w['gap_reference'] / w['gap_final']!r}",
-        "n_frames=6", "n_compaction_frames=1"])
+        f"reference_density={total / (w['side'] ** 2 * gap_reference)!r}",
+        f"compaction_ratio={gap_reference / gap_final!r}",
+        "n_frames=6", "n_compaction_frames=1",
+        f"relax_time={WOODPILE_HOLD_TIME[0]!r}",
+        f"compaction_relax_time={WOODPILE_HOLD_TIME[1]!r}"])
 
 
-def woodpile_wad(bead_spacing: float, shift: float = 0.0):
-    """The woodpile at ``bead_spacing``, its first fibre moved by ``shift`` along x [d]."""
+def woodpile_wad(size: str, bead_spacing: float, shift: float = 0.0):
+    """The woodpile ``size`` at ``bead_spacing``, its first fibre moved by ``shift`` along
+    x [d]."""
     from wadsim.geometry import woodpile
     from wadsim.wad import Wad
 
-    w = WOODPILE
+    w = WOODPILES[size]
     fibres = woodpile(w["side"], w["span"], w["n_layers"], bead_spacing)
     fibres[0] = fibres[0] + np.array([shift, 0.0, 0.0])
     return Wad.from_fibres(fibres, box=[w["side"], w["side"], float(w["n_layers"])],
@@ -113,6 +137,7 @@ def _toml(value) -> str:
 
 
 def _scene(base: Scene, knob: str, value, seed: int) -> Scene:
+    """The base with the reference settings and ``knob`` = ``value``."""
     settings = {**REFERENCE, "seed": seed}
     if knob not in ("reference", WOODPILE_SHIFT[0]):
         settings[knob] = value
@@ -121,11 +146,11 @@ def _scene(base: Scene, knob: str, value, seed: int) -> Scene:
     return base.with_settings([f"{k}={_toml(v)}" for k, v in settings.items()])
 
 
-def _run_one(out: Path, scene: Scene, woodpile_shift: float | None = None) -> dict:
+def _run_one(out: Path, scene: Scene, woodpile: tuple[str, float] | None = None) -> dict:
     """Run (unless done before) and analyse one variant and seed; its timing is kept in
-    ``bench.json`` so a resumed benchmark does not need to rerun it. ``woodpile_shift``:
-    the wad is the woodpile at the scene's bead spacing, shifted by this much (None: the
-    scene's generated wad)."""
+    ``bench.json`` so a resumed benchmark does not need to rerun it. ``woodpile``: (size,
+    shift), the wad is that woodpile at the scene's bead spacing, shifted by ``shift``
+    (None: the scene's generated wad)."""
     from wadsim.analysis import analyze
     from wadsim.build import build
     from wadsim.pipeline import BUILD_FILE, load_build, run
@@ -133,8 +158,9 @@ def _run_one(out: Path, scene: Scene, woodpile_shift: float | None = None) -> di
     record = out / BENCH_FILE
     if record.is_file():
         return json.loads(record.read_text())
-    if woodpile_shift is not None and not (out / BUILD_FILE).is_file():
-        build(scene, out, wad=woodpile_wad(scene.generation.bead_spacing, woodpile_shift))
+    if woodpile is not None and not (out / BUILD_FILE).is_file():
+        size, shift = woodpile
+        build(scene, out, wad=woodpile_wad(size, scene.generation.bead_spacing, shift))
     start = time.perf_counter()
     try:
         table = run(out, scene, quiet=True, analyse=False)
@@ -192,6 +218,22 @@ def _summary(values: np.ndarray) -> tuple[float, float]:
     return (float(np.mean(values)), float(np.max(values))) if len(values) else (np.nan, np.nan)
 
 
+def _density_offset(variant: pd.DataFrame, ref: pd.DataFrame) -> float:
+    """Mean of ρ/ρ_ref(S) − 1 over the variant's frames whose S lies within the
+    reference's loaded range: how much denser the variant must be to carry the
+    reference's stress (> 0: softer or engaging later). A change of the contact geometry
+    shows as a constant offset here and as large relative S errors near the onset."""
+    s_ref, rho_ref = ref["S_over_Ef"].to_numpy(), ref["rho_d2"].to_numpy()
+    keep = s_ref > 0
+    s_ref, rho_ref = s_ref[keep], rho_ref[keep]
+    s, rho = variant["S_over_Ef"].to_numpy(), variant["rho_d2"].to_numpy()
+    inside = (s >= s_ref.min()) & (s <= s_ref.max())
+    if len(s_ref) < 2 or not inside.any() or np.any(np.diff(s_ref) <= 0):
+        return np.nan        # no monotonic S(ρ) to invert
+    at = np.exp(np.interp(np.log(s[inside]), np.log(s_ref), np.log(rho_ref)))
+    return float(np.mean(rho[inside] / at - 1.0))
+
+
 def _fits(combined: pd.DataFrame) -> tuple[float, float]:
     rho = combined["rho_d2"].to_numpy()
     slope = fit_power_law(rho, combined["lc_over_d"].to_numpy())["slope"]
@@ -238,6 +280,7 @@ def evaluate(out: Path, labels: list[str], seeds: int) -> pd.DataFrame:
                 keep = _compared(ref, col)
                 row[f"{name}_err_mean"], row[f"{name}_err_max"] = _summary(
                     _relative(c[col].to_numpy()[keep], ref[col].to_numpy()[keep]))
+            row["rho_offset_at_equal_S"] = _density_offset(c, ref)
             slope, n = _fits(c)
             ref_slope, ref_n = _fits(ref)
             row.update(lc_slope=slope, d_lc_slope=slope - ref_slope, n=n, d_n=n - ref_n)
@@ -275,35 +318,44 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--jobs", type=int, default=2, help="runs at once (one core each)")
     parser.add_argument("--only", nargs="+", help="variant labels to run (default: all)")
-    parser.add_argument("--woodpile", action="store_true",
-                        help="deterministic woodpile base, one run per variant")
+    parser.add_argument("--woodpile", nargs="?", const="small", choices=sorted(WOODPILES),
+                        help="deterministic woodpile base (default size: small), one run "
+                             "per variant")
     args = parser.parse_args()
     if args.woodpile:
-        base, args.seeds = woodpile_scene().with_settings(args.set), 1
+        base, args.seeds = woodpile_scene(args.woodpile).with_settings(args.set), 1
+        variants = [("reference", None), WOODPILE_SHIFT] + VARIANTS
     else:
         base = Scene.preset(args.preset).with_settings(args.set)
-    variants = [("reference", None)] + ([WOODPILE_SHIFT] if args.woodpile else []) + VARIANTS
-    labels = [_label(k, v) for k, v in variants]
+        variants = [("reference", None)] + VARIANTS
+    all_labels = [_label(k, v) for k, v in variants]
     if args.only:
-        unknown = set(args.only) - set(labels)
+        unknown = set(args.only) - set(all_labels)
         if unknown:
-            print(f"bench_accuracy: --only must name variants of {labels}, got "
+            print(f"bench_accuracy: --only must name variants of {all_labels}, got "
                   f"{sorted(unknown)}", file=sys.stderr)
             return 2
-        variants = [kv for kv, label in zip(variants, labels) if label in args.only]
-        labels = [_label(k, v) for k, v in variants]
-    def shift(knob, value):
-        return None if not args.woodpile else value if knob == WOODPILE_SHIFT[0] else 0.0
+        variants = [kv for kv, label in zip(variants, all_labels) if label in args.only]
+    elif not args.woodpile:
+        variants = [kv for kv in variants if kv not in WAD_ONLY_ON_REQUEST]
 
-    todo = [(args.output / _label(k, v) / f"seed{s}", _scene(base, k, v, s), shift(k, v))
-            for k, v in variants for s in range(1, args.seeds + 1)]
+    def woodpile(knob, value):
+        return None if not args.woodpile else \
+            (args.woodpile, value if knob == WOODPILE_SHIFT[0] else 0.0)
+
+    todo = [(args.output / _label(k, v) / f"seed{s}", _scene(base, k, v, s),
+             woodpile(k, v)) for k, v in variants for s in range(1, args.seeds + 1)]
     # Slowest first, so that the last runs to finish are short ones.
     todo.sort(key=lambda t: -t[1].generation.total_length / t[1].generation.bead_spacing**2)
     with ProcessPoolExecutor(args.jobs, max_tasks_per_child=1) as pool:
         for (out, _, _), info in zip(todo, pool.map(_run_one, *zip(*todo))):
             print(f"{out}: {info['status']}"
                   + (f" ({info['wall_s']:.0f} s)" if "wall_s" in info else ""), flush=True)
-    report(evaluate(args.output, labels, args.seeds), args.output / "accuracy.csv")
+    # Every variant with finished runs, so that a run of a few (--only) completes the table.
+    done = [label for label in all_labels
+            if all((args.output / label / f"seed{k}" / BENCH_FILE).is_file()
+                   for k in range(1, args.seeds + 1))]
+    report(evaluate(args.output, done, args.seeds), args.output / "accuracy.csv")
     return 0
 
 

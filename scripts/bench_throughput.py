@@ -12,11 +12,18 @@ the same on 2 ranks (``mpiexec -n 2``), and the bare deck below on 1 rank (the s
 file, bonds, contacts, walls, punches and damping; thermo every 1000 steps; nothing else).
 Goal (issue 8): wadsim / bare ≥ 0.9 in atom-steps/s.
 
+``--ablation`` adds four variants of the wadsim deck (1 rank) that drop its extras one
+after the other (:data:`ABLATION`): the halt guards, then the per-step punch-work
+average, then the full-precision thermo file, then the punches' per-contact force arrays
+(and with them the punch stresses): what each costs.
+
     python scripts/bench_throughput.py [--sizes 10000 50000 200000] [--seconds 20]
-                                       [--min-steps 500] [--repeats 3]
+                                       [--min-steps 500] [--repeats 3] [--ablation]
 
 The machine is shared and noisy (the same deck varies by ~15 % from one run to the
-next), so the variants are run in turn, ``--repeats`` times, and each row is the median.
+next, and its speed drifts over minutes), so the variants are run in turn, ``--repeats``
+times; each row is the median, and its ratio to the bare deck is the median of the
+ratios within one round (runs a minute apart), which the drift affects least.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 from benchtools import report
 
@@ -64,6 +72,30 @@ thermo 1000
 run {steps}
 """
 
+#: Cumulative ablation of the wadsim deck: (label, which lines it keeps). In turn: the halt
+#: guards (NaN, stop file, overlap, energy, punch force), the per-step average of the punch
+#: power, the full-precision thermo.dat, the punches' per-contact arrays and the stresses
+#: computed from them.
+ABLATION = [
+    ("no guards", lambda ln: not re.match(r"fix \S+ all halt ", ln)),
+    ("no work average", lambda ln: not ln.startswith("fix wadsim_work ")),
+    ("no thermo file", lambda ln: not ln.startswith("fix wadsim_thermo ")),
+    ("no contact arrays", lambda ln: "f_wadsim_" not in ln),
+]
+
+
+def ablated(deck_lines: list[str], level: int) -> list[str]:
+    """The wadsim deck without the first ``level`` extras of :data:`ABLATION`."""
+    lines = list(deck_lines)
+    for _, keep in ABLATION[:level]:
+        lines = [ln for ln in lines if keep(ln)]
+    if level >= len(ABLATION):
+        lines = [ln.replace(" contacts", "") for ln in lines]
+        lines = ["thermo_style custom step time ke" if ln.startswith("thermo_style ") else ln
+                 for ln in lines]
+    return lines
+
+
 _LOOP = re.compile(r"Loop time of ([\d.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")
 _SECTION = re.compile(r"^(Pair|Bond|Neigh|Comm|Output|Modify|Other)\s*\|.*\|\s*([\d.]+)\s*$",
                       re.M)
@@ -97,6 +129,8 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--min-steps", type=int, default=500)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--ablation", action="store_true",
+                        help="also time the wadsim deck without each of its extras")
     parser.add_argument("--out", type=Path, default=Path("bench_results/bench_throughput.csv"))
     args = parser.parse_args()
     rows = []
@@ -118,8 +152,14 @@ def main() -> None:
             # stops that run, and the rest of the deck expects the ramp to have finished.
             lines = (folder / "in.wad").read_text().splitlines()
             first_run = next(k for k, ln in enumerate(lines) if ln.startswith("run "))
-            ours = "\n".join(lines[:first_run] + ["run 100000000"]) + "\n"
-            variants = [("wadsim", ours, 1), ("wadsim", ours, 2), ("bare", bare, 1)]
+            head = lines[:first_run]
+            ours = "\n".join(head + ["run 100000000"]) + "\n"
+            variants = [("wadsim", ours, 1), ("wadsim", ours, 2)]
+            if args.ablation:
+                variants += [(f"wadsim, {label}",
+                              "\n".join(ablated(head, k) + ["run 100000000"]) + "\n", 1)
+                             for k, (label, _) in enumerate(ABLATION, start=1)]
+            variants.append(("bare", bare, 1))
             seconds = max(args.seconds, args.min_steps * built.n_beads / 2.5e6)
             trials = [[_measure(folder, text, seconds, ranks)
                        for _, text, ranks in variants] for _ in range(args.repeats)]
@@ -131,9 +171,11 @@ def main() -> None:
                                  "ranks": ranks, "repeats": args.repeats,
                                  "rate_min": runs["atom_steps_per_s"].min(),
                                  "rate_max": runs["atom_steps_per_s"].max()})
-            bare_rate = measured[-1]["atom_steps_per_s"]
-            for row in measured:
-                row["ratio_to_bare_1rank"] = row["atom_steps_per_s"] / bare_rate
+            bare = [trial[-1]["atom_steps_per_s"] for trial in trials]
+            for k, row in enumerate(measured):
+                ratios = [trial[k]["atom_steps_per_s"] / b for trial, b in zip(trials, bare)]
+                row.update(ratio_to_bare_1rank=float(np.median(ratios)),
+                           ratio_min=min(ratios), ratio_max=max(ratios))
             rows += measured
             print(pd.DataFrame(measured)[["beads", "deck", "ranks", "atom_steps_per_s",
                                           "ratio_to_bare_1rank"]].to_string(index=False),

@@ -71,6 +71,50 @@ def test_schedule_gaps_match_densities():
     assert sum(f.ramp_distance for f in frames) == pytest.approx(60.0 - frames[-1].gap)
 
 
+def test_holds_given_in_time_keep_their_length_when_the_timestep_changes():
+    steps = ProtocolParameters(relax_steps=4000, compaction_relax_steps=1000)
+    timed = ProtocolParameters(relax_steps=4000, compaction_relax_steps=1000,
+                               relax_time=300, compaction_relax_time=50.0)
+    for dt in (0.05, 0.1, 0.2):
+        # Counted in steps, a hold is as many steps at any dt; given in time, it is as long.
+        assert steps.hold_steps("compression", dt) == 4000
+        assert steps.hold_steps("compaction", dt) == 1000
+        assert timed.hold_steps("compression", dt) * dt == pytest.approx(300.0)
+        assert timed.hold_steps("reference", dt) * dt == pytest.approx(300.0)
+        assert timed.hold_steps("compaction", dt) * dt == pytest.approx(50.0)
+    # Without a compaction hold of its own, the frames before ρ0 take the main one.
+    assert ProtocolParameters(relax_time=300.0).hold_steps("compaction", 0.1) == 3000
+    frames = schedule(total_length=1000.0, side=20.0, start_gap=60.0, reference_density=0.05,
+                      protocol=timed, timestep=0.1)
+    assert [f.hold_steps for f in frames] == [500] * 4 + [3000] * 20
+    with pytest.raises(InputError, match=r"relax_time must be in \[0, 1e\+09\] time units"):
+        ProtocolParameters(relax_time=-1.0)
+
+
+def test_a_hold_given_in_steps_replaces_a_presets_hold_in_time():
+    paper = Scene.preset("paper")
+    assert paper.protocol.relax_time == 6000.0
+    assert paper.protocol.hold_steps("compression", 0.1) == 60000        # b = d/2, dt 0.2·b
+    assert Scene.preset("paper").with_settings(["bead_spacing=0.3333333333333333"]) \
+        .protocol.hold_steps("compression", 0.2 / 3) == 90000
+    mine = paper.with_settings(["relax_steps=2000"]).protocol
+    assert mine.relax_time is None and mine.hold_steps("compression", 0.1) == 2000
+    # Both given: the time is used (and a resolved scene.toml, which lists both, loads back).
+    both = paper.with_settings(["relax_steps=2000", "relax_time=300"]).protocol
+    assert both.hold_steps("compression", 0.1) == 3000
+
+
+def test_relaxation_holds_of_a_relaxed_build_follow_relax_time(tmp_path):
+    scene = Scene.preset("smoke").with_settings(['reference="relaxed"', "relax_time=1000",
+                                                 "compaction_relax_time=100"])
+    built = build(scene, tmp_path)            # smoke: b = d, dt = 0.1
+    holds = [f.hold_steps for f in built.frames]
+    assert holds == [1000] * 2 + [10000] * 6
+    ramps = sum(f.ramp_steps for f in built.frames)
+    # Each of the relax_iterations rest-shape resets is followed by one full hold.
+    assert built.total_steps == ramps + sum(holds) + 2 * 10000
+
+
 def test_relaxed_reference_needs_bpm(tmp_path):
     scene = Scene.preset("smoke").with_settings(['reference="relaxed"',
                                                  'representation="angle"',

@@ -164,6 +164,7 @@ def _units(scene: Scene, coeffs, side: float, top_start: float, total_length: fl
     """The deck's units; unit ``first`` starts a fresh LAMMPS, whose energy account is
     set to ``work_before`` (the others carry the previous setup's punch work)."""
     p = scene.protocol
+    relax_hold = p.hold_steps("reference", coeffs.timestep)
     units: list[_Unit] = []
 
     def start(k: int, gap: float) -> list[tuple[str, list[str], str]]:
@@ -201,11 +202,11 @@ def _units(scene: Scene, coeffs, side: float, top_start: float, total_length: fl
                        _setup_blocks(scene, coeffs, side, gap, total_length,
                                      energy_floor=energy_floor, data_file=deckmod.RELAX_DATA)]
             blocks.append((f"relax {it + 1}", deckmod.settle_lines(
-                p.relax_steps, p.force_tolerance, p.ke_tolerance), ""))
+                relax_hold, p.force_tolerance, p.ke_tolerance), ""))
         blocks.append(("relaxed reference", deckmod.record_lines(
             k, deckmod.STAGE_CODES["relaxed"]), ""))
         blocks.append(("checkpoint", deckmod.checkpoint_lines(k), ""))
-        units.append(_Unit(k, blocks, p.relax_iterations * p.relax_steps))
+        units.append(_Unit(k, blocks, p.relax_iterations * relax_hold))
     return units
 
 

@@ -77,7 +77,7 @@ def woodpile(side: float, span: float, n_layers: int, spacing: float,
     """Straight fibres in layers of alternating direction (x, y, x, ...) between lateral
     walls at 0 and ``side`` [d]: a "woodpile", a regular structure whose quasi-static path
     under compression is nearly unique (its frictionless fibres can still slide a little
-    sideways and along their axes: a 1e-12 d shift changes S by 2 % on average).
+    sideways and along their axes: a 1e-12 d shift changes S by 2-3 % on average).
 
     Layer k (at height 0.5 + k·``layer_pitch``) holds ``side / span`` fibres, at span/4 +
     i·span across its direction, shifted by span/2 in every other layer of the same

@@ -87,8 +87,8 @@ def unsettled_warning(table: pd.DataFrame) -> str | None:
     worst = np.nanmax(mismatch.to_numpy()) if mismatch.notna().any() else np.nan
     return (f"{len(bad)} of {len(loaded)} frames from rho0 on did not settle (frames "
             f"{', '.join(str(int(k)) for k in bad['frame'])}; punch forces up to "
-            f"{worst:.0%} apart): they are not quasi-static; raise relax_steps or lower "
-            "punch_speed")
+            f"{worst:.0%} apart): they are not quasi-static; raise relax_steps (or "
+            "relax_time) or lower punch_speed")
 
 
 def unloaded_reference_warning(table: pd.DataFrame) -> str | None:

@@ -7,9 +7,9 @@ The wad lies between a fixed bottom punch at z = 0 and a top punch that starts j
 the highest bead and moves down at ``punch_speed``. Density is ρ = total fibre length /
 (L²·h) with h the punch gap. Frames: ``n_compaction_frames`` between the start and ρ0,
 then ``n_frames`` log-spaced in ρ from ρ0 to ρ_max = ``compaction_ratio``·ρ0. At each frame
-the punch stops for ``relax_steps`` (Cundall damping removes kinetic energy) before the
-frame is recorded, so every frame is a near-equilibrium state whose quasi-staticity is
-checked from its two punch forces and kinetic energy.
+the punch stops for at most ``relax_steps`` (or ``relax_time``; Cundall damping removes
+kinetic energy) before the frame is recorded, so every frame is a near-equilibrium state
+whose quasi-staticity is checked from its two punch forces and kinetic energy.
 """
 
 from __future__ import annotations
@@ -50,6 +50,13 @@ class ProtocolParameters:
         Most steps of the hold at the frames before ρ0; ``None`` means ``relax_steps``.
         Until the wad transmits load from punch to punch these frames cannot settle (the
         bottom punch feels nothing), so a long hold there only costs time. Range [0, 1e9].
+    relax_time : float or None
+        The most time of each hold [time units]; when given it replaces ``relax_steps``
+        (⌈relax_time/dt⌉ steps), so that changing the timestep or the bead spacing (which
+        sets the default timestep) leaves the physical protocol alone. Range [0, 1e9].
+    compaction_relax_time : float or None
+        The same for the holds before ρ0; it replaces ``compaction_relax_steps``.
+        Range [0, 1e9].
     force_tolerance : float
         Settled when |S_top − S_bottom| ≤ this · |S_top| (plus 1e-12 for unloaded frames).
         Range (0, 1].
@@ -82,6 +89,8 @@ class ProtocolParameters:
     punch_speed: float = 0.01
     relax_steps: int = 5000
     compaction_relax_steps: int | None = None
+    relax_time: float | None = None
+    compaction_relax_time: float | None = None
     force_tolerance: float = 0.02
     ke_tolerance: float = 1e-3
     damping: float = 0.5
@@ -100,6 +109,10 @@ class ProtocolParameters:
         check_int("relax_steps", self.relax_steps, 0, 10**9)
         if self.compaction_relax_steps is not None:
             check_int("compaction_relax_steps", self.compaction_relax_steps, 0, 10**9)
+        for name in ("relax_time", "compaction_relax_time"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, check_range(
+                    name, getattr(self, name), 0.0, 1e9, unit=" time units"))
         object.__setattr__(self, "force_tolerance", check_range(
             "force_tolerance", self.force_tolerance, 0.0, 1.0, lo_open=True))
         object.__setattr__(self, "ke_tolerance", check_range(
@@ -115,6 +128,23 @@ class ProtocolParameters:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def hold_steps(self, stage: str, timestep: float) -> int:
+        """Most steps of a hold at a frame of ``stage`` (a relaxation hold: "reference")."""
+        if stage == "compaction":
+            if self.compaction_relax_time is not None:
+                return _steps(self.compaction_relax_time, timestep)
+            if self.compaction_relax_steps is not None:
+                return self.compaction_relax_steps
+        if self.relax_time is not None:
+            return _steps(self.relax_time, timestep)
+        return self.relax_steps
+
+
+def _steps(duration: float, timestep: float) -> int:
+    # A quotient a rounding error above a whole number is that number (1500/0.05 is
+    # 30000.000000000004 in floating point, which is 30000 steps, not 30001).
+    return int(math.ceil(duration / timestep - 1e-9))
 
 
 @dataclass(frozen=True)
@@ -148,18 +178,13 @@ def schedule(total_length: float, side: float, start_gap: float, reference_densi
     frames = []
     gap_prev = start_gap
     per_step = protocol.punch_speed * timestep
-
-    def hold(stage: str) -> int:
-        if stage == "compaction" and protocol.compaction_relax_steps is not None:
-            return protocol.compaction_relax_steps
-        return protocol.relax_steps
-
     densities = [(r, "compaction") for r in before] + \
         [(r, "reference" if k == 0 else "compression") for k, r in enumerate(after)]
     for k, (rho, stage) in enumerate(densities):
         gap = gap_for_density(total_length, side, rho)
         travel = gap_prev - gap
         frames.append(Frame(k, stage, float(rho), float(gap), float(travel),
-                            int(math.ceil(travel / per_step)), hold(stage)))
+                            int(math.ceil(travel / per_step)),
+                            protocol.hold_steps(stage, timestep)))
         gap_prev = gap
     return frames

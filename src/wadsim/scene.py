@@ -146,6 +146,9 @@ class GenerationParameters:
 #: the surface and Hertz contacts of bead pairs no longer describe them.
 MAX_VOLUME_FRACTION = 0.5
 
+#: Hold lengths that can be given in steps or in time (the time, when given, is used).
+HOLD_KEYS = (("relax_steps", "relax_time"), ("compaction_relax_steps", "compaction_relax_time"))
+
 #: Scene keys that name a value differently from the parameter objects (the paper's names).
 ALIASES = {"rho0_d2": "reference_density"}
 
@@ -163,18 +166,22 @@ PRESETS: dict[str, dict] = {
                   bead_spacing=1.0, reference_density=0.1, compaction_ratio=3.0,
                   n_frames=6, n_compaction_frames=2, punch_speed=0.003, relax_steps=60000,
                   compaction_relax_steps=10000, relax_iterations=2, thermo_every=500),
-    # small and paper follow the accuracy benchmark (README, docs/bench/): b = d/2 (b ≥ 2d/3
-    # moves S by 25-98 % on the deterministic woodpile, bumpy contacts), bpm, full axial
-    # stiffness, Cundall damping 0.5, settle tolerance 2 %, and the two knobs that buy time
-    # within 5 % mean S error there (floor 1.8 %): dt = 0.2·b (3.7 %, 1.6x; 0.4·b sits at
-    # 1.25x the stability limit) and punch speed 0.01 (3.8 %, 1.5x; 0.02 is unmeasured).
-    # Holds as long as the benchmark's reference (60,000 steps); near the onset of load
-    # transmission even these do not settle, and frames say so.
+    # small and paper follow the accuracy benchmark (README, docs/bench/): b = d/2, bpm, full
+    # axial stiffness, Cundall damping 0.5, settle tolerance 2 %, dt = 0.2·b (mean S error
+    # 2.8 % / 0.6 % on the small / large woodpile, floors 3.4 % / 2.0 %; 1.8x faster; 0.4·b
+    # leaves 1.25x to the 0.5·b stability limit) and punch speed 0.01 (4.4 % / 3.4 %; 1.5x
+    # on wads; 0.02 is unmeasured). The bead spacing is the one knob with a systematic error: loaded
+    # crossings of bead chains sink 1 - sqrt(1 - b²/2) d into each other's grooves, which
+    # shifts S(ρ) along ρ (woodpile: 3-4 % in ρ between b = d/3 and d/2, 5 % for 2d/3,
+    # 16-21 % for d). d/3, the finest allowed, costs 2x d/2 and still leaves 2.8 % of d.
+    # Holds of up to 6000 time units (60,000 steps at dt = 0.1), given in time so that a
+    # study of b or dt keeps them; near the onset of load transmission even these do not
+    # settle, and frames say so.
     "small": dict(persistence_length=20.0, total_length=6000.0, bead_spacing=0.5,
-                  compaction_ratio=10.0, n_frames=16, punch_speed=0.01, relax_steps=60000,
+                  compaction_ratio=10.0, n_frames=16, punch_speed=0.01, relax_time=6000.0,
                   timestep_fraction=0.2),
     "paper": dict(persistence_length=50.0, bead_spacing=0.5, compaction_ratio=10.0,
-                  n_frames=24, punch_speed=0.01, relax_steps=60000, timestep_fraction=0.2),
+                  n_frames=24, punch_speed=0.01, relax_time=6000.0, timestep_fraction=0.2),
 }
 
 
@@ -223,6 +230,11 @@ class Scene:
                   "protocol": (ProtocolParameters, base.protocol)}
         known = {name for klass, _ in groups.values() for name in _fields(klass)}
         reject_unknown("scene key", set(flat) - {"rho_max_d2"}, known)
+        # A hold given in steps replaces one the base gave in time, and the other way round
+        # (a preset's relax_time would otherwise silently win over a user's relax_steps).
+        for steps_key, time_key in HOLD_KEYS:
+            if steps_key in flat and time_key not in flat:
+                flat[time_key] = None
         if "rho_max_d2" in flat:
             rho0 = flat.get("reference_density", base.generation.reference_density)
             flat["compaction_ratio"] = float(flat.pop("rho_max_d2")) / float(rho0)
