@@ -78,8 +78,9 @@ class BuildResult:
                 f"rho·d² {self.start_density:.4g} -> rho0 {self.reference_density:.4g} -> "
                 f"{self.frames[-1].density:.4g} in {len(self.frames)} frames; "
                 f"~{self.expected_steps} steps, about {when(self.estimated_wall_s)} on one "
-                f"core here (at most {self.total_steps} steps, {when(self.max_wall_s)}, if "
-                f"no hold ends early), ~{self.estimated_memory_mib:.0f} MiB")
+                f"core here if holds last {HOLD_FRACTION:.0%} of their length as in wads "
+                f"(at most {self.total_steps} steps, {when(self.max_wall_s)}, if no hold "
+                f"ends early), ~{self.estimated_memory_mib:.0f} MiB")
 
 
 def expected_steps(frames: list[Frame], total_steps: int) -> int:
