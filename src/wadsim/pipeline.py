@@ -19,7 +19,7 @@ from . import deck as deckmod
 from .build import BUILD_FILE, DECK_FILE, SCENE_FILE, build, write_resume_deck
 from .errors import FileFormatError, InputError, RunInterrupted
 from .fileio import atomic_write_text
-from .report import LOAD_BEARING_TRANSMISSION
+from .report import LOAD_BEARING_TRANSMISSION, transmission
 from .runner import run_deck
 from .thermo import read_thermo
 from .scene import Scene
@@ -98,12 +98,10 @@ def unloaded_reference_warning(table: pd.DataFrame) -> str | None:
     ref = table[table["stage"] == "reference"]
     if ref.empty:
         return None
-    top_col, bottom_col = (("S_top_over_Ef", "S_bottom_over_Ef") if "S_top_over_Ef" in ref
-                           else ("s_top", "s_bottom"))
-    top, bottom = float(ref[top_col].iloc[0]), float(ref[bottom_col].iloc[0])
-    if top > 0 and bottom >= LOAD_BEARING_TRANSMISSION * top:
+    share = float(transmission(ref)[0])       # NaN where the top punch feels nothing
+    if share >= LOAD_BEARING_TRANSMISSION:
         return None
-    share = bottom / top if top > 0 else 0.0
+    share = 0.0 if np.isnan(share) else share
     return (f"at rho0 the wad is not load-bearing yet: the bottom punch carries {share:.0%} "
             f"of the top punch's force (load-bearing from {LOAD_BEARING_TRANSMISSION:.0%}), "
             "so the reference state is a pile being pushed, not a loaded network; raise "

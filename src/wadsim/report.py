@@ -90,7 +90,7 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
                           .reset_index(drop=True))
         columns = ["lc_over_d", "lc_geom_over_d", "S_over_Ef"]
         if all({"S_top_over_Ef", "S_bottom_over_Ef"} <= set(t) for t in tables):
-            tables = [t.assign(transmission=_transmission(t)) for t in tables]
+            tables = [t.assign(transmission=transmission(t)) for t in tables]
             columns.append("transmission")
         if all("settled" in t for t in tables):
             tables = [t.assign(settled=t["settled"].astype(float)) for t in tables]
@@ -118,10 +118,14 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
 
 
-def _transmission(table: pd.DataFrame) -> np.ndarray:
-    """S_bottom / S_top per frame (NaN where the top punch feels no load)."""
-    top = table["S_top_over_Ef"].to_numpy(dtype=float)
-    bottom = table["S_bottom_over_Ef"].to_numpy(dtype=float)
+def transmission(table: pd.DataFrame) -> np.ndarray:
+    """S_bottom / S_top per frame (NaN where the top punch feels no load), from a results
+    table (``S_top_over_Ef``, ``S_bottom_over_Ef``) or a frames table (``s_top``,
+    ``s_bottom``)."""
+    top_col, bottom_col = (("S_top_over_Ef", "S_bottom_over_Ef") if "S_top_over_Ef" in table
+                           else ("s_top", "s_bottom"))
+    top = table[top_col].to_numpy(dtype=float)
+    bottom = table[bottom_col].to_numpy(dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(top > 0, bottom / top, np.nan)
 
