@@ -226,10 +226,12 @@ def _density_offset(variant: pd.DataFrame, ref: pd.DataFrame) -> float:
     s_ref, rho_ref = ref["S_over_Ef"].to_numpy(), ref["rho_d2"].to_numpy()
     keep = s_ref > 0
     s_ref, rho_ref = s_ref[keep], rho_ref[keep]
+    if len(s_ref) < 2 or np.any(np.diff(s_ref) <= 0):
+        return np.nan        # no monotonic S(ρ) to invert
     s, rho = variant["S_over_Ef"].to_numpy(), variant["rho_d2"].to_numpy()
     inside = (s >= s_ref.min()) & (s <= s_ref.max())
-    if len(s_ref) < 2 or not inside.any() or np.any(np.diff(s_ref) <= 0):
-        return np.nan        # no monotonic S(ρ) to invert
+    if not inside.any():
+        return np.nan
     at = np.exp(np.interp(np.log(s[inside]), np.log(s_ref), np.log(rho_ref)))
     return float(np.mean(rho[inside] / at - 1.0))
 

@@ -72,27 +72,32 @@ thermo 1000
 run {steps}
 """
 
-#: Cumulative ablation of the wadsim deck: (label, which lines it keeps). In turn: the halt
-#: guards (NaN, stop file, overlap, energy, punch force), the per-step average of the punch
-#: power, the full-precision thermo.dat, the punches' per-contact arrays and the stresses
-#: computed from them.
+def _without_contact_arrays(lines: list[str]) -> list[str]:
+    """The punches without ``contacts``, and everything computed from their arrays."""
+    lines = [ln.replace(" contacts", "") for ln in lines if "f_wadsim_" not in ln]
+    return ["thermo_style custom step time ke" if ln.startswith("thermo_style ") else ln
+            for ln in lines]
+
+
+#: Cumulative ablation of the wadsim deck: (label, what the step does to the deck's lines).
+#: In turn: the halt guards (NaN, stop file, overlap, energy, punch force), the per-step
+#: average of the punch power, the full-precision thermo.dat, the punches' per-contact
+#: arrays and the stresses computed from them.
 ABLATION = [
-    ("no guards", lambda ln: not re.match(r"fix \S+ all halt ", ln)),
-    ("no work average", lambda ln: not ln.startswith("fix wadsim_work ")),
-    ("no thermo file", lambda ln: not ln.startswith("fix wadsim_thermo ")),
-    ("no contact arrays", lambda ln: "f_wadsim_" not in ln),
+    ("no guards", lambda lines: [ln for ln in lines if not re.match(r"fix \S+ all halt ", ln)]),
+    ("no work average",
+     lambda lines: [ln for ln in lines if not ln.startswith("fix wadsim_work ")]),
+    ("no thermo file",
+     lambda lines: [ln for ln in lines if not ln.startswith("fix wadsim_thermo ")]),
+    ("no contact arrays", _without_contact_arrays),
 ]
 
 
 def ablated(deck_lines: list[str], level: int) -> list[str]:
     """The wadsim deck without the first ``level`` extras of :data:`ABLATION`."""
     lines = list(deck_lines)
-    for _, keep in ABLATION[:level]:
-        lines = [ln for ln in lines if keep(ln)]
-    if level >= len(ABLATION):
-        lines = [ln.replace(" contacts", "") for ln in lines]
-        lines = ["thermo_style custom step time ke" if ln.startswith("thermo_style ") else ln
-                 for ln in lines]
+    for _, step in ABLATION[:level]:
+        lines = step(lines)
     return lines
 
 
