@@ -55,7 +55,7 @@ from benchtools import report
 
 from wadsim.errors import LammpsRunError
 from wadsim.fileio import atomic_write_text
-from wadsim.scaling import combine_realizations, fit_power_law, fit_stress
+from wadsim.analysis.scaling import combine_realizations, fit_power_law, fit_stress
 from wadsim.scene import Scene
 
 #: The accurate end of every axis (the base preset's other keys stay as they are).
@@ -111,8 +111,8 @@ def woodpile_scene(size: str = "small") -> Scene:
 def woodpile_wad(size: str, bead_spacing: float, shift: float = 0.0):
     """The woodpile ``size`` at ``bead_spacing``, its first fibre moved by ``shift`` along
     x [d]."""
-    from wadsim.geometry import woodpile
-    from wadsim.wad import Wad
+    from wadsim.fibres.geometry import woodpile
+    from wadsim.fibres.wad import Wad
 
     w = WOODPILES[size]
     fibres = woodpile(w["side"], w["span"], w["n_layers"], bead_spacing)
@@ -152,13 +152,14 @@ def _run_one(out: Path, scene: Scene, woodpile: tuple[str, float] | None = None)
     shift), the wad is that woodpile at the scene's bead spacing, shifted by ``shift``
     (None: the scene's generated wad)."""
     from wadsim.analysis import analyze
-    from wadsim.build import build
-    from wadsim.pipeline import BUILD_FILE, load_build, run
+    from wadsim.builder import build
+    from wadsim import run
+    from wadsim.rundir import RunDir
 
     record = out / BENCH_FILE
     if record.is_file():
         return json.loads(record.read_text())
-    if woodpile is not None and not (out / BUILD_FILE).is_file():
+    if woodpile is not None and not RunDir(out).is_built():
         size, shift = woodpile
         build(scene, out, wad=woodpile_wad(size, scene.generation.bead_spacing, shift))
     start = time.perf_counter()
@@ -169,10 +170,10 @@ def _run_one(out: Path, scene: Scene, woodpile: tuple[str, float] | None = None)
     else:
         wall = time.perf_counter() - start
         analyze(out)
-        build = load_build(out)
+        n_beads = RunDir(out).record().n_beads
         steps = int(table["step"].iloc[-1])
-        info = {"status": "ok", "wall_s": wall, "steps": steps, "n_beads": build["n_beads"],
-                "atom_steps_per_s": build["n_beads"] * steps / wall}
+        info = {"status": "ok", "wall_s": wall, "steps": steps, "n_beads": n_beads,
+                "atom_steps_per_s": n_beads * steps / wall}
     atomic_write_text(record, json.dumps(info))
     return info
 
@@ -180,14 +181,12 @@ def _run_one(out: Path, scene: Scene, woodpile: tuple[str, float] | None = None)
 def _estimate_s(out: Path) -> float:
     """What ``wadsim build`` estimates for the run in ``out`` (computed again from its
     build, so that a changed estimate can be checked against runs made before)."""
-    from wadsim.build import ATOM_STEPS_PER_S, expected_steps
-    from wadsim.pipeline import load_build
-    from wadsim.protocol import Frame
+    from wadsim.builder import ATOM_STEPS_PER_S, expected_steps
+    from wadsim.rundir import RunDir
 
-    build = load_build(out)
-    frames = [Frame(**f) for f in build["frames"]]
-    rate = ATOM_STEPS_PER_S[build["coefficients"]["representation"]]
-    return expected_steps(frames, build["total_steps"]) * build["n_beads"] / rate
+    record = RunDir(out).record()
+    rate = ATOM_STEPS_PER_S[record.coefficients.representation]
+    return expected_steps(record.frames, record.total_steps) * record.n_beads / rate
 
 
 def _loaded(results: pd.DataFrame) -> pd.DataFrame:

@@ -32,16 +32,17 @@ from pathlib import Path
 import numpy as np
 import MDAnalysis as mda
 from wadsim.analysis import LoadBearingContacts
-from wadsim.contacts import ContactLaw, near_pairs
-from wadsim.datafile import MDANALYSIS_ATOM_STYLE, write_data
-from wadsim.dumps import write_atoms_dump
-from wadsim.generate import generate_wad
-from wadsim.model import calibrate
+from wadsim.model.beadpairs import near_pairs
+from wadsim.model.hertz import ContactLaw
+from wadsim.lammps.datafile import MDANALYSIS_ATOM_STYLE, write_data
+from wadsim.lammps.dumps import write_atoms_dump
+from wadsim.fibres.generate import generate_wad
+from wadsim.model.calibration import calibrate
 
 n_beads, density, b = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
 wad = generate_wad(persistence_length=50, bead_spacing=b, total_length=n_beads * b, seed=1)
 coeffs = calibrate(b)
-law = ContactLaw.from_coefficients(coeffs.to_dict())
+law = ContactLaw.from_coefficients(coeffs)
 side = float(wad.box[0])
 height = wad.total_length / (side * side * density)
 pos = wad.positions.copy()

@@ -19,7 +19,7 @@ from benchtools import report
 
 _CHILD = r"""
 import json, resource, sys, time
-from wadsim.generate import generate_wad
+from wadsim.fibres.generate import generate_wad
 n_beads, lp, b = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 t0 = time.perf_counter()

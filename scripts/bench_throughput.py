@@ -29,7 +29,6 @@ ratios within one round (runs a minute apart), which the drift affects least.
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import subprocess
 import sys
@@ -40,7 +39,7 @@ import numpy as np
 import pandas as pd
 from benchtools import report
 
-from wadsim.build import build
+from wadsim.builder import build
 from wadsim.scene import Scene
 
 BIN = Path(sys.executable).parent
@@ -144,13 +143,12 @@ def main() -> None:
             folder = Path(tmp)
             scene = Scene.preset("paper").with_settings([f"total_length={n * 0.5!r}"])
             built = build(scene, folder)
-            info = json.loads((folder / "build.json").read_text())
-            c = info["coefficients"]
+            c = built.coefficients.to_dict()
             bare = BARE.format(
                 kr=c["bond_kr"], ks=c["bond_ks"], kt=c["bond_kt"], kb=c["bond_kb"],
                 ep=c["contact_modulus"], ew=c["wall_modulus"], nu=c["poisson_ratio"],
                 cut=1.0 + 0.3 + 2 * c["bead_spacing"], dt=c["timestep"],
-                side=float(built.box[0]), top=float(built.top_start),
+                side=built.side, top=built.top_start,
                 speed=scene.protocol.punch_speed, gamma=scene.protocol.damping,
                 steps=10**8)
             # The wadsim deck up to its first run, the first frame's punch ramp: the timer

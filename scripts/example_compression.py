@@ -13,13 +13,12 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from wadsim.pipeline import run  # noqa: E402
-from wadsim.plotting import plot_segment_length, plot_stress, plot_wad  # noqa: E402
-from wadsim.scene import Scene  # noqa: E402
-from wadsim.wad import Wad  # noqa: E402
+import wadsim  # noqa: E402
+from wadsim.study.plotting import plot_segment_length, plot_stress, plot_wad  # noqa: E402
+from wadsim.fibres.wad import Wad  # noqa: E402
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "runs/smoke")
-results = run(out, Scene.preset("smoke"))
+results = wadsim.run(out, wadsim.Scene.preset("smoke"))
 print(results[["frame", "stage", "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef", "settled",
                "n_load_contacts", "lc_over_d", "n_geom_contacts", "lc_geom_over_d"]]
       .to_string(index=False, float_format=lambda v: f"{v:.4g}"))

@@ -11,8 +11,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from wadsim.generate import generate_wad  # noqa: E402
-from wadsim.plotting import plot_wad  # noqa: E402
+from wadsim.fibres.generate import generate_wad  # noqa: E402
+from wadsim.study.plotting import plot_wad  # noqa: E402
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "runs/example")
 # L_p = 20 d in a 5 L_p × 5 L_p box, 1500 L_p of fibre (the paper's proportions), generated

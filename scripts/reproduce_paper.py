@@ -21,8 +21,8 @@ import time
 from pathlib import Path
 
 from wadsim.errors import WadsimError
-from wadsim.pipeline import run
-from wadsim.report import report
+from wadsim import run
+from wadsim.study.report import report
 from wadsim.scene import Scene
 
 #: (folder, reference state, ρ0 as a multiple of the preset's)

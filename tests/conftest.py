@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from wadsim import deck as deckmod
+from wadsim.lammps import deck as deckmod
 
 VENV_BIN = Path(sys.executable).parent
 
@@ -59,7 +59,7 @@ def lmp_exe() -> Path:
 @pytest.fixture(scope="session")
 def smoke_run(tmp_path_factory) -> Path:
     """The smoke preset, run once per session (about a minute): build, LAMMPS, analysis."""
-    from wadsim.pipeline import run
+    from wadsim import run
     from wadsim.scene import Scene
 
     out = tmp_path_factory.mktemp("smoke")

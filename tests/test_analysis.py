@@ -10,17 +10,18 @@ import numpy as np
 import pytest
 
 from wadsim.analysis import LoadBearingContacts
-from wadsim.contacts import ContactLaw, near_pairs
-from wadsim.datafile import MDANALYSIS_ATOM_STYLE, write_data
-from wadsim.dumps import read_atoms_dump, read_pairs_dump, write_atoms_dump
+from wadsim.model.beadpairs import near_pairs
+from wadsim.model.hertz import ContactLaw
+from wadsim.lammps.datafile import MDANALYSIS_ATOM_STYLE, write_data
+from wadsim.lammps.dumps import read_atoms_dump, read_pairs_dump, write_atoms_dump
 from wadsim.errors import ConsistencyError, FileFormatError
-from wadsim.model import calibrate
-from wadsim.wad import Wad
+from wadsim.model.calibration import calibrate
+from wadsim.fibres.wad import Wad
 
 B = 0.5
 SIDE = 40.0
 COEFFS = calibrate(B)
-LAW = ContactLaw.from_coefficients(COEFFS.to_dict())
+LAW = ContactLaw.from_coefficients(COEFFS)
 
 
 def _frames():

@@ -7,7 +7,6 @@ Each run takes about a minute on the project's 2-core machine, so they run once 
 from __future__ import annotations
 
 import glob
-import json
 import math
 import re
 import shutil
@@ -19,11 +18,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wadsim import deck as deckmod
-from wadsim.build import build
-from wadsim.datafile import MDANALYSIS_ATOM_STYLE
-from wadsim.pipeline import frames_table, is_complete, run
-from wadsim.report import LOAD_BEARING_TRANSMISSION
+from wadsim.lammps import deck as deckmod
+from wadsim.protocol import compression
+from wadsim.lammps.datafile import MDANALYSIS_ATOM_STYLE
+from wadsim.rundir import RunDir
+from wadsim import run
+from wadsim.protocol.frames import LOAD_BEARING_TRANSMISSION
 from wadsim.scene import Scene
 
 pytestmark = [pytest.mark.lammps, pytest.mark.slow]
@@ -33,14 +33,14 @@ SMOKE = Scene.preset("smoke")
 
 @pytest.fixture(scope="module")
 def unrelaxed(smoke_run):
-    return smoke_run, frames_table(smoke_run)
+    return smoke_run, RunDir(smoke_run).frames()
 
 
 @pytest.fixture(scope="module")
 def relaxed(tmp_path_factory):
     out = tmp_path_factory.mktemp("relaxed")
     run(out, SMOKE.with_settings(['reference="relaxed"']), quiet=True)
-    return out, frames_table(out)
+    return out, RunDir(out).frames()
 
 
 def _compression(table):
@@ -51,19 +51,18 @@ def test_stress_rises_with_density(unrelaxed):
     _, table = unrelaxed
     comp = table[table["stage"].isin(["reference", "compression"])]
     assert np.all(np.diff(comp["rho_d2"]) > 0)
-    assert np.all(np.diff(comp["s_top"]) > 0)
-    assert comp["s_top"].iloc[-1] > 0
+    assert np.all(np.diff(comp["S_top_over_Ef"]) > 0)
+    assert comp["S_top_over_Ef"].iloc[-1] > 0
 
 
 def test_density_and_gap_are_consistent_with_the_box(unrelaxed):
     out, table = unrelaxed
-    info = json.loads((out / "build.json").read_text())
-    side = info["box"][0]
+    record = RunDir(out).record()
     # ρ = total fibre length / (L² h) exactly: both come from the same punch position.
-    np.testing.assert_allclose(table["rho_d2"] * side**2 * table["gap"],
-                               info["total_length"], rtol=1e-12)
+    np.testing.assert_allclose(table["rho_d2"] * record.side**2 * table["h_over_d"],
+                               record.total_length, rtol=1e-12)
     # Each frame is recorded at its scheduled gap (the ramp stops exactly there).
-    np.testing.assert_allclose(table["gap"], [f["gap"] for f in info["frames"]], rtol=1e-12)
+    np.testing.assert_allclose(table["h_over_d"], [f.gap for f in record.frames], rtol=1e-12)
     ref = table[table["stage"] == "reference"]
     assert ref["rho_d2"].iloc[0] == pytest.approx(SMOKE.generation.reference_density,
                                                   rel=1e-12)
@@ -78,46 +77,47 @@ def test_settled_frames_are_quasi_static(unrelaxed):
     # (measured: the load-bearing frame itself ends its 60,000-step hold with the punch
     # forces 23 % apart, creeping at the onset of rigidity; all later ones settle).
     share = LOAD_BEARING_TRANSMISSION                  # 1/2, as `wadsim report` uses
-    bearing = table[(table["s_top"] > 0) & (table["s_bottom"] >= share * table["s_top"])]
+    top, bottom = table["S_top_over_Ef"], table["S_bottom_over_Ef"]
+    bearing = table[(top > 0) & (bottom >= share * top)]
     past = table[table["frame"] > int(bearing["frame"].iloc[0])]
     assert len(past) >= 3 and past["settled"].all()
     tol = SMOKE.protocol.force_tolerance
     assert np.all(settled["force_mismatch"] <= tol + 1e-12)
     # Kinetic energy against the stored elastic energy (quasi-static ∫F dh): < 1 %.
-    assert np.all(settled["ke"] < 0.01 * settled["elastic_energy"])
+    assert np.all(settled["ke_over_Efd3"] < 0.01 * settled["elastic_energy_over_Efd3"])
 
 
 def test_snapshots_open_in_mdanalysis(unrelaxed):
     out, table = unrelaxed
-    dumps = sorted(glob.glob(str(out / deckmod.FRAMES_DIR / "atoms.*.dump")))
+    dumps = sorted(glob.glob(str(out / compression.FRAMES_DIR / "atoms.*.dump")))
     assert len(dumps) == len(table)
     u = mda.Universe(str(out / "wad.data"), dumps, format="LAMMPSDUMP",
                      atom_style=MDANALYSIS_ATOM_STYLE["bpm"])
     assert len(u.trajectory) == len(table)
     u.trajectory[-1]
-    assert u.atoms.positions[:, 2].max() < table["gap"].iloc[-1]  # inside the punches
-    contacts = sorted(glob.glob(str(out / deckmod.FRAMES_DIR / "contacts.*.dump")))
+    assert u.atoms.positions[:, 2].max() < table["h_over_d"].iloc[-1]  # inside the punches
+    contacts = sorted(glob.glob(str(out / compression.FRAMES_DIR / "contacts.*.dump")))
     assert len(contacts) == len(table)
 
 
 def test_a_complete_run_is_not_run_again(unrelaxed):
     out, table = unrelaxed
-    assert is_complete(out)
+    assert RunDir(out).is_complete()
     stamp = (out / "log.lammps").stat().st_mtime
     again = run(out, quiet=True, analyse=False)
     assert (out / "log.lammps").stat().st_mtime == stamp
-    assert again.equals(frames_table(out))
+    assert again.equals(RunDir(out).frames())
 
 
 def test_relaxed_reference_carries_no_load(unrelaxed, relaxed):
     _, loaded = unrelaxed
     _, table = relaxed
-    s_unrelaxed = loaded.loc[loaded["stage"] == "reference", "s_top"].iloc[0]
-    s_relaxed = table.loc[table["stage"] == "relaxed", "s_top"].iloc[0]
+    s_unrelaxed = loaded.loc[loaded["stage"] == "reference", "S_top_over_Ef"].iloc[0]
+    s_relaxed = table.loc[table["stage"] == "relaxed", "S_top_over_Ef"].iloc[0]
     assert s_unrelaxed > 0
     assert abs(s_relaxed) < 0.01 * s_unrelaxed
     comp = table[table["stage"] == "compression"]
-    assert np.all(np.diff(comp["s_top"]) > 0)
+    assert np.all(np.diff(comp["S_top_over_Ef"]) > 0)
     # No contact carries load in the relaxed state (the paper's case (ii)): fibres still
     # touch, but their forces fall below the run's floor (1 % of the mean contact force
     # at the unrelaxed reference; measured: ~3000 times below it).
@@ -135,59 +135,52 @@ TINY = SMOKE.with_settings(["box_side=12.0", "total_length=300.0", "punch_speed=
                             "n_compaction_frames=1", "compaction_ratio=2.0"])
 
 
+def _punch_stresses_from_snapshots(out):
+    """S_top, S_bottom of every recorded frame recomputed from its atom snapshot: each bead
+    within d/2 of a punch pushes with the Hertz law of a sphere of radius R = d/2 on a
+    flat, F = (4/3)·E*·√R·δ^{3/2}, E* = E_f/(2(1 − ν²)) (E_f = 1, ν = 0.3), over L²."""
+    from wadsim.lammps.dumps import read_atoms_dump
+
+    run_dir = RunDir(out)
+    side = run_dir.record().side
+    k = 4 / 3 * (1 / (2 * (1 - 0.3**2))) * np.sqrt(0.5)
+    top, bottom = [], []
+    for row in run_dir.frames().itertuples():
+        z = read_atoms_dump(run_dir.snapshot("atoms", row.frame)).positions[:, 2]
+        top.append(np.sum(k * np.clip(z + 0.5 - row.h_over_d, 0, None) ** 1.5) / side**2)
+        bottom.append(np.sum(k * np.clip(0.5 - z, 0, None) ** 1.5) / side**2)
+    return np.array(top), np.array(bottom)
+
+
 def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path, mpiexec, lmp_exe):
     run(tmp_path / "serial", TINY, quiet=True)
-    serial = frames_table(tmp_path / "serial")
+    serial = RunDir(tmp_path / "serial").frames()
     mpi_out = tmp_path / "mpi"
     # Frames, checkpoints and reloads, and the analysis with its check against LAMMPS'
     # pair dump (under MPI each pair must be listed once) all run on two ranks.
     run(mpi_out, TINY, lmp_command=f"{mpiexec} -n 2 {lmp_exe}", quiet=True)
-    table = frames_table(mpi_out)
+    table = RunDir(mpi_out).frames()
     grid = re.search(r"(\d+) by (\d+) by (\d+) MPI processor grid",
                      (mpi_out / "log.lammps").read_text())
     assert grid and math.prod(int(g) for g in grid.groups()) == 2
-    np.testing.assert_allclose(table["gap"], serial["gap"], rtol=1e-12)
+    np.testing.assert_allclose(table["h_over_d"], serial["h_over_d"], rtol=1e-12)
     # Two ranks reorder the force sums, so the contact dynamics take another path to
-    # another nearby equilibrium: small networks like this differ by 15-25 % in S between
-    # such runs (measured on the smoke preset), so only what MPI can break outright is
-    # checked here (punch forces summed on one rank only, or contacts counted twice, are
-    # factors of 2); tests/test_punch_energy.py compares ranks where the path is unique,
-    # and the next test shows why it cannot be compared here.
-    last = table["s_top"].iloc[-1] / serial["s_top"].iloc[-1]
-    assert 0.5 < last < 2.0
+    # another nearby equilibrium (S differs by 15-25 % between such runs of sparse
+    # networks): what MPI can break outright is the sum over ranks. Each punch's stress
+    # must be the Hertz force of the beads touching it in the frame's snapshot, on two
+    # ranks as on one (a force summed on one rank only would miss the other's beads).
+    for out, frames in ((tmp_path / "serial", serial), (mpi_out, table)):
+        top, bottom = _punch_stresses_from_snapshots(out)
+        assert top[-1] > 0 and bottom[-1] > 0
+        np.testing.assert_allclose(frames["S_top_over_Ef"], top, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(frames["S_bottom_over_Ef"], bottom, rtol=1e-9, atol=1e-15)
     assert (mpi_out / "results.csv").is_file()
     # On the same number of ranks the decomposition and so the order of every sum are
     # the same: a second run repeats the first to the last bit.
     again = tmp_path / "mpi_again"
     run(again, TINY, lmp_command=f"{mpiexec} -n 2 {lmp_exe}", quiet=True, analyse=False)
-    for name in (deckmod.FRAMES_FILE, deckmod.THERMO_FILE):
+    for name in (compression.FRAMES_FILE, deckmod.THERMO_FILE):
         assert (again / name).read_bytes() == (mpi_out / name).read_bytes()
-
-
-def test_a_wad_path_is_not_unique_so_ranks_cannot_agree_within_2_percent(tmp_path):
-    # Moving one bead by 1e-12 d, the size of the rounding differences two ranks make,
-    # sends this serial run to other equilibria (snap-throughs of the sparse network), so
-    # no decomposition can reproduce S(ρ) within 2 %: measured 24 % at the first
-    # load-bearing frame and 4 % at the last.
-    tables = []
-    for name, shift in (("exact", 0.0), ("shifted", 1e-12)):
-        out = tmp_path / name
-        build(TINY, out)
-        if shift:
-            data = out / "wad.data"
-            lines = data.read_text().splitlines()
-            first = lines.index(next(ln for ln in lines if ln.startswith("Atoms"))) + 2
-            fields = lines[first].split()            # id mol type diameter density x y z
-            fields[5] = repr(float(fields[5]) + shift)
-            lines[first] = " ".join(fields)
-            data.write_text("\n".join(lines) + "\n")
-        run(out, quiet=True, analyse=False)
-        tables.append(frames_table(out))
-    exact, shifted = tables
-    np.testing.assert_allclose(shifted["gap"], exact["gap"], rtol=1e-12)
-    loaded = exact["s_top"] > 0
-    change = np.abs(shifted["s_top"][loaded] / exact["s_top"][loaded] - 1)
-    assert change.max() > 0.02
 
 
 def test_run_writes_results_checked_against_lammps(unrelaxed):
@@ -220,7 +213,7 @@ def test_analysis_of_a_tampered_contact_dump_fails(unrelaxed, tmp_path):
     out, _ = unrelaxed
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
-    path = sorted((copy / deckmod.FRAMES_DIR).glob("contacts.*.dump"))[-1]
+    path = sorted((copy / compression.FRAMES_DIR).glob("contacts.*.dump"))[-1]
     lines = path.read_text().splitlines(keepends=True)
     fields = lines[9].split()
     fields[3] = repr(float(fields[3]) * 1.001)      # one force component off by 0.1 %

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from wadsim.contacts import (ContactLaw, crossing_labels, link_distance, load_bearing,
-                             merge_crossings, near_pairs)
-from wadsim.model import crossed_fibre_force
-from wadsim.segments import (contact_points, count_length, exponential_test, mean_length,
+from wadsim.analysis.contacts import crossing_labels, load_bearing, merge_crossings
+from wadsim.model.beadpairs import link_distance, near_pairs
+from wadsim.model.hertz import ContactLaw, crossed_fibre_force
+from wadsim.analysis.segments import (contact_points, count_length, exponential_test, mean_length,
                              poisson_interior_mean, segments)
 
 B = 0.5
@@ -101,7 +101,7 @@ def test_known_crossings_and_segments():
 def _wavy(amplitude, height, wavelength=8.0, length=24.0, b=B):
     """A fibre above the x axis at z = height + A(1 − cos(2πx/λ)), touching a straight
     fibre at its troughs, beads at exact chord b (so the troughs are not bead-aligned)."""
-    from wadsim.geometry import resample_chord
+    from wadsim.fibres.geometry import resample_chord
     x = np.linspace(0, length, 4001)
     z = height + amplitude * (1 - np.cos(2 * np.pi * x / wavelength))
     return resample_chord(np.column_stack([x, np.zeros_like(x), z]), b)
@@ -134,7 +134,7 @@ def test_a_fibre_crossing_itself_is_one_self_contact():
                                             np.zeros(299)]), helix,
                            np.column_stack([np.linspace(0, 15, 300)[1:], np.zeros(299),
                                             np.full(299, 0.97)])])
-    from wadsim.geometry import resample_chord
+    from wadsim.fibres.geometry import resample_chord
     fibre = resample_chord(poly, B)
     table, (pos, fid, s) = crossings_of([fibre])
     assert len(table) == 1

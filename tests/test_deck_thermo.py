@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from wadsim import deck as deckmod
+from wadsim.lammps import deck as deckmod
 from wadsim.errors import FileFormatError, InputError
-from wadsim.thermo import first_nonfinite, last_step, read_thermo
+from wadsim.lammps.thermo import first_nonfinite, last_step, read_thermo
 
 
 def test_thermo_norm_no_follows_thermo_style():
@@ -84,7 +84,7 @@ def test_first_nonfinite_reports_step_and_column(tmp_path):
 
 
 def test_templates_are_filled_completely():
-    from wadsim.model import ModelParameters, calibrate
+    from wadsim.model.calibration import ModelParameters, calibrate
 
     for rep in ("bpm", "angle"):
         coeffs = calibrate(0.5, ModelParameters(representation=rep))

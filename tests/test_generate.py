@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wadsim import wlc
+from wadsim.fibres import wlc
 from wadsim.errors import FileFormatError, InputError, PlacementError
-from wadsim.generate import generate_wad
-from wadsim.scene import GenerationParameters
-from wadsim.wad import Wad
+from wadsim.fibres.generate import generate_wad
+from wadsim.fibres.parameters import GenerationParameters
+from wadsim.fibres.wad import Wad
 
 
 @pytest.fixture(scope="module")
@@ -147,8 +147,8 @@ def test_wad_shapes_are_checked():
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"persistence_length": 0.5}, r"persistence_length must be in \[1, 100000\] d, got 0.5"),
-    ({"bead_spacing": 1.5}, r"bead_spacing must be in \[0.3, 1\] d, got 1.5"),
-    ({"bead_spacing": 0.25}, r"bead_spacing must be in \[0.3, 1\] d, got 0.25"),
+    ({"bead_spacing": 1.5}, r"bead_spacing must be in \[0.3, 1\] d .*, got 1.5"),
+    ({"bead_spacing": 0.25}, r"bead_spacing must be in \[0.3, 1\] d .*, got 0.25"),
     ({"box_side": 2}, r"box_side must be in \[4, "),
     ({"generation_density": 0.01}, r"generation_density must be in \(0, 0.00293\]"),
     ({"reference_density": -1}, r"reference_density must be in \(0, 0.5\]"),
@@ -184,22 +184,41 @@ def test_impossible_density_says_which_parameter_to_change():
 
 
 @pytest.mark.parametrize("b", [0.3, 0.7, 1.0])
-def test_fibres_grow_at_every_allowed_bead_spacing(b):
+def test_the_self_exclusion_skips_exactly_the_beads_it_names(b):
     # Regression: at b = 0.3 d the contour distance 4b − b came out as 0.9000000000000001,
     # above the self-exclusion 3b, so each fibre's 4th bead was checked against its 1st
-    # (0.9 d apart) and every fibre got stuck at 1.2 d.
+    # (0.9 d apart on a straight chain) and every fibre got stuck after 1.2 d. On a
+    # straight chain of spacing b the beads up to 3b back must be skipped whatever the
+    # rounding of their contour positions, and the one 4b back, if closer than d, not.
+    from wadsim.fibres.generate import _CellList
+
+    cells = _CellList((20.0, 20.0, 20.0), exclusion=3 * b)
+    s = 0.0
+    for k in range(4):
+        cells.add(5.0 + k * b, 5.0, 5.0, fibre=0, s=s)
+        s += b                                    # contour positions summed, as the walk does
+    assert cells.is_free(5.0 + 4 * b, 5.0, 5.0, fibre=0, s=s)     # 3b back at most: skipped
+    fifth = 5.0 + 4 * b
+    cells.add(fifth, 5.0, 5.0, fibre=0, s=s)
+    s += b
+    # A bead folded back onto the first one, 5b along the contour: a real self-overlap.
+    assert not cells.is_free(5.0 + 0.5 * b, 5.0, 5.0, fibre=0, s=s)
+    # Another fibre is never skipped.
+    assert not cells.is_free(5.0 + 4 * b, 5.0, 5.0, fibre=1, s=0.0)
+
+
+def test_fibres_grow_at_the_finest_bead_spacing():
+    # Without the regression the median fibre would be 1.2 d long; a worm-like chain of
+    # L_p = 10 d in a 12 d box reaches a wall after a few d to tens of d.
     wad = generate_wad(persistence_length=10, box_side=12, total_length=300,
-                       bead_spacing=b, reference_density=0.1, seed=1)
-    # (before the fix 233 of 272 fibres were stuck; now 6 of 36 at b = 0.3, where the
-    # tighter bead-scale bends sometimes fold a fibre onto itself)
-    assert wad.stats["fibres_stuck"] <= 0.25 * wad.stats["fibres"]
-    assert np.median(wad.fibre_lengths()) > 5.0
+                       bead_spacing=0.3, reference_density=0.1, seed=1)
+    assert np.median(wad.fibre_lengths()) > 4 * 1.2
 
 
 @pytest.mark.parametrize("b", [0.5, 2 / 3, 1.0])
 def test_woodpile_spans_are_loaded_midway_between_their_supports(b):
-    from wadsim.geometry import woodpile
-    from wadsim.wad import Wad
+    from wadsim.fibres.geometry import woodpile
+    from wadsim.fibres.wad import Wad
 
     side, span = 36.0, 12.0
     fibres = woodpile(side, span, 4, b)

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import datetime
+import importlib.metadata
 import os
 import subprocess
 import sys
 
 import pytest
 
-from wadsim import doctor
+from wadsim.lammps import doctor
 
 pytestmark = pytest.mark.lammps
 
@@ -20,16 +22,23 @@ def _clean_env(**extra):
     return env
 
 
+def _installed_release() -> datetime.date:
+    """The release date of the installed LAMMPS wheel, read from its version (YYYY.M.D...)."""
+    year, month, day = (int(v) for v in importlib.metadata.version("lammps").split(".")[:3])
+    return datetime.date(year, month, day)
+
+
 def test_import_lammps_needs_no_loader_path():
     # A fresh interpreter with no LD_LIBRARY_PATH: a bare `import lammps` would fail to
     # find libmpi.so.12 on the first instance; wadsim's loader must not.
-    code = ("from wadsim.lammps_env import import_lammps\n"
+    code = ("from wadsim.lammps.env import import_lammps\n"
             "l = import_lammps().lammps(cmdargs=['-screen', 'none', '-log', 'none'])\n"
             "print(l.version()); l.close()")
     out = subprocess.run([sys.executable, "-c", code], env=_clean_env(), capture_output=True,
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert int(out.stdout.strip()) >= 20250722
+    # LAMMPS reports its release as YYYYMMDD: the wheel's own.
+    assert int(out.stdout.strip()) == int(_installed_release().strftime("%Y%m%d"))
 
 
 @pytest.mark.parametrize("external", [False, True])
@@ -40,7 +49,10 @@ def test_info_reports_every_required_style_ok(external):
     for category, style in doctor.REQUIRED_STYLES:
         line = next(l for l in out.stdout.splitlines() if l.split()[:2] == [category, style])
         assert line.split()[-1] == "ok"
-    assert "22 Jul 2025" in out.stdout or "20250722" in out.stdout
+    # The module prints YYYYMMDD, `lmp -h` "D Mon YYYY": both the installed wheel's release.
+    release = _installed_release()
+    assert release.strftime("%Y%m%d") in out.stdout or \
+        f"{release.day} {release.strftime('%b %Y')}" in out.stdout
 
 
 def test_info_follows_wadsim_lmp(mpiexec, lmp_exe):

@@ -9,15 +9,15 @@ import MDAnalysis as mda
 import numpy as np
 import pytest
 
-from wadsim import deck as deckmod
-from wadsim.datafile import MDANALYSIS_ATOM_STYLE, is_crimped, write_data
+from wadsim.lammps import deck as deckmod
+from wadsim.lammps.datafile import MDANALYSIS_ATOM_STYLE, is_crimped, write_data
 from wadsim.errors import InputError
-from wadsim.generate import generate_wad
-from wadsim.geometry import sine_crimp
-from wadsim.model import (ModelParameters, calibrate, crossed_fibre_force, effective_modulus,
-                          hertz_force)
-from wadsim.runner import run_deck
-from wadsim.wad import Wad
+from wadsim.fibres.generate import generate_wad
+from wadsim.fibres.geometry import sine_crimp
+from wadsim.model.calibration import ModelParameters, calibrate
+from wadsim.model.hertz import crossed_fibre_force, effective_modulus, hertz_force
+from wadsim.lammps.runner import run_deck
+from wadsim.fibres.wad import Wad
 
 
 def test_bead_mass_is_fibre_mass_per_length_not_sphere_volume():

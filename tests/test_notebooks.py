@@ -12,15 +12,18 @@ import pytest
 
 pytestmark = [pytest.mark.lammps, pytest.mark.slow]
 
-NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+FOLDER = Path(__file__).parent.parent / "notebooks"
+#: Each notebook and a line its run must print: the check it ends its story with.
+NOTEBOOKS = {"load_bearing_contacts.ipynb": "identical to results.csv:"}
 
 
-def test_there_are_notebooks():
-    assert NOTEBOOKS
+def test_every_notebook_in_the_folder_is_tested():
+    assert sorted(p.name for p in FOLDER.glob("*.ipynb")) == sorted(NOTEBOOKS)
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_runs(path, smoke_run, monkeypatch):
+@pytest.mark.parametrize("name", sorted(NOTEBOOKS))
+def test_notebook_runs(name, smoke_run, monkeypatch):
+    path = FOLDER / name
     monkeypatch.setenv("WADSIM_RUN", str(smoke_run))
     # The kernel is started as `python`: make that this interpreter.
     monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
@@ -34,3 +37,6 @@ def test_notebook_runs(path, smoke_run, monkeypatch):
     images = [o for cell in nb.cells if cell.cell_type == "code"
               for o in cell.get("outputs", []) if "image/png" in o.get("data", {})]
     assert len(images) >= 3   # network, l_c and S, segment lengths
+    printed = "".join(o.get("text", "") for cell in nb.cells if cell.cell_type == "code"
+                      for o in cell.get("outputs", []) if o.get("output_type") == "stream")
+    assert NOTEBOOKS[name] in printed

@@ -5,8 +5,8 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from wadsim.generate import generate_wad  # noqa: E402
-from wadsim.plotting import plot_wad  # noqa: E402
+from wadsim.fibres.generate import generate_wad  # noqa: E402
+from wadsim.study.plotting import plot_wad  # noqa: E402
 
 
 def test_plot_wad_draws_one_line_per_fibre(tmp_path):

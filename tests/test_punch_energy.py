@@ -15,12 +15,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wadsim.build import build
+from wadsim.builder import build
 from wadsim.errors import InputError
-from wadsim.model import effective_modulus
-from wadsim.pipeline import frames_table, run
+from wadsim.model.hertz import effective_modulus
+from wadsim.rundir import RunDir
+from wadsim import run
 from wadsim.scene import Scene
-from wadsim.wad import Wad
+from wadsim.fibres.wad import Wad
 
 pytestmark = pytest.mark.lammps
 
@@ -56,32 +57,32 @@ def _hertz():
 
 
 def test_punch_stress_is_the_hertz_law_of_the_pressed_beads(pressed_fibre):
-    table = frames_table(pressed_fibre)
-    delta = np.clip((FIRST_CONTACT_GAP - table["gap"]) / 2, 0, None)
+    table = RunDir(pressed_fibre).frames()
+    delta = np.clip((FIRST_CONTACT_GAP - table["h_over_d"]) / 2, 0, None)
     expected = N_BEADS * _hertz() * delta**1.5 / SIDE**2
     loaded = expected > 0
     assert loaded.sum() >= 8
-    assert np.all(table.loc[~loaded, "s_top"] == 0)
+    assert np.all(table.loc[~loaded, "S_top_over_Ef"] == 0)
     # Frames are held until the punch forces agree within 2 %, so each punch may be off
     # the equilibrium force by that much; the contact law itself is exact.
-    np.testing.assert_allclose(table.loc[loaded, "s_top"], expected[loaded], rtol=0.02)
-    np.testing.assert_allclose(table.loc[loaded, "s_bottom"], expected[loaded], rtol=0.02)
+    np.testing.assert_allclose(table.loc[loaded, "S_top_over_Ef"], expected[loaded], rtol=0.02)
+    np.testing.assert_allclose(table.loc[loaded, "S_bottom_over_Ef"], expected[loaded], rtol=0.02)
 
 
 def test_stored_energy_is_the_quasi_static_punch_work(pressed_fibre):
-    table = frames_table(pressed_fibre)
-    delta = (FIRST_CONTACT_GAP - table["gap"].iloc[-1]) / 2
+    table = RunDir(pressed_fibre).frames()
+    delta = (FIRST_CONTACT_GAP - table["h_over_d"].iloc[-1]) / 2
     exact = 2 * N_BEADS * 0.4 * _hertz() * delta**2.5
     # Trapezoidal ∫F dh over frames 0.01 d apart: for F ∝ δ^{3/2} the rule's error is
     # below 1 % of the total here (the interval where contact starts contributes most).
-    assert table["elastic_energy"].iloc[-1] == pytest.approx(exact, rel=0.02)
+    assert table["elastic_energy_over_Efd3"].iloc[-1] == pytest.approx(exact, rel=0.02)
 
 
 def test_a_lone_fibre_has_no_segments_and_says_so(pressed_fibre):
     # One fibre touches only the punches: no crossing in any frame, so l_c is undefined
     # (NaN in results.csv, never 0), while the stress is still reported.
     results = pd.read_csv(pressed_fibre / "results.csv")
-    assert len(results) == len(frames_table(pressed_fibre))
+    assert len(results) == len(RunDir(pressed_fibre).frames())
     assert (results["n_geom_contacts"] == 0).all() and (results["n_load_contacts"] == 0).all()
     assert results["lc_over_d"].isna().all() and results["lc_geom_over_d"].isna().all()
     assert results["S_top_over_Ef"].iloc[-1] > 0
@@ -106,10 +107,9 @@ def test_mpi_ranks_give_the_same_stress_where_the_path_is_unique(pressed_fibre, 
     grid = re.search(r"(\d+) by (\d+) by (\d+) MPI processor grid",
                      (tmp_path / "log.lammps").read_text())
     assert grid and math.prod(int(g) for g in grid.groups()) == 2
-    serial, mpi = frames_table(pressed_fibre), frames_table(tmp_path)
-    loaded = serial["s_top"] > 0
+    serial, mpi = RunDir(pressed_fibre).frames(), RunDir(tmp_path).frames()
+    loaded = serial["S_top_over_Ef"] > 0
     assert loaded.sum() >= 8
-    np.testing.assert_allclose(mpi.loc[loaded, "s_top"], serial.loc[loaded, "s_top"],
-                               rtol=0.02)
-    np.testing.assert_allclose(mpi.loc[loaded, "s_bottom"], serial.loc[loaded, "s_bottom"],
-                               rtol=0.02)
+    for column in ("S_top_over_Ef", "S_bottom_over_Ef"):
+        np.testing.assert_allclose(mpi.loc[loaded, column], serial.loc[loaded, column],
+                                   rtol=0.02)

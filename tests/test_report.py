@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wadsim.report import FIT_COLUMNS, report
+from wadsim.builder import build
+from wadsim.study.report import FIT_COLUMNS, report
 from wadsim.scene import Scene
 
 RHO0 = 2.93e-3
@@ -18,14 +19,23 @@ BREAK = 3 * RHO0
 NOISE = 0.03        # relative scatter of each realization (standard error 1.7 % per frame)
 
 
-def _write_run(out, reference: str, seed: int):
-    """A run folder with scene.toml and a results.csv following the paper's claims:
-    unrelaxed l_c ∝ ρ^{-1/2}, S = K(ρ² − ρ0²); relaxed l_c ∝ ρ^{-1} up to 3ρ0, then
-    ρ^{-1/2}."""
+@pytest.fixture(scope="module")
+def build_record(tmp_path_factory) -> str:
+    """A real build record (of the small smoke wad): the synthetic folders' provenance."""
+    out = tmp_path_factory.mktemp("record")
+    build(Scene.preset("smoke"), out)
+    return (out / "build.json").read_text()
+
+
+def _write_run(out, reference: str, seed: int, record: str):
+    """A run folder with scene.toml, a build record and a results.csv following the
+    paper's claims: unrelaxed l_c ∝ ρ^{-1/2}, S = K(ρ² − ρ0²); relaxed l_c ∝ ρ^{-1} up
+    to 3ρ0, then ρ^{-1/2}. Both punches carry S, and every frame settled."""
     rng = np.random.default_rng(seed)
     out.mkdir(parents=True)
     scene = Scene.preset("paper").with_settings([f'reference="{reference}"', f"seed={seed}"])
     (out / "scene.toml").write_text(scene.to_toml())
+    (out / "build.json").write_text(record)
     if reference == "unrelaxed":
         lc = 200 * (RHO / RHO0) ** -0.5
         stages = ["reference"] + ["compression"] * (len(RHO) - 1)
@@ -38,18 +48,20 @@ def _write_run(out, reference: str, seed: int):
         lc = np.r_[150.0, lc]
     s = 50 * (rho**2 - RHO0**2) + (1e-9 if reference == "unrelaxed" else 0)
     noise = lambda: 1 + NOISE * rng.normal(size=len(rho))  # noqa: E731
+    lc, lc_geom, s = lc * noise(), lc * noise(), s * noise()
     pd.DataFrame({"frame": np.arange(len(rho)), "stage": stages, "rho_d2": rho,
-                  "lc_over_d": lc * noise(), "lc_geom_over_d": lc * noise(),
-                  "S_over_Ef": s * noise()}).to_csv(out / "results.csv", index=False)
+                  "lc_over_d": lc, "lc_geom_over_d": lc_geom,
+                  "S_over_Ef": s, "S_top_over_Ef": s, "S_bottom_over_Ef": s,
+                  "settled": True}).to_csv(out / "results.csv", index=False)
 
 
 @pytest.fixture
-def study(tmp_path):
+def study(tmp_path, build_record):
     outs = []
     for reference in ("unrelaxed", "relaxed"):
         for seed in (1, 2, 3):
             out = tmp_path / f"{reference}{seed}"
-            _write_run(out, reference, seed)
+            _write_run(out, reference, seed, build_record)
             outs.append(out)
     return tmp_path, outs
 
@@ -58,6 +70,11 @@ def test_report_fits_recover_the_laws_with_their_uncertainties(study):
     tmp, outs = study
     fits = report(outs, tmp / "figs")
     assert tuple(pd.read_csv(tmp / "figs" / "fits.csv").columns) == FIT_COLUMNS
+    # Every run used is listed once, with its case and the provenance of its build.
+    runs = pd.read_csv(tmp / "figs" / "runs.csv")
+    assert sorted(runs["run"]) == sorted(map(str, outs))
+    assert runs["case"].str.startswith("unrelaxed").sum() == 3
+    assert runs["wadsim_version"].notna().all() and runs["lammps_version"].notna().all()
     for name in ("fig2_lc", "fig4_stress"):
         for ext in ("png", "pdf"):
             assert (tmp / "figs" / f"{name}.{ext}").stat().st_size > 1000
@@ -111,12 +128,14 @@ def test_report_cli_errors_are_one_line(study, tmp_path):
 
 
 def test_settled_only_keeps_rho0_and_the_frames_settled_in_every_realization(study):
-    from wadsim.errors import InputError
+    from wadsim.errors import FileFormatError
 
     tmp, outs = study
     unrelaxed = [o for o in outs if o.name.startswith("unrelaxed")]
-    with pytest.raises(InputError, match="settled"):
-        report(unrelaxed, tmp / "none", settled_only=True)   # no settled column yet
+    first = pd.read_csv(unrelaxed[0] / "results.csv")
+    first.drop(columns="settled").to_csv(unrelaxed[0] / "results.csv", index=False)
+    with pytest.raises(FileFormatError, match=r"lacks columns \['settled'\]"):
+        report(unrelaxed, tmp / "none", settled_only=True)   # results of another wadsim
     for k, out in enumerate(unrelaxed):
         table = pd.read_csv(out / "results.csv")
         settled = np.ones(len(table), bool)
@@ -150,8 +169,8 @@ def _with_punch_stresses(outs):
             out / "results.csv", index=False)
 
 
-def test_load_transmission_marks_where_the_wad_starts_bearing_load(study, capsys):
-    from wadsim.report import CURVES_CSV, load_bearing_from, load_cases
+def test_load_transmission_marks_where_the_wad_starts_bearing_load(study):
+    from wadsim.study.report import CURVES_CSV, load_bearing_from, load_cases
 
     tmp, outs = study
     _with_punch_stresses(outs)
@@ -163,7 +182,7 @@ def test_load_transmission_marks_where_the_wad_starts_bearing_load(study, capsys
     assert load_bearing_from(cases["relaxed"].table) == pytest.approx(RHO[2])
     assert load_bearing_from(cases["unrelaxed"].table, threshold=0.95) is None
     report(outs, tmp / "figs")
-    assert f"from rho·d² {RHO[5]:.3g} on" in capsys.readouterr().out
+    assert f"from rho·d² {RHO[5]:.3g} on" in (tmp / "figs" / "summary.txt").read_text()
     written = pd.read_csv(tmp / "figs" / CURVES_CSV)
     assert set(written["case"]) == {c.label for c in cases.values()}
     assert (written["realizations"] == 3).all()
@@ -173,7 +192,7 @@ def test_load_transmission_marks_where_the_wad_starts_bearing_load(study, capsys
 
 def test_load_bearing_only_fits_from_the_onset_with_rho0_as_the_stress_zero(study):
     from wadsim.errors import InputError
-    from wadsim.report import load_cases
+    from wadsim.study.report import load_cases
 
     tmp, outs = study
     _with_punch_stresses(outs)

@@ -11,9 +11,11 @@ import time
 
 import pytest
 
-from wadsim import deck as deckmod
-from wadsim.build import build
-from wadsim.pipeline import frames_table, is_complete, resume_point, run
+from wadsim.lammps import deck as deckmod
+from wadsim.protocol import compression
+from wadsim.builder import build
+from wadsim.rundir import RunDir
+from wadsim import run
 from wadsim.scene import Scene
 
 SMOKE = Scene.preset("smoke")
@@ -28,7 +30,7 @@ def test_same_scene_and_seed_give_bit_identical_inputs(tmp_path):
 
 def test_a_fresh_build_has_no_resume_point(tmp_path):
     build(SMOKE, tmp_path)
-    assert resume_point(tmp_path) is None
+    assert RunDir(tmp_path).resume_point() is None
 
 
 @pytest.mark.lammps
@@ -38,7 +40,7 @@ def test_a_killed_run_resumes_to_the_same_results(smoke_run, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "wadsim", "run", "--preset", "smoke",
                              "-o", str(out), "--quiet"], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
-    checkpoint = out / deckmod.CHECKPOINT.format(3)
+    checkpoint = out / compression.CHECKPOINT.format(3)
     deadline = time.monotonic() + 300
     while not checkpoint.is_file() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -46,17 +48,17 @@ def test_a_killed_run_resumes_to_the_same_results(smoke_run, tmp_path):
     time.sleep(2.0)                      # into frame 4: its partial output must be undone
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    assert not is_complete(out)
-    after = resume_point(out)
+    assert not RunDir(out).is_complete()
+    after = RunDir(out).resume_point()
     assert after >= 3
     run(out, quiet=True)
     assert (out / "log.killed.lammps").is_file()
     # The energy guards of the resumed deck start from the punch work done before it.
-    work = frames_table(smoke_run)["work"]
-    first = (out / "in.resume").read_text().split(f"variable {deckmod.WORK_BEFORE} equal ")
+    work = RunDir(smoke_run).frames()["work_over_Efd3"]
+    first = (out / "in.resume").read_text().split(f"variable {compression.WORK_BEFORE} equal ")
     assert float(first[1].split()[0]) == pytest.approx(work[: after + 1].sum(), rel=1e-12)
     # Every frame starts over from a checkpoint, in the uninterrupted run as in the resumed
     # one, so the same commands run from the same state: identical to the last bit.
-    for name in (deckmod.FRAMES_FILE, deckmod.THERMO_FILE, "results.csv", "segments.csv",
+    for name in (compression.FRAMES_FILE, deckmod.THERMO_FILE, "results.csv", "segments.csv",
                  "crossings.csv"):
         assert (out / name).read_bytes() == (smoke_run / name).read_bytes(), name

@@ -13,10 +13,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wadsim import deck as deckmod
+from wadsim.lammps import deck as deckmod
 from wadsim.errors import InputError, LammpsRunError, RunInterrupted
-from wadsim.runner import make_runner, run_deck
-from wadsim.thermo import last_step
+from wadsim.lammps.runner import make_runner, run_deck
+from wadsim.lammps.thermo import last_step
 
 pytestmark = pytest.mark.lammps
 
@@ -171,7 +171,7 @@ def test_sigterm_stops_a_subprocess_run(tmp_path):
     script = (
         "import sys; sys.path.insert(0, %r)\n"
         "from conftest import lj_crystal_deck\n"
-        "from wadsim.runner import run_deck\n"
+        "from wadsim.lammps.runner import run_deck\n"
         "from wadsim.errors import RunInterrupted\n"
         "try:\n"
         "    run_deck(lj_crystal_deck(50_000_000, thermo_every=100), %r,\n"

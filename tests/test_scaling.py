@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from wadsim.errors import InputError
-from wadsim.scaling import (combine_realizations, detect_regimes, fit_power_law, fit_stress,
+from wadsim.analysis.scaling import (combine_realizations, detect_regimes, fit_power_law, fit_stress,
                             local_slopes)
 
 RHO0 = 2.93e-3

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 
-from wadsim import deck as deckmod
-from wadsim.build import build
+from wadsim.protocol import compression
+from wadsim.builder import build
 from wadsim.errors import FileFormatError, InputError
-from wadsim.protocol import ProtocolParameters, gap_for_density, schedule
+from wadsim.protocol.parameters import ProtocolParameters, gap_for_density, schedule
 from wadsim.scene import PRESETS, Scene
 
 
@@ -128,16 +130,18 @@ def test_build_writes_a_complete_run_folder(tmp_path):
     result = build(scene, tmp_path)
     for name in ("in.wad", "wad.data", "wad.npz", "scene.toml", "build.json"):
         assert (tmp_path / name).is_file(), name
-    assert (tmp_path / deckmod.FRAMES_DIR).is_dir()
+    assert (tmp_path / compression.FRAMES_DIR).is_dir()
     assert Scene.load(tmp_path / "scene.toml") == scene
     deck = (tmp_path / "in.wad").read_text()
     # One record per frame plus the relaxed reference; resets re-read the written state.
-    assert deck.count(f"append {deckmod.FRAMES_FILE}") == len(result.frames) + 1
-    assert deck.count(f"read_data {deckmod.RELAX_DATA}") == scene.protocol.relax_iterations
+    assert deck.count(f"append {compression.FRAMES_FILE}") == len(result.frames) + 1
+    assert deck.count(f"read_data {compression.RELAX_DATA}") == scene.protocol.relax_iterations
     assert "label wadsim_end" in deck.splitlines()[-1]
-    wad_length = 800.0   # the smoke preset's total_length; the last fibre is cut to it
-    assert result.start_density * 20.0 * 20.0 * result.top_start == pytest.approx(
-        wad_length, abs=1.0)
+    # The wad's fibre between the punches at the start; the generator cuts the last fibre
+    # to total_length within one bead spacing.
+    g = scene.generation
+    assert result.start_density * g.box_side**2 * result.top_start == pytest.approx(
+        g.total_length, abs=g.bead_spacing)
     assert "fibres" in result.summary() and "steps" in result.summary()
     # The run time estimate: every ramp, and part of every hold (frame holds and the
     # relaxation holds at rho0 alike), never more than all of them.
@@ -150,12 +154,13 @@ def test_build_writes_a_complete_run_folder(tmp_path):
 
 
 def test_frames_table_of_a_run_that_recorded_nothing_yet(tmp_path):
-    from wadsim.pipeline import frames_table, is_complete
+    from wadsim.rundir import RunDir
 
     build(Scene.preset("smoke"), tmp_path)
-    (tmp_path / deckmod.FRAMES_FILE).write_text("# " + " ".join(deckmod.FRAME_COLUMNS) + "\n")
-    assert frames_table(tmp_path).empty
-    assert not is_complete(tmp_path)
+    header = "# " + " ".join(compression.FRAME_COLUMNS) + "\n"
+    (tmp_path / compression.FRAMES_FILE).write_text(header)
+    assert RunDir(tmp_path).frames().empty
+    assert not RunDir(tmp_path).is_complete()
 
 
 def test_a_compression_past_solid_packing_is_refused():
@@ -167,7 +172,7 @@ def test_a_compression_past_solid_packing_is_refused():
 
 
 def test_a_scene_too_big_for_the_machine_is_refused_before_any_output(tmp_path, monkeypatch):
-    import wadsim.build as buildmod
+    import wadsim.builder as buildmod
 
     monkeypatch.setattr(buildmod, "_physical_memory_bytes", lambda: 2**29)   # 0.5 GiB
     out = tmp_path / "big"
@@ -188,29 +193,30 @@ def test_explicit_values_survive_a_later_change_of_what_defaults_derive_from():
 
 
 def test_the_initial_energy_of_a_wad_is_its_hertz_contacts():
-    from wadsim.build import _wall_stiffness, initial_energy
-    from wadsim.contacts import ContactLaw
-    from wadsim.generate import generate_wad
-    from wadsim.model import calibrate
-    from wadsim.wad import Wad
+    from wadsim.builder import initial_energy
+    from wadsim.fibres.generate import generate_wad
+    from wadsim.fibres.wad import Wad
+    from wadsim.model.calibration import calibrate
 
     coeffs = calibrate(0.5)
     # A generated wad keeps beads d apart and d/2 from the walls: it starts with none.
     assert initial_energy(generate_wad(persistence_length=10, box_side=12,
                                        total_length=200, seed=1), coeffs) == 0.0
     # Fibre a along x crosses fibre b along y 0.9 d above it; b lies 0.1 d deep in the
-    # bottom punch. U = (2/5)·F·δ for each contact, bead-pair law and bead-wall law.
+    # bottom punch. U = (2/5)·F·δ for each contact, F = (4/3)·E*·√R·δ^{3/2} with
+    # E* = E/(2(1 − ν²)): the bead pair (R = d/4, E = √2·E_f) and three beads on the wall
+    # (R = d/2, E = E_f); ν = 0.3, E_f = 1.
     a = np.array([[4.0, 5.0, 1.3], [4.5, 5.0, 1.3], [5.0, 5.0, 1.3]])
     b = np.array([[4.5, 4.5, 0.4], [4.5, 5.0, 0.4], [4.5, 5.5, 0.4]])
     wad = Wad.from_fibres([a, b], box=[10.0, 10.0, 3.0], bead_spacing=0.5)
-    law = ContactLaw(coeffs.contact_modulus, coeffs.poisson_ratio)
-    pair = 0.4 * law.magnitude(np.array([0.9]))[0] * 0.1
-    wall = 3 * 0.4 * _wall_stiffness(coeffs) * 0.1**2.5
+    e_star = 1.0 / (2 * (1 - 0.3**2))
+    pair = 0.4 * 4 / 3 * np.sqrt(2) * e_star * np.sqrt(0.25) * 0.1**2.5
+    wall = 3 * 0.4 * 4 / 3 * e_star * np.sqrt(0.5) * 0.1**2.5
     assert initial_energy(wad, coeffs) == pytest.approx(pair + wall, rel=1e-9)
 
 
 def test_unsettled_frames_from_rho0_on_are_named_in_a_warning():
-    from wadsim.pipeline import unsettled_warning
+    from wadsim.protocol.frames import unsettled_warning
 
     table = pd.DataFrame({"frame": [0, 1, 2, 3], "settled": [False, True, False, True],
                           "stage": ["compaction", "reference", "compression", "compression"],
@@ -221,14 +227,58 @@ def test_unsettled_frames_from_rho0_on_are_named_in_a_warning():
 
 
 def test_a_reference_state_that_bears_no_load_is_warned_about():
-    from wadsim.pipeline import unloaded_reference_warning
+    from wadsim.protocol.frames import unloaded_reference_warning
 
     table = pd.DataFrame({"stage": ["compaction", "reference", "compression"],
-                          "s_top": [1e-7, 1e-6, 2e-6], "s_bottom": [0.0, 3e-7, 1.9e-6]})
+                          "S_top_over_Ef": [1e-7, 1e-6, 2e-6],
+                          "S_bottom_over_Ef": [0.0, 3e-7, 1.9e-6]})
     warning = unloaded_reference_warning(table)
     assert "bottom punch carries 30% of the top punch's force" in warning
-    assert unloaded_reference_warning(table.assign(s_bottom=[0.0, 6e-7, 2e-6])) is None
-    # Results tables name the stresses differently; a wad with no load at all warns too.
+    bearing = table.assign(S_bottom_over_Ef=[0.0, 6e-7, 2e-6])
+    assert unloaded_reference_warning(bearing) is None
+    # A wad with no load at all warns too.
     results = pd.DataFrame({"stage": ["reference"], "S_top_over_Ef": [0.0],
                             "S_bottom_over_Ef": [0.0]})
     assert "carries 0%" in unloaded_reference_warning(results)
+
+
+def test_a_build_refused_on_its_wad_leaves_the_folder_as_it_was(tmp_path):
+    # A hand-made wad whose fibre already fills the box past ρ0: the schedule refuses it
+    # (one line, naming reference_density), and neither a new folder nor the files of a
+    # partial build are left behind, in a new folder or in one that existed.
+    from wadsim.fibres.wad import Wad
+
+    scene = Scene.preset("smoke").with_settings(["box_side=10.0"])
+    chains = [np.column_stack([0.5 + np.arange(9) * 1.0, np.full(9, 0.5 + k), np.full(9, 0.5)])
+              for k in range(10)]
+    wad = Wad.from_fibres(chains, box=[10.0, 10.0, 1.0], bead_spacing=1.0)
+    # 80 d of fibre over 10 x 10 x 1.1 d is ρ·d² = 0.73, above the preset's ρ0 = 0.1.
+    for out in (tmp_path / "new", tmp_path):
+        before = sorted(p.name for p in tmp_path.iterdir())
+        with pytest.raises(InputError, match="reference_density must exceed the density"):
+            build(scene, out, wad=wad)
+        assert not (tmp_path / "new").exists()
+        assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_the_build_record_says_where_it_came_from(tmp_path):
+    import datetime
+    import subprocess
+
+    import wadsim
+    from wadsim.lammps.env import import_lammps
+    from wadsim.rundir import RunDir
+
+    build(Scene.preset("smoke"), tmp_path)
+    prov = RunDir(tmp_path).record().provenance
+    assert prov.wadsim_version == wadsim.__version__
+    with import_lammps().lammps(cmdargs=["-screen", "none", "-log", "none"]) as lmp:
+        assert prov.lammps_version == str(lmp.version())
+        assert all(p in prov.lammps_build for p in ("GRANULAR", "BPM"))
+    created = datetime.datetime.fromisoformat(prov.created_utc)
+    assert abs(datetime.datetime.now(datetime.timezone.utc) - created).total_seconds() < 600
+    head = subprocess.run(["git", "-C", str(Path(wadsim.__file__).parent), "rev-parse",
+                           "HEAD"], capture_output=True, text=True)
+    if head.returncode == 0:                     # installed from a git checkout
+        assert prov.git_commit.split("+")[0] == head.stdout.strip()
+    assert prov.command_line                     # the command that ran the build (pytest)

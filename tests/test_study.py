@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wadsim.report import FIT_COLUMNS
+from wadsim.study.report import FIT_COLUMNS
 
 pytestmark = [pytest.mark.lammps, pytest.mark.slow]
 

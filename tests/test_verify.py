@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import pytest
 
-from wadsim import verify
-from wadsim.model import ModelParameters, calibrate
+from wadsim.verify import scenes as verify
+from wadsim.model.calibration import ModelParameters, calibrate
 
 pytestmark = pytest.mark.lammps
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from wadsim import wlc
+from wadsim.fibres import wlc
 
 
 @pytest.mark.parametrize("step, lp", [(0.5, 2.0), (0.5, 50.0), (1.0, 5.0), (0.5, 1000.0)])

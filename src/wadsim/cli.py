@@ -9,18 +9,22 @@ forces); 2 bad input, a missing dependency or an unreadable file; 3 a LAMMPS run
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
+import warnings
+from pathlib import Path
 
+from . import __version__
 from .errors import (ConsistencyError, DependencyError, FileFormatError, InputError,
-                     LammpsRunError, RunInterrupted, WadsimError)
+                     LammpsRunError, PhysicsWarning, RunInterrupted, WadsimError)
 
 EXIT_OK, EXIT_MISSING, EXIT_BAD_INPUT, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from .doctor import info
-    from .runner import ENV_LMP
+    from .lammps.doctor import info
+    from .lammps.runner import ENV_LMP
 
     external = args.external or bool(os.environ.get(ENV_LMP))
     text, ok = info(external=external)
@@ -59,45 +63,40 @@ def _scene_from_args(args: argparse.Namespace):
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from .build import build
+    from .builder import build
 
-    result = build(_scene_from_args(args), args.output)
-    print(result.summary())
+    record = build(_scene_from_args(args), args.output)
+    print(record.summary())
     print(f"wrote {args.output}/in.wad; run it with: cd {args.output} && lmp -in in.wad")
     return EXIT_OK
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .pipeline import run
+    from .api import run
 
     given = args.scene or args.preset or args.set
     table = run(args.output, _scene_from_args(args) if given else None,
                 backend=args.backend, quiet=args.quiet)
     _print_results(table)
-    print(f"frames table written to {args.output}/thermo.csv, results to "
+    print(f"frames table written to {args.output}/frames.csv, results to "
           f"{args.output}/results.csv")
     return EXIT_OK
 
 
 def _print_results(table) -> None:
-    from .pipeline import unloaded_reference_warning, unsettled_warning
-
     shown = table[["frame", "stage", "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef",
                    "settled", "n_load_contacts", "lc_over_d", "n_geom_contacts",
                    "lc_geom_over_d"]]
     print(shown.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    for warning in (unloaded_reference_warning(table), unsettled_warning(table)):
-        if warning:
-            print(f"wadsim: warning: {warning}", file=sys.stderr)
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
-    from .analysis import DEFAULT_THRESHOLD, analyze
+    from .analysis import DEFAULT_FLOOR_FRACTION, DEFAULT_THRESHOLD, analyze
 
-    threshold = DEFAULT_THRESHOLD if args.threshold is None else args.threshold
-    table = analyze(args.output, threshold=threshold, verbose=not args.quiet,
-                    **({} if args.floor_fraction is None else
-                       {"floor_fraction": args.floor_fraction}))
+    table = analyze(args.output,
+                    threshold=DEFAULT_THRESHOLD if args.threshold is None else args.threshold,
+                    floor_fraction=DEFAULT_FLOOR_FRACTION if args.floor_fraction is None
+                    else args.floor_fraction, verbose=not args.quiet)
     _print_results(table)
     print(f"results written to {args.output}/results.csv (segments.csv, crossings.csv, "
           "thresholds.csv beside it)")
@@ -105,12 +104,13 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .report import report
+    from .study.report import SUMMARY_TXT, report
 
     ranges = [tuple(r) for r in args.experiment_range or []]
     report(args.runs, args.output, experiment=args.experiment, experiment_ranges=ranges,
            settled_only=args.settled_only, load_bearing_only=args.load_bearing_only)
-    print(f"fits and figures written to {args.output}")
+    print((Path(args.output) / SUMMARY_TXT).read_text(), end="")
+    print(f"fits, figures and the runs used (runs.csv) written to {args.output}")
     return EXIT_OK
 
 
@@ -124,6 +124,7 @@ def _add_scene_arguments(parser: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m wadsim", description=__doc__.split("\n")[0])
+    parser.add_argument("--version", action="version", version=f"wadsim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", help="versions, and a check of every LAMMPS style wadsim needs")
     info.add_argument("--external", action="store_true",
@@ -181,6 +182,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    logger = logging.getLogger("wadsim")
+    logger.setLevel(logging.WARNING if getattr(args, "quiet", False) else logging.INFO)
+    if not logger.handlers:
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("wadsim: %(message)s"))
+        logger.addHandler(handler)
+    # Warnings are a result's caveats: one line each, after the result they qualify.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PhysicsWarning)
+        try:
+            return _dispatch(args)
+        finally:
+            for w in caught:
+                kind = "warning" if issubclass(w.category, PhysicsWarning) \
+                    else w.category.__name__
+                print(f"wadsim: {kind}: {w.message}", file=sys.stderr)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
     try:
         return args.func(args)
     except (InputError, FileFormatError, DependencyError) as exc:

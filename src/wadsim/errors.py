@@ -68,3 +68,8 @@ class RunInterrupted(WadsimError):
 class ConsistencyError(WadsimError):
     """Two independent computations of the same quantity disagree (e.g. contact forces
     recomputed from a snapshot against the forces LAMMPS dumped for it)."""
+
+
+class PhysicsWarning(UserWarning):
+    """A result that is computed correctly but is not what its name promises: frames that
+    did not settle (not quasi-static), a reference state that bears no load."""

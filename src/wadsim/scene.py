@@ -8,135 +8,15 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from .errors import FileFormatError, InputError
-from .model import ModelParameters
-from .protocol import ProtocolParameters
-from .validation import check_int, reject_unknown
-from .validation import check_range as _check_range
-
-#: Reference density ρ0·d² of the paper's main case (Figs. 2 and 4).
-PAPER_REFERENCE_DENSITY = 2.93e-3
-#: Default generation density as a fraction of ρ0: loose enough that almost no bead
-#: touches another, dense enough that the punches reach ρ0 after 50 % strain.
-GENERATION_FRACTION = 0.5
-
-
-def derived_defaults(persistence_length: float, bead_spacing: float,
-                     reference_density: float) -> dict[str, float]:
-    """The generation values that default to functions of L_p, b and ρ0 (the paper's
-    proportions: L = 5 L_p, 1500 L_p of fibre)."""
-    return {"box_side": 5.0 * persistence_length,
-            "total_length": 1500.0 * persistence_length, "step_length": bead_spacing,
-            "generation_density": GENERATION_FRACTION * reference_density,
-            "self_exclusion_length": 3.0 * bead_spacing}
-
-
-@dataclass(frozen=True)
-class GenerationParameters:
-    """How the fibre wad is generated (paper, section 2).
-
-    Attributes
-    ----------
-    persistence_length : float
-        L_p [d]: tangent correlation ⟨cos θ(s)⟩ = exp(−s/L_p). Range [1, 1e5].
-    box_side : float or None
-        L [d], side of the square cross-section between the lateral walls; ``None`` means
-        5·L_p as in the paper. Range [4, 1e6].
-    total_length : float or None
-        Total fibre contour length [d]; ``None`` means 1500·L_p. The last fibre is cut to
-        hit it (to within one bead spacing).
-    bead_spacing : float
-        b [d], bond length of the bead chain, exactly the rest length of every bond.
-        Range [0.3, 1]: beads of diameter d must overlap along the chain so that no other
-        fibre can slip between neighbouring beads, and the model's contact exclusion
-        (1-4 neighbours) must cover every bead pair that touches along a straight fibre.
-    step_length : float or None
-        l_s [d], step of the random walk of the centreline; ``None`` means equal to
-        ``bead_spacing`` (beads then sit on the walk's vertices). Range [0.05, L_p/2].
-    reference_density : float
-        ρ0 [d⁻²], fibre length per volume the first compression reaches. Range (0, 0.5].
-    generation_density : float or None
-        Fibre length per volume [d⁻²] of the generated wad, setting its height H;
-        ``None`` means ``GENERATION_FRACTION``·ρ0. Must be below ρ0.
-    max_fibre_length : float or None
-        A fibre ends at this contour length [d] if it has not reached a lateral wall;
-        ``None`` means no limit other than ``total_length``.
-    self_exclusion_length : float or None
-        Beads of the same fibre at most this far apart along the contour [d] are not
-        checked for overlap; ``None`` means 3·b, the 1-4 neighbours the model excludes from
-        contacts, so every pair the model lets touch starts apart. Range [b, 10].
-    max_attempts : int
-        Redraws of a step whose beads overlap before the fibre is ended there. [1, 10000]
-    seed : int
-        Seed of the random generator; the same seed gives a bit-identical wad.
-    """
-
-    persistence_length: float = 50.0
-    box_side: float | None = None
-    total_length: float | None = None
-    bead_spacing: float = 0.5
-    step_length: float | None = None
-    reference_density: float = PAPER_REFERENCE_DENSITY
-    generation_density: float | None = None
-    max_fibre_length: float | None = None
-    self_exclusion_length: float | None = None
-    max_attempts: int = 50
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        lp = _check_range("persistence_length", self.persistence_length, 1.0, 1e5, unit=" d")
-        b = _check_range("bead_spacing", self.bead_spacing, 0.3, 1.0, unit=" d")
-        rho0 = _check_range("reference_density", self.reference_density, 0.0, 0.5,
-                            lo_open=True, unit=" d^-2")
-        default = derived_defaults(lp, b, rho0)
-        side = default["box_side"] if self.box_side is None else _check_range(
-            "box_side", self.box_side, 4.0, 1e6, unit=" d")
-        total = default["total_length"] if self.total_length is None else _check_range(
-            "total_length", self.total_length, 2 * b, 1e9, unit=" d")
-        step = default["step_length"] if self.step_length is None else _check_range(
-            "step_length", self.step_length, 0.05, lp / 2, unit=" d (0.05 d to L_p/2)")
-        rho_gen = default["generation_density"] if self.generation_density is None else \
-            _check_range("generation_density", self.generation_density, 0.0, rho0,
-                         lo_open=True, unit=f" d^-2 (below reference_density {rho0:g})")
-        if rho_gen >= rho0:
-            raise InputError(f"generation_density must be below reference_density {rho0:g},"
-                             f" got {rho_gen:g}")
-        max_len = None if self.max_fibre_length is None else _check_range(
-            "max_fibre_length", self.max_fibre_length, 2 * b, 1e9, unit=" d")
-        excl = default["self_exclusion_length"] if self.self_exclusion_length is None \
-            else _check_range(
-            "self_exclusion_length", self.self_exclusion_length, b, 10.0,
-            unit=f" d (bead_spacing {b:g} to 10)")
-        check_int("max_attempts", self.max_attempts, 1, 10000)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")
-        height = total / (rho_gen * side * side)
-        if height < 1.0:
-            raise InputError(f"generation_density {rho_gen:g} d^-2 gives a wad only "
-                             f"{height:.3g} d high; lower it or raise total_length")
-        for name, value in [("persistence_length", lp), ("bead_spacing", b), ("box_side", side),
-                            ("total_length", total), ("step_length", step),
-                            ("reference_density", rho0), ("generation_density", rho_gen),
-                            ("max_fibre_length", max_len), ("self_exclusion_length", excl)]:
-            object.__setattr__(self, name, value)
-
-    @property
-    def height(self) -> float:
-        """H [d], generation height: total_length / (generation_density · L²)."""
-        return self.total_length / (self.generation_density * self.box_side ** 2)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "GenerationParameters":
-        reject_unknown("generation parameter", data, {f.name for f in fields(cls)})
-        return cls(**data)
-
+from .fibres.parameters import GenerationParameters, derived_defaults
+from .model.calibration import ModelParameters
+from .protocol.parameters import ProtocolParameters
+from .validation import reject_unknown
 
 # -- the whole scene -----------------------------------------------------------------------
 
@@ -194,8 +74,8 @@ class Scene:
     """Everything that defines a compression run: generation, fibre model, protocol.
 
     Scene files (TOML) and ``--set`` use one flat namespace of keys, the fields of
-    :class:`GenerationParameters`, :class:`~wadsim.model.ModelParameters` and
-    :class:`~wadsim.protocol.ProtocolParameters` (``rho0_d2`` is accepted for
+    :class:`GenerationParameters`, :class:`~wadsim.model.calibration.ModelParameters` and
+    :class:`~wadsim.protocol.parameters.ProtocolParameters` (``rho0_d2`` is accepted for
     ``reference_density`` and ``rho_max_d2`` for ``compaction_ratio``·ρ0); tables named
     ``[generation]``, ``[model]``, ``[protocol]`` are accepted too.
     """

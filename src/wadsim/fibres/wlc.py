@@ -26,7 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.optimize import brentq
 
-from .errors import InputError
+from ..errors import InputError
 
 
 def langevin(kappa: float) -> float:
@@ -50,10 +50,14 @@ def concentration_for_step(step_length: float, persistence_length: float) -> flo
 
 
 def sample_cos_theta(kappa: float, u: np.ndarray | float) -> np.ndarray | float:
-    """cos θ from the von Mises–Fisher distribution, by inverting its CDF at ``u`` ∈ (0, 1]."""
-    tail = math.exp(-2.0 * kappa)
-    c = 1.0 + np.log(u + (1.0 - u) * tail) / kappa
-    return np.clip(c, -1.0, 1.0)
+    """cos θ from the von Mises–Fisher distribution, by inverting its CDF at ``u`` ∈ (0, 1].
+
+    The generator calls it once per step with a float (math, no array overhead); arrays
+    are sampled element-wise by the same formula."""
+    scalar = isinstance(u, float)
+    log = math.log if scalar else np.log
+    c = 1.0 + log(u + (1.0 - u) * math.exp(-2.0 * kappa)) / kappa
+    return min(1.0, max(-1.0, c)) if scalar else np.clip(c, -1.0, 1.0)
 
 
 class UniformStream:
@@ -94,13 +98,10 @@ class Bender:
     def __init__(self, step_length: float, persistence_length: float,
                  uniforms: UniformStream):
         self.kappa = concentration_for_step(step_length, persistence_length)
-        self._tail = math.exp(-2.0 * self.kappa)
         self._u = uniforms
 
     def __call__(self, t: tuple[float, float, float]) -> tuple[float, float, float]:
-        u = self._u()
-        c = 1.0 + math.log(u + (1.0 - u) * self._tail) / self.kappa
-        c = max(-1.0, min(1.0, c))
+        c = sample_cos_theta(self.kappa, self._u())
         sn = math.sqrt(max(0.0, 1.0 - c * c))
         phi = 2.0 * math.pi * self._u()
         (ux, uy, uz), (vx, vy, vz) = _perpendicular_basis(*t)

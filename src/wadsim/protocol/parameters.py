@@ -1,7 +1,7 @@
 """The compression protocol (paper, section 2 and Fig. 1): parameters and frame schedule.
 
 Pure Python: the schedule says at which punch gaps frames are recorded and how many steps
-each ramp and hold takes; :mod:`wadsim.deck` turns it into LAMMPS commands.
+each ramp and hold takes; :mod:`.compression` turns it into LAMMPS commands.
 
 The wad lies between a fixed bottom punch at z = 0 and a top punch that starts just above
 the highest bead and moves down at ``punch_speed``. Density is ρ = total fibre length /
@@ -19,8 +19,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .validation import check_choice, check_int, check_range
+from ..errors import InputError
+from ..validation import check_choice, check_int, check_range
 
 REFERENCES = ("unrelaxed", "relaxed")
 #: Gap between the highest bead surface and the top punch at the start [d].
@@ -171,7 +171,10 @@ def schedule(total_length: float, side: float, start_gap: float, reference_densi
     rho_start = total_length / (side * side * start_gap)
     rho0 = reference_density
     if rho_start >= rho0:
-        raise ValueError(f"the wad starts at density {rho_start:.4g} >= rho0 {rho0:.4g}")
+        raise InputError(f"reference_density must exceed the density the wad starts at, "
+                         f"{rho_start:.4g} d^-2 (its fibre over L^2 times the gap to the "
+                         f"top punch); got {rho0:.4g}: raise it, or spread the fibre over "
+                         "a taller wad")
     rho_max = protocol.compaction_ratio * rho0
     before = np.geomspace(rho_start, rho0, protocol.n_compaction_frames + 2)[1:-1]
     after = np.geomspace(rho0, rho_max, protocol.n_frames)

@@ -1,6 +1,8 @@
-"""Run LAMMPS decks in-process or as an ``lmp`` subprocess, and never hide a failure.
+"""Run LAMMPS decks with its Python module or an ``lmp`` executable, and never hide a failure.
 
-Both backends share one contract (see :mod:`wadsim.deck`): the deck runs in its run folder,
+Both backends run LAMMPS in a child process whose working directory is the run folder
+(this process's working directory never changes) and share one contract (see
+:mod:`wadsim.lammps.deck`): the deck runs in its run folder,
 writes its thermo to ``THERMO_FILE``, stops cleanly when ``STOP_FILE`` appears, and halts
 with an error on NaN/inf. A run either returns a :class:`RunResult` whose thermo is finite,
 or raises :class:`~wadsim.errors.LammpsRunError` carrying the LAMMPS ``ERROR:`` line, or
@@ -32,8 +34,8 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from . import deck as deckmod
-from .errors import DependencyError, InputError, LammpsRunError, RunInterrupted
-from .lammps_env import import_lammps
+from ..errors import DependencyError, InputError, LammpsRunError, RunInterrupted
+from .pymodule import DEPENDENCY_EXIT
 from .thermo import first_nonfinite, last_step, read_thermo
 
 LOG_FILE = "log.lammps"
@@ -147,7 +149,7 @@ def _find_error(*texts: str) -> str | None:
     return None
 
 
-#: Why each guard of :mod:`wadsim.deck` halts a run (``{at}``: " at step N").
+#: Why each guard of :mod:`wadsim.lammps.deck` halts a run (``{at}``: " at step N").
 _HALT_REASONS = {
     deckmod.NONFINITE_FIX: "kinetic energy or force became NaN/inf{at} (reduce the "
                            "timestep or the loading rate)",
@@ -209,9 +211,9 @@ class LammpsRunner(ABC):
     def run(self, deck: deckmod.Deck | str | os.PathLike, workdir: str | os.PathLike, *,
             total_steps: int | None = None, require_thermo: bool = True,
             append_thermo: bool = False) -> RunResult:
-        """Run ``deck`` (a :class:`~wadsim.deck.Deck` or a deck file) in ``workdir``.
+        """Run ``deck`` (a :class:`~wadsim.lammps.deck.Deck` or a deck file) in ``workdir``.
 
-        A :class:`~wadsim.deck.Deck` is written to ``workdir/in.wadsim`` first and supplies
+        A :class:`~wadsim.lammps.deck.Deck` is written to ``workdir/in.wadsim`` first and supplies
         ``total_steps`` for the progress bar. The thermo file of an earlier run is removed
         first, unless ``append_thermo`` (a resumed deck appends to it).
 
@@ -302,62 +304,6 @@ class LammpsRunner(ABC):
         """
 
 
-class InProcessRunner(LammpsRunner):
-    """Runs LAMMPS through its Python module, in a worker thread.
-
-    LAMMPS runs outside the GIL, so the main thread stays free to answer Ctrl-C: it creates
-    the stop file and asks LAMMPS to end the current run at once (``force_timeout``); the
-    deck then writes its restart and jumps to its end.
-    """
-
-    backend = "python"
-
-    def _execute(self, deck_path, workdir, log_path, stop_path):
-        lammps = import_lammps()
-        outcome: dict[str, object] = {}
-        handle: dict[str, object] = {}
-        # Completion is signalled by an Event, not Thread.join: on Python 3.11 a
-        # KeyboardInterrupt that lands inside join() marks a still-running thread as
-        # stopped (the bpo-45274 handling), and a later join() returns at once.
-        done = threading.Event()
-
-        def work() -> None:
-            previous = os.getcwd()
-            try:
-                os.chdir(workdir)
-                with lammps.lammps(cmdargs=["-log", str(log_path), "-screen", "none",
-                                            "-nocite"]) as lmp:
-                    handle["lmp"] = lmp
-                    lmp.file(str(deck_path))
-            except Exception as exc:  # LAMMPS raises plain Exception with its message
-                outcome["error"] = str(exc)
-            finally:
-                handle.pop("lmp", None)
-                os.chdir(previous)
-                done.set()
-
-        threading.Thread(target=work, name="lammps", daemon=True).start()
-        try:
-            while not done.wait(0.2):
-                pass
-        except (KeyboardInterrupt, _StopSignal):
-            stop_path.touch()
-            while True:
-                lmp = handle.get("lmp")
-                if lmp is not None:
-                    lmp.force_timeout()
-                try:
-                    if done.wait(0.5):
-                        break
-                except (KeyboardInterrupt, _StopSignal):
-                    continue  # LAMMPS cannot be killed in-process: keep asking it to stop
-            if "error" in outcome:
-                raise LammpsRunError(f"LAMMPS failed while stopping on request: "
-                                     f"{outcome['error']}", log_path=log_path) from None
-            raise
-        return outcome.get("error")  # type: ignore[return-value]
-
-
 def default_lmp_command() -> list[str]:
     """``WADSIM_LMP`` split like a shell would, else the ``lmp`` next to this Python."""
     env = os.environ.get(ENV_LMP, "").strip()
@@ -374,30 +320,29 @@ def default_lmp_command() -> list[str]:
         "e.g. WADSIM_LMP='mpiexec -n 4 /path/to/lmp'")
 
 
-class SubprocessRunner(LammpsRunner):
-    """Runs ``lmp -in DECK`` (or any launcher, e.g. ``mpiexec -n 2 lmp``) as a subprocess.
+class _ChildProcessRunner(LammpsRunner):
+    """Runs LAMMPS as a child process whose working directory is the run folder, so the
+    deck's relative paths land there and this process's own directory never changes.
 
-    LAMMPS is started in its own session, so a Ctrl-C at the terminal reaches only Python,
-    which then asks the deck to stop through the stop file; a second Ctrl-C, or a deck that
-    does not stop within ``STOP_GRACE_S``, kills it.
+    The child is started in its own session, so a Ctrl-C at the terminal reaches only
+    Python, which then asks the deck to stop through the stop file; a second Ctrl-C, or a
+    deck that does not stop within ``STOP_GRACE_S``, kills it.
     """
 
-    backend = "subprocess"
+    @abstractmethod
+    def _command(self, deck_path: Path, log_path: Path) -> list[str]:
+        """The command line that runs ``deck_path`` and logs to ``log_path``."""
 
-    def __init__(self, lmp_command: str | list[str] | None = None, *, quiet: bool = False):
-        super().__init__(quiet=quiet)
-        if lmp_command is None:
-            self.command = default_lmp_command()
-        elif isinstance(lmp_command, str):
-            self.command = shlex.split(lmp_command)
-        else:
-            self.command = list(lmp_command)
-        if not self.command:
-            raise InputError("lmp_command is empty")
+    #: The program as messages name it.
+    name: str = "LAMMPS"
+
+    def _failure(self, returncode: int, screen_path: Path) -> str:
+        return f"{self.name} exited with status {returncode}"
 
     def _execute(self, deck_path, workdir, log_path, stop_path):
-        args = [*self.command, "-in", str(deck_path), "-log", str(log_path), "-nocite"]
-        with open(workdir / SCREEN_FILE, "wb") as screen:
+        args = self._command(deck_path, log_path)
+        screen_path = workdir / SCREEN_FILE
+        with open(screen_path, "wb") as screen:
             try:
                 proc = subprocess.Popen(args, cwd=workdir, stdout=screen,
                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
@@ -419,9 +364,46 @@ class SubprocessRunner(LammpsRunner):
                     os.killpg(proc.pid, signal.SIGKILL)
                     proc.wait()
                 raise
-        if proc.returncode != 0:
-            return f"{shlex.join(self.command)} exited with status {proc.returncode}"
-        return None
+        return None if proc.returncode == 0 else self._failure(proc.returncode, screen_path)
+
+
+class PythonModuleRunner(_ChildProcessRunner):
+    """Runs the deck with the LAMMPS Python module (``python -m wadsim.lammps.pymodule``),
+    in a child process that dies with this one; needs no ``lmp`` executable."""
+
+    backend = "python"
+    name = "python -m wadsim.lammps.pymodule"
+
+    def _command(self, deck_path, log_path):
+        return [sys.executable, "-m", "wadsim.lammps.pymodule", "-in", str(deck_path),
+                "-log", str(log_path), "--parent", str(os.getpid())]
+
+    def _failure(self, returncode, screen_path):
+        if returncode == DEPENDENCY_EXIT:
+            lines = _read_text(screen_path).strip().splitlines()
+            raise DependencyError(lines[-1] if lines else "cannot load the LAMMPS module")
+        return super()._failure(returncode, screen_path)
+
+
+class SubprocessRunner(_ChildProcessRunner):
+    """Runs ``lmp -in DECK`` (or any launcher, e.g. ``mpiexec -n 2 lmp``) as a subprocess."""
+
+    backend = "subprocess"
+
+    def __init__(self, lmp_command: str | list[str] | None = None, *, quiet: bool = False):
+        super().__init__(quiet=quiet)
+        if lmp_command is None:
+            self.command = default_lmp_command()
+        elif isinstance(lmp_command, str):
+            self.command = shlex.split(lmp_command)
+        else:
+            self.command = list(lmp_command)
+        if not self.command:
+            raise InputError("lmp_command is empty")
+        self.name = shlex.join(self.command)
+
+    def _command(self, deck_path, log_path):
+        return [*self.command, "-in", str(deck_path), "-log", str(log_path), "-nocite"]
 
 
 def make_runner(backend: str | None = None, *, lmp_command: str | list[str] | None = None,
@@ -429,14 +411,14 @@ def make_runner(backend: str | None = None, *, lmp_command: str | list[str] | No
     """The runner for ``backend`` (``"python"`` or ``"subprocess"``).
 
     With ``backend=None`` the subprocess backend is used when ``lmp_command`` is given or
-    ``WADSIM_LMP`` is set, the in-process backend otherwise.
+    ``WADSIM_LMP`` is set, the Python module otherwise.
     """
     if backend is None:
         backend = "subprocess" if (lmp_command or os.environ.get(ENV_LMP)) else "python"
     if backend == "python":
         if lmp_command:
             raise InputError("lmp_command applies only to backend='subprocess'")
-        return InProcessRunner(quiet=quiet)
+        return PythonModuleRunner(quiet=quiet)
     if backend == "subprocess":
         return SubprocessRunner(lmp_command, quiet=quiet)
     raise InputError(f"backend must be 'python' or 'subprocess', got {backend!r}")

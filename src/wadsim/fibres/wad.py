@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from .errors import FileFormatError, InputError
-from .fileio import atomic_write
-from .scene import GenerationParameters
+from ..errors import FileFormatError, InputError
+from ..fileio import atomic_write
+from .parameters import GenerationParameters
 
 _FORMAT = "wadsim-wad-1"
 

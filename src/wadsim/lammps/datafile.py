@@ -1,4 +1,4 @@
-"""LAMMPS data files for a :class:`~wadsim.wad.Wad` and its calibrated coefficients.
+"""LAMMPS data files for a :class:`~wadsim.fibres.wad.Wad` and its calibrated coefficients.
 
 Atom IDs are 1..N in wad order, molecule IDs are fibre index + 1 (so MDAnalysis finds the
 fibres as fragments and residues). Coordinates are written with 17 significant digits:
@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .fileio import atomic_write_text
-from .geometry import bend_angles
-from .model import Coefficients
-from .wad import Wad
+from ..errors import InputError
+from ..fileio import atomic_write_text
+from ..fibres.geometry import bend_angles
+from ..model.calibration import Coefficients
+from ..fibres.wad import Wad
 
 #: Bends (rad) below which a fibre counts as straight for the ``angle`` representation.
 STRAIGHT_TOLERANCE = 1e-9

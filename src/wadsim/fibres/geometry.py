@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from ..errors import InputError
+
 
 def beads_on_segment(a, b_end, q, spacing):
     """Points on segment a→b_end at chord distance ``spacing`` from the last bead ``q`` and
@@ -56,7 +58,8 @@ def sine_crimp(n_beads: int, spacing: float, amplitude: float, wavelength: float
     line = np.column_stack([x, amplitude * np.sin(2 * np.pi * x / wavelength), np.zeros_like(x)])
     beads = resample_chord(line, spacing)
     if len(beads) < n_beads:
-        raise ValueError("crimp polyline too short for the requested beads")
+        raise InputError(f"sine_crimp: {n_beads} beads at spacing {spacing:g} d do not fit "
+                         "the sampled crimp; lower n_beads or raise samples_per_bead")
     return beads[:n_beads]
 
 
@@ -89,11 +92,13 @@ def woodpile(side: float, span: float, n_layers: int, spacing: float,
     evenly (bead chains are bumpy at the scale b)."""
     per_layer = side / span
     if per_layer < 1 or abs(per_layer - round(per_layer)) > 1e-9:
-        raise ValueError(f"side ({side:g}) must be a positive multiple of span ({span:g})")
+        raise InputError(f"woodpile side must be a positive multiple of span ({span:g} d), "
+                         f"got {side:g} d")
     length = side - 2.0
     n_bonds = length / spacing
     if abs(n_bonds - round(n_bonds)) > 1e-9:
-        raise ValueError(f"spacing ({spacing:g}) must divide the fibre length {length:g}")
+        raise InputError(f"woodpile spacing must divide the fibre length {length:g} d, "
+                         f"got {spacing:g} d")
     along = np.arange(int(round(n_bonds)) + 1) * (length / round(n_bonds))
     fibres = []
     for layer in range(n_layers):

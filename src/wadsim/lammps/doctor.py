@@ -7,9 +7,9 @@ import re
 import subprocess
 from dataclasses import dataclass
 
-from . import __version__
-from .errors import DependencyError
-from .lammps_env import import_lammps, mpich_version
+from .. import __version__
+from ..errors import DependencyError
+from .env import import_lammps, mpich_version
 from .runner import default_lmp_command
 
 #: (category, style) pairs wadsim's decks rely on. Categories are LAMMPS' own names.

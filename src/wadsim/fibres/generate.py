@@ -2,7 +2,7 @@
 
 Each fibre starts at a random point on one of the four lateral walls (x, y = 0 or L) with
 a direction uniform over the inward hemisphere and grows as a discrete worm-like chain of
-step l_s whose bending angles follow :mod:`wadsim.wlc`, so ⟨cos θ(s)⟩ = exp(−s/L_p). Beads
+step l_s whose bending angles follow :mod:`wadsim.fibres.wlc`, so ⟨cos θ(s)⟩ = exp(−s/L_p). Beads
 of diameter d are placed on the centreline at exactly the bond length b from each other.
 A step is redrawn when one of its beads would come closer than d to a bead of another
 fibre, or to a bead of the same fibre more than ``self_exclusion_length`` away along the
@@ -24,9 +24,9 @@ import math
 
 import numpy as np
 
-from .errors import PlacementError
+from ..errors import PlacementError
 from .geometry import beads_on_segment
-from .scene import GenerationParameters
+from .parameters import GenerationParameters
 from .wad import Wad
 from .wlc import Bender, UniformStream
 

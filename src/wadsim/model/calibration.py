@@ -35,8 +35,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from .errors import InputError
-from .validation import check_range as _check_range
+from ..errors import InputError
+from ..validation import check_range as _check_range
 
 REPRESENTATIONS = ("bpm", "angle")
 FIBRE_DIAMETER = 1.0
@@ -138,6 +138,11 @@ class Coefficients:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "Coefficients":
+        """The coefficients as :meth:`to_dict` wrote them (a run's build record)."""
+        return cls(**data)
+
 
 def check_bead_spacing(b: float) -> float:
     return _check_range("bead_spacing", b, MIN_BEAD_SPACING, MAX_BEAD_SPACING,
@@ -176,19 +181,3 @@ def calibrate(bead_spacing: float, params: ModelParameters | None = None) -> Coe
         contact_modulus=math.sqrt(2) * p.contact_modulus_scale * e,
         wall_modulus=p.contact_modulus_scale * e, poisson_ratio=p.poisson_ratio,
         timestep=p.timestep if p.timestep is not None else p.timestep_fraction * b)
-
-
-def effective_modulus(modulus: float, poisson_ratio: float) -> float:
-    """E* = E/(2(1−ν²)) of two bodies of the same material."""
-    return modulus / (2 * (1 - poisson_ratio**2))
-
-
-def hertz_force(overlap, radius: float, modulus: float, poisson_ratio: float):
-    """Hertz F = (4/3)·E*·√R·δ^{3/2} for effective radius R and material modulus E."""
-    return 4.0 / 3.0 * effective_modulus(modulus, poisson_ratio) * math.sqrt(radius) * \
-        overlap ** 1.5
-
-
-def crossed_fibre_force(overlap, poisson_ratio: float = 0.3, modulus: float = FIBRE_MODULUS):
-    """Contact force of two fibres of diameter d crossing at right angles (R = d/2)."""
-    return hertz_force(overlap, FIBRE_DIAMETER / 2, modulus, poisson_ratio)

@@ -17,7 +17,7 @@ import importlib.metadata
 from pathlib import Path
 from types import ModuleType
 
-from .errors import DependencyError
+from ..errors import DependencyError
 
 _LIBMPI_NAME = "libmpi.so.12"
 

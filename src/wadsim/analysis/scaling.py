@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, stats
 
-from .errors import InputError
+from ..errors import InputError
 
 #: Confidence level of every interval reported here.
 CONFIDENCE = 0.95

@@ -23,14 +23,15 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import brentq
 
-from . import deck as deckmod
-from .beamtheory import solve_frame
-from .datafile import write_data
-from .errors import LammpsRunError
-from .geometry import sine_crimp
-from .model import (Coefficients, ModelParameters, calibrate, crossed_fibre_force)
-from .runner import run_deck
-from .wad import Wad
+from ..lammps import deck as deckmod
+from ..model.beamtheory import solve_frame
+from ..lammps.datafile import write_data
+from ..errors import LammpsRunError
+from ..fibres.geometry import sine_crimp
+from ..model.calibration import Coefficients, ModelParameters, calibrate
+from ..model.hertz import crossed_fibre_force
+from ..lammps.runner import run_deck
+from ..fibres.wad import Wad
 
 BEAM_TOLERANCE = 0.03
 HERTZ_TOLERANCE = 0.10

@@ -2,7 +2,7 @@
 
 Run folders are grouped into *cases* by their reference state and ρ0 (runs of one case
 differ by seed only: they are realizations). For each case the frames from ρ0 on are
-combined as mean ± standard error (:func:`wadsim.scaling.combine_realizations`), the
+combined as mean ± standard error (:func:`wadsim.analysis.scaling.combine_realizations`), the
 local slope of log l_c vs log ρ is split into regimes of constant slope, and over each
 regime l_c is fitted as a power law of ρ and ΔS = S − S(ρ0) as K·(ρ^n − ρ0^n) with n free,
 n = 2 and n = 3 (van Wyk). Output: ``fits.csv``, ``curves.csv`` (the combined curves the
@@ -12,24 +12,26 @@ figures show), Fig. 2 (l_c vs ρ) and Fig. 4 (S vs ρ) as PNG and PDF, and a tex
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .errors import FileFormatError, InputError
-from .fileio import atomic_write_text
-from .scaling import (combine_realizations, detect_regimes, fit_power_law, fit_stress,
-                      local_slopes)
+from ..analysis.scaling import (combine_realizations, detect_regimes, fit_power_law,
+                                fit_stress, local_slopes)
+from ..errors import FileFormatError, InputError
+from ..fileio import atomic_write_text
+from ..protocol.frames import LOAD_BEARING_TRANSMISSION, load_bearing_from, transmission
+from ..rundir import RESULTS_CSV, RunDir
 
 #: Local slopes are fitted over this many consecutive frames.
 SLOPE_WINDOW = 3
 FITS_CSV = "fits.csv"
 CURVES_CSV = "curves.csv"
-#: A frame is load-bearing when the bottom punch carries at least this fraction of the top
-#: punch's force: the wad then transmits the load rather than being pushed into as a pile.
-LOAD_BEARING_TRANSMISSION = 0.5
+#: One row per run folder the report used: its case, seed and provenance.
+RUNS_CSV = "runs.csv"
+SUMMARY_TXT = "summary.txt"
 FIT_COLUMNS = ("case", "quantity", "regime", "model", "rho_lo", "rho_hi", "n_points",
                "slope", "slope_lo", "slope_hi", "n", "n_lo", "n_hi", "K", "K_err", "chi2_red")
 #: What the paper claims, for the summary: l_c slope by regime and the matching n.
@@ -46,20 +48,23 @@ class Case:
     rho0: float
     runs: list[Path]
     table: pd.DataFrame
+    provenance: list[dict] = field(default_factory=list)   # one per run, in order
 
 
-def _read_run(out: Path) -> tuple[dict, pd.DataFrame]:
-    from .scene import Scene
+#: Columns of results.csv the report reads.
+_NEEDED_COLUMNS = ("stage", "rho_d2", "S_over_Ef", "S_top_over_Ef", "S_bottom_over_Ef",
+                   "settled", "lc_over_d", "lc_geom_over_d")
 
-    results = out / "results.csv"
-    if not results.is_file():
-        raise FileFormatError(f"{results} is missing: run `python -m wadsim run -o {out}` "
-                              "(or analyze) first")
-    try:
-        table = pd.read_csv(results)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise FileFormatError(f"cannot read {results}: {exc}") from exc
-    return Scene.load(out / "scene.toml").to_flat(), table
+
+def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
+    """A run's flat scene, results table and provenance (from its build record)."""
+    run_dir = RunDir(out)
+    table = run_dir.read_table(RESULTS_CSV)
+    missing = set(_NEEDED_COLUMNS) - set(table.columns)
+    if missing:
+        raise FileFormatError(f"{run_dir.table(RESULTS_CSV)} lacks columns {sorted(missing)}: "
+                              f"analyse the run again (`python -m wadsim analyze {out}`)")
+    return run_dir.scene().to_flat(), table, asdict(run_dir.record().provenance)
 
 
 def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
@@ -71,40 +76,33 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
     the first frame and the frames from the case's load-bearing density on
     (:func:`load_bearing_from`); below it the first frame keeps its S (the zero of ΔS)
     but not its l_c, which is a pile's."""
-    groups: dict[tuple, list[tuple[Path, dict, pd.DataFrame]]] = {}
+    groups: dict[tuple, list[tuple[Path, dict, pd.DataFrame, dict]]] = {}
     for out in map(Path, outs):
-        scene, table = _read_run(out)
+        scene, table, provenance = _read_run(out)
         key = tuple(sorted((k, v) for k, v in scene.items() if k != "seed"))
-        groups.setdefault(key, []).append((out, scene, table))
+        groups.setdefault(key, []).append((out, scene, table, provenance))
     cases = []
     for members in groups.values():
         scene = members[0][1]
         reference, rho0 = scene["reference"], float(scene["reference_density"])
         start = "relaxed" if reference == "relaxed" else "reference"
         tables = []
-        for out, _, table in members:
+        for out, _, table, _ in members:
             stages = table["stage"].to_numpy()
             if start not in stages:
                 raise FileFormatError(f"{out}/results.csv has no '{start}' frame")
             tables.append(table.iloc[int(np.flatnonzero(stages == start)[0]):]
                           .reset_index(drop=True))
-        columns = ["lc_over_d", "lc_geom_over_d", "S_over_Ef"]
-        if all({"S_top_over_Ef", "S_bottom_over_Ef"} <= set(t) for t in tables):
-            tables = [t.assign(transmission=transmission(t)) for t in tables]
-            columns.append("transmission")
-        if all("settled" in t for t in tables):
-            tables = [t.assign(settled=t["settled"].astype(float)) for t in tables]
-            columns.append("settled")
-        combined = combine_realizations(tables, columns)
+        tables = [t.assign(transmission=transmission(t), settled=t["settled"].astype(float))
+                  for t in tables]
+        combined = combine_realizations(tables, ["lc_over_d", "lc_geom_over_d", "S_over_Ef",
+                                                 "transmission", "settled"])
         label = f"{reference}, rho0·d² = {rho0:.3g}"
         keep = np.ones(len(combined), bool)
         if settled_only:
-            if "settled" not in combined:
-                raise InputError(f"settled_only needs results with a 'settled' column; "
-                                 f"{members[0][0]}/results.csv has none")
             keep &= combined["settled"].to_numpy() == 1.0
         if load_bearing_only:
-            onset = load_bearing_from(combined) if "transmission" in combined else None
+            onset = load_bearing_from(combined)
             if onset is None:
                 raise InputError(f"load_bearing_only: {label} has no frames from which on it "
                                  "is load-bearing (or its results have no punch stresses)")
@@ -114,33 +112,9 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
                 combined.loc[0, lc] = np.nan
         keep[0] = True
         combined = combined[keep].reset_index(drop=True)
-        cases.append(Case(label, reference, rho0, [m[0] for m in members], combined))
+        cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
+                          [m[3] for m in members]))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
-
-
-def transmission(table: pd.DataFrame) -> np.ndarray:
-    """S_bottom / S_top per frame (NaN where the top punch feels no load), from a results
-    table (``S_top_over_Ef``, ``S_bottom_over_Ef``) or a frames table (``s_top``,
-    ``s_bottom``)."""
-    top_col, bottom_col = (("S_top_over_Ef", "S_bottom_over_Ef") if "S_top_over_Ef" in table
-                           else ("s_top", "s_bottom"))
-    top = table[top_col].to_numpy(dtype=float)
-    bottom = table[bottom_col].to_numpy(dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(top > 0, bottom / top, np.nan)
-
-
-def load_bearing_from(table: pd.DataFrame,
-                      threshold: float = LOAD_BEARING_TRANSMISSION) -> float | None:
-    """ρ·d² of the first frame from which on every frame is load-bearing (mean
-    ``transmission`` ≥ ``threshold``); None if the last frame is not. The relaxed frame
-    is left out: it carries no load by construction, so its ratio is one of noise."""
-    table = table[table["stage"] != "relaxed"]
-    ok = table["transmission"].to_numpy(dtype=float) >= threshold
-    if not ok[-1]:
-        return None
-    first = len(ok) - int(np.argmin(ok[::-1])) if not ok.all() else 0
-    return float(table["rho_d2"].iloc[first])
 
 
 def curves(cases: list[Case]) -> pd.DataFrame:
@@ -260,17 +234,14 @@ def experiment_fits(path: str | os.PathLike, ranges: list[tuple[float, float]]) 
 def summary(cases: list[Case], fits: pd.DataFrame) -> str:
     lines = []
     for case in cases:
-        settled = ""
-        if "settled" in case.table:
-            done = int((case.table["settled"] == 1.0).sum())
-            settled = f", {done} of {len(case.table)} frames settled in every realization"
-        lines.append(f"{case.label}: {len(case.runs)} realization(s){settled}; paper: "
+        done = int((case.table["settled"] == 1.0).sum())
+        lines.append(f"{case.label}: {len(case.runs)} realization(s), {done} of "
+                     f"{len(case.table)} frames settled in every realization; paper: "
                      f"{PAPER_CLAIMS.get(case.reference, '')}")
-        if "transmission" in case.table:
-            rho = load_bearing_from(case.table)
-            lines.append(f"  load-bearing (bottom punch >= {LOAD_BEARING_TRANSMISSION:g} of "
-                         "the top one's force) " + ("at no frame up to the last" if rho is None
-                                                    else f"from rho·d² {rho:.3g} on"))
+        rho = load_bearing_from(case.table)
+        lines.append(f"  load-bearing (bottom punch >= {LOAD_BEARING_TRANSMISSION:g} of "
+                     "the top one's force) " + ("at no frame up to the last" if rho is None
+                                                else f"from rho·d² {rho:.3g} on"))
         for regime, group in fits[fits["case"] == case.label].groupby("regime", sort=False):
             lc = group[group["quantity"] == "lc"].iloc[0]
             free = group[(group["quantity"] == "S") & (group["model"] == "n free")].iloc[0]
@@ -286,8 +257,9 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
            experiment_ranges: list[tuple[float, float]] | None = None,
            settled_only: bool = False, load_bearing_only: bool = False) -> pd.DataFrame:
     """Fits, figures and summary of the runs ``outs``; writes ``figdir/fits.csv``,
-    ``curves.csv``, ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}`` (and
-    ``fig5_experiment`` with ``experiment``) and returns the fits table. ``settled_only``,
+    ``curves.csv``, ``runs.csv`` (the runs used and their provenance), ``summary.txt``,
+    ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}`` (and ``fig5_experiment`` with
+    ``experiment``) and returns the fits table. ``settled_only``,
     ``load_bearing_only``: fit and draw only the frames that settled in every
     realization, or those from the load-bearing density on (see :func:`load_cases`)."""
     import matplotlib
@@ -318,5 +290,13 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
         plt.close(ax.figure)
     atomic_write_text(figdir / FITS_CSV, fits.to_csv(index=False))
     atomic_write_text(figdir / CURVES_CSV, curves(cases).to_csv(index=False))
-    print(summary(cases, fits))
+    atomic_write_text(figdir / RUNS_CSV, runs_table(cases).to_csv(index=False))
+    atomic_write_text(figdir / SUMMARY_TXT, summary(cases, fits) + "\n")
     return fits
+
+
+def runs_table(cases: list[Case]) -> pd.DataFrame:
+    """``runs.csv``: every run folder a report used, its case and the provenance of its
+    build (wadsim and LAMMPS versions, commit, command line, date)."""
+    return pd.DataFrame([{"case": c.label, "run": str(run), **prov}
+                         for c in cases for run, prov in zip(c.runs, c.provenance)])

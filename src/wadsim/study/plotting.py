@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .wad import Wad
+from ..errors import InputError
+from ..fibres.wad import Wad
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -19,7 +20,7 @@ def plot_wad(wad: Wad, ax=None, projection: str = "xz", max_fibres: int | None =
     from matplotlib.collections import LineCollection
 
     if len(projection) != 2 or any(c not in _AXES for c in projection):
-        raise ValueError(f"projection must be two of x, y, z (e.g. 'xz'), got {projection!r}")
+        raise InputError(f"projection must be two of x, y, z (e.g. 'xz'), got {projection!r}")
     i, j = _AXES[projection[0]], _AXES[projection[1]]
     if ax is None:
         aspect = wad.box[j] / max(wad.box[i], 1e-9)
@@ -118,7 +119,7 @@ def plot_network(positions, fibre_id, crossings, ax=None, projection: str = "xz"
     from matplotlib.colors import LogNorm
 
     if len(projection) != 2 or any(c not in _AXES for c in projection):
-        raise ValueError(f"projection must be two of x, y, z (e.g. 'xz'), got {projection!r}")
+        raise InputError(f"projection must be two of x, y, z (e.g. 'xz'), got {projection!r}")
     i, j = _AXES[projection[0]], _AXES[projection[1]]
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 5))
@@ -145,7 +146,7 @@ _MARKERS = ("o", "^", "*", "s", "D", "v")
 
 def plot_study_lc(cases, ax=None, guides: bool = True):
     """The paper's Fig. 2: l_c/d (load-bearing contacts) against ρ·d², log–log, one
-    curve per case (:class:`wadsim.report.Case`), error bars = standard error over
+    curve per case (:class:`wadsim.study.report.Case`), error bars = standard error over
     realizations; guide lines of slope −1 and −1/2."""
     import matplotlib.pyplot as plt
 

@@ -4,8 +4,8 @@
 ``wad.data`` and its per-frame snapshots (:func:`open_run`); fibres are the Universe's
 fragments. For every frame it finds the bead contacts, recomputes their Hertz forces,
 checks them against the forces LAMMPS dumped, merges them into fibre crossings
-(:mod:`wadsim.contacts`), keeps the crossings that carry load, and measures the segments
-between them (:mod:`wadsim.segments`). :func:`analyze` runs it on a run folder and writes
+(:mod:`wadsim.analysis.contacts`), keeps the crossings that carry load, and measures the segments
+between them (:mod:`wadsim.analysis.segments`). :func:`analyze` runs it on a run folder and writes
 the tables every plot and fit reads.
 
 Load-bearing crossings: a crossing carries load when its force exceeds ``threshold`` times
@@ -22,21 +22,25 @@ the sensitivity is visible. *Geometric* contacts are all crossings, whatever the
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from MDAnalysis.analysis.base import AnalysisBase
 
-from . import deck as deckmod
-from .contacts import (ContactLaw, crossing_labels, link_distance, load_bearing,
-                       merge_crossings, near_pairs)
-from .dumps import read_atoms_dump, read_pairs_dump
-from .errors import ConsistencyError, FileFormatError, InputError
-from .fileio import atomic_write_text
+from ..errors import ConsistencyError, FileFormatError, InputError, PhysicsWarning
+from ..lammps.datafile import MDANALYSIS_ATOM_STYLE
+from ..lammps.dumps import read_atoms_dump, read_pairs_dump
+from ..model.beadpairs import near_pairs
+from ..model.calibration import FIBRE_DIAMETER
+from ..model.hertz import ContactLaw
+from ..protocol.frames import physics_warnings
+from ..rundir import CROSSINGS_CSV, RESULTS_CSV, SEGMENTS_CSV, THRESHOLDS_CSV, RunDir
+from ..validation import check_range
+from .contacts import crossing_labels, load_bearing, merge_crossings
 from .segments import (contact_points, count_length, exponential_test, mean_length,
                        segments)
-from .validation import check_range
 
 DEFAULT_THRESHOLD = 0.05
 DEFAULT_FLOOR_FRACTION = 0.01
@@ -65,18 +69,24 @@ class LoadBearingContacts(AnalysisBase):
     law : ContactLaw
         The model's bead-pair Hertz law (``ContactLaw.from_coefficients``).
     bead_spacing : float
-        b [d]; sets the merge distance d + b/√2 (:mod:`wadsim.contacts`).
+        b [d]; sets the merge distance d + b/√2 (:mod:`wadsim.analysis.contacts`).
     threshold : float
         Load-bearing threshold relative to the frame's mean crossing force. [0, 10]
-    force_floor : float
-        Absolute force a load-bearing crossing must exceed too [E_f·d²] (:func:`analyze`
-        sets it from the reference frame). [0, inf)
+    reference_frame : int or None
+        Trajectory index of the run's reference frame (the loaded state at ρ0): a
+        load-bearing crossing must also exceed ``floor_fraction`` × its mean crossing force
+        (computed from that frame before the others, whichever frames are run).
+    floor_fraction : float
+        See ``reference_frame``. [0, 1]
+    force_floor : float or None
+        An absolute floor [E_f·d²] instead, for trajectories without a reference frame
+        (hand-made ones). Without either, the floor is 0.
     thresholds : sequence of float
         Thresholds for the sensitivity table.
     full_precision : bool
         Read every frame's coordinates again in float64 from its dump file (one frame per
         file, as wadsim runs write them) instead of MDAnalysis' float32; they are checked
-        to be the same frame. Needed for forces: see :mod:`wadsim.dumps`.
+        to be the same frame. Needed for forces: see :mod:`wadsim.lammps.dumps`.
     pair_dumps : sequence of path or None
         LAMMPS' per-contact dump of each trajectory frame; when given, every frame's bead
         contacts and forces must match LAMMPS' (same pairs, forces within 1e-6 relative)
@@ -90,7 +100,7 @@ class LoadBearingContacts(AnalysisBase):
     results.frames : pandas.DataFrame
         One row per analysed frame: ``frame`` (trajectory index), ``step``,
         ``n_bead_contacts``, ``n_geom_contacts``, ``n_load_contacts``, ``n_self_contacts``
-        (load-bearing ones of a fibre with itself), ``mean_crossing_force`` [E_f·d²],
+        (load-bearing ones of a fibre with itself), ``mean_crossing_force_over_Efd2``,
         ``lc_over_d`` and ``lc_geom_over_d`` (mean segment length between load-bearing /
         all crossings, NaN without segments), ``lc_count_over_d`` and
         ``lc_geom_count_over_d`` (total length / contact points), ``n_segments``,
@@ -100,22 +110,35 @@ class LoadBearingContacts(AnalysisBase):
         Every segment: ``frame, network ("load" | "geometric"), fibre, s_start, s_end,
         length`` [d].
     results.crossings : pandas.DataFrame
-        Every crossing: ``frame`` and :data:`wadsim.contacts.CROSSING_COLUMNS`, plus
+        Every crossing: ``frame`` and :data:`wadsim.analysis.contacts.CROSSING_COLUMNS`, plus
         ``load_bearing``.
     results.thresholds : pandas.DataFrame
         ``frame, threshold, n_load_contacts, lc_over_d, lc_count_over_d``.
     """
 
     def __init__(self, atoms, contour, law: ContactLaw, bead_spacing: float, *,
-                 threshold: float = DEFAULT_THRESHOLD, force_floor: float = 0.0,
-                 thresholds=SENSITIVITY_THRESHOLDS, full_precision: bool = True,
-                 pair_dumps=None, exponential_samples: int = 199, verbose: bool = False):
+                 threshold: float = DEFAULT_THRESHOLD, reference_frame: int | None = None,
+                 floor_fraction: float = DEFAULT_FLOOR_FRACTION,
+                 force_floor: float | None = None, thresholds=SENSITIVITY_THRESHOLDS,
+                 full_precision: bool = True, pair_dumps=None, exponential_samples: int = 199,
+                 verbose: bool = False):
         super().__init__(atoms.universe.trajectory, verbose=verbose)
         self.atoms = atoms
         self.law = law
         self.bead_spacing = float(bead_spacing)
         self.threshold = check_range("threshold", threshold, 0.0, 10.0)
-        self.force_floor = check_range("force_floor", force_floor, 0.0, float("inf"))
+        self.floor_fraction = check_range("floor_fraction", floor_fraction, 0.0, 1.0)
+        if reference_frame is not None and force_floor is not None:
+            raise InputError("give reference_frame (the floor is floor_fraction times its "
+                             "mean crossing force) or force_floor, not both")
+        n_frames = len(self._trajectory)
+        if reference_frame is not None and not (isinstance(reference_frame, (int, np.integer))
+                                                and 0 <= reference_frame < n_frames):
+            raise InputError(f"reference_frame must be a trajectory frame, 0..{n_frames - 1}, "
+                             f"got {reference_frame!r}")
+        self.reference_frame = None if reference_frame is None else int(reference_frame)
+        self.force_floor = None if force_floor is None else check_range(
+            "force_floor", force_floor, 0.0, float("inf"), unit=" E_f·d²")
         self.thresholds = tuple(check_range("thresholds", t, 0.0, 10.0) for t in thresholds)
         self.full_precision = bool(full_precision)
         self.pair_dumps = None if pair_dumps is None else [Path(p) for p in pair_dumps]
@@ -132,20 +155,38 @@ class LoadBearingContacts(AnalysisBase):
     # -- AnalysisBase hooks -------------------------------------------------------------
     def _prepare(self):
         self._rows, self._segments, self._crossings, self._thresholds = [], [], [], []
+        self.results.force_floor = self._floor()
 
-    def _single_frame(self):
-        frame = self._ts.frame
-        step = int(self._ts.data.get("step", frame))
+    def _floor(self) -> float:
+        """The force floor of load-bearing crossings [E_f·d²] (see the parameters)."""
+        if self.force_floor is not None:
+            return self.force_floor
+        if self.reference_frame is None or self.floor_fraction == 0:
+            return 0.0
+        ts = self._trajectory[self.reference_frame]
+        *_, crossings = self._contacts(int(ts.data.get("step", ts.frame)))
+        scale = float(crossings["force"].mean()) if len(crossings) else float("nan")
+        return self.floor_fraction * scale if np.isfinite(scale) else 0.0
+
+    def _contacts(self, step: int):
+        """Positions, near pairs, contact mask, contact forces, crossing labels and
+        crossings of the current trajectory frame."""
         positions = self._positions(step)
         pairs, is_contact = near_pairs(positions, self.fibre_id, self.contour,
                                        self.bead_spacing, diameter=self.law.diameter)
         labels = crossing_labels(pairs, self.fibre_id)
-        ci, cj = pairs.i[is_contact], pairs.j[is_contact]
-        forces = self.law.forces(positions, ci, cj)
+        forces = self.law.forces(positions, pairs.i[is_contact], pairs.j[is_contact])
         crossings = merge_crossings(pairs, is_contact, forces, labels, self.fibre_id,
                                     self.contour, positions, self.law.diameter)
+        return positions, pairs, is_contact, forces, labels, crossings
+
+    def _single_frame(self):
+        frame = self._ts.frame
+        step = int(self._ts.data.get("step", frame))
+        floor = self.results.force_floor
+        positions, pairs, is_contact, forces, labels, crossings = self._contacts(step)
         crossings["load_bearing"] = load_bearing(crossings["force"].to_numpy(),
-                                                 self.threshold, self.force_floor)
+                                                 self.threshold, floor)
         checked = False
         if self.pair_dumps is not None:
             self._check_lammps(self.pair_dumps[frame], frame, step, positions,
@@ -162,8 +203,8 @@ class LoadBearingContacts(AnalysisBase):
             "frame": frame, "step": step, "n_bead_contacts": int(is_contact.sum()),
             "n_geom_contacts": len(crossings), "n_load_contacts": len(load),
             "n_self_contacts": int((load["fibre_a"] == load["fibre_b"]).sum()),
-            "mean_crossing_force": float(crossings["force"].mean()) if len(crossings)
-            else float("nan"),
+            "mean_crossing_force_over_Efd2": float(crossings["force"].mean())
+            if len(crossings) else float("nan"),
             "lc_over_d": mean_length(lengths),
             "lc_geom_over_d": mean_length(geo_seg["length"].to_numpy()),
             "lc_count_over_d": count_length(self.total_length, len(load)),
@@ -177,7 +218,7 @@ class LoadBearingContacts(AnalysisBase):
         self._crossings.append(crossings.assign(frame=frame))
         force = crossings["force"].to_numpy()
         for t in self.thresholds:
-            mask = load_bearing(force, t, self.force_floor)
+            mask = load_bearing(force, t, floor)
             tseg, _ = segments(*contact_points(crossings[mask]), self.fibre_start,
                                self.fibre_end)
             self._thresholds.append({
@@ -260,7 +301,7 @@ class LoadBearingContacts(AnalysisBase):
         lmp_crossings = merge_crossings(pairs, is_contact, lmp_forces, labels, self.fibre_id,
                                         self.contour, positions, d)
         lmp_load = load_bearing(lmp_crossings["force"].to_numpy(), self.threshold,
-                                self.force_floor)
+                                self.results.force_floor)
         same = (len(lmp_crossings) == len(crossings)
                 and np.array_equal(lmp_crossings[["fibre_a", "fibre_b"]].to_numpy(),
                                    crossings[["fibre_a", "fibre_b"]].to_numpy())
@@ -291,66 +332,57 @@ def _fibres(atoms, contour: np.ndarray):
 
 # -- run folders -------------------------------------------------------------------------
 
-RESULTS_CSV = "results.csv"
-SEGMENTS_CSV = "segments.csv"
-CROSSINGS_CSV = "crossings.csv"
-THRESHOLDS_CSV = "thresholds.csv"
-
-#: Columns of results.csv, in order (units in the names: d = 1, E_f = 1).
+#: Columns of results.csv, in order (units in the names: d = 1, E_f = 1, τ = d·√(ρ_f/E_f)).
 RESULT_COLUMNS = (
-    "frame", "stage", "step", "h_over_d", "rho_d2", "phi", "S_over_Ef", "S_top_over_Ef",
-    "S_bottom_over_Ef", "force_mismatch", "settled", "ke_over_elastic", "n_bead_contacts",
-    "n_load_contacts", "lc_over_d", "n_geom_contacts", "lc_geom_over_d", "lc_count_over_d",
-    "lc_geom_count_over_d", "rho_lc_d", "rho_lc2", "rho_x_d3", "xi_over_d", "n_segments",
-    "n_dangling", "dangling_mean_over_d", "n_self_contacts", "segment_cv", "expon_pvalue",
-    "mean_crossing_force", "load_force_floor")
+    "frame", "stage", "step", "t_over_tau", "h_over_d", "rho_d2", "phi", "S_over_Ef",
+    "S_top_over_Ef", "S_bottom_over_Ef", "force_mismatch", "settled", "ke_over_elastic",
+    "elastic_energy_over_Efd3", "n_bead_contacts", "n_load_contacts", "lc_over_d",
+    "n_geom_contacts", "lc_geom_over_d", "lc_count_over_d", "lc_geom_count_over_d",
+    "rho_lc_d", "rho_lc2", "rho_x_d3", "xi_over_d", "n_segments", "n_dangling",
+    "dangling_mean_over_d", "n_self_contacts", "segment_cv", "expon_pvalue",
+    "mean_crossing_force_over_Efd2", "load_force_floor_over_Efd2")
 
 
-def _snapshot(out: Path, kind: str, k: int) -> Path:
-    return out / deckmod.FRAMES_DIR / f"{kind}.{k:04d}.dump"
-
-
-def open_run(out: str | os.PathLike, **options):
-    """The Universe of a run folder (``wad.data`` + ``frames/atoms.*.dump``), the run's
-    frames table, and the analysis set up for it (with LAMMPS' contact dumps to check
-    against; ``options`` go to :class:`LoadBearingContacts`). Returns
-    ``(universe, frames, analysis)``; call ``analysis.run()``."""
+def open_run(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
+             floor_fraction: float = DEFAULT_FLOOR_FRACTION, **options):
+    """The Universe of a complete run folder (``wad.data`` + ``frames/atoms.*.dump``), its
+    frames table, and the analysis that :func:`analyze` runs on it: the same threshold, the
+    same force floor (``floor_fraction`` × the reference frame's mean crossing force) and
+    LAMMPS' contact dumps to check against. ``options`` go to :class:`LoadBearingContacts`.
+    Returns ``(universe, frames, analysis)``; call ``analysis.run()``."""
     import MDAnalysis as mda
 
-    from .build import DATA_FILE, WAD_FILE
-    from .datafile import MDANALYSIS_ATOM_STYLE
-    from .pipeline import frames_table, is_complete, load_build
-    from .wad import Wad
-
-    out = Path(out)
-    info = load_build(out)
-    if not is_complete(out):
-        raise FileFormatError(f"the run in {out} is not complete: finish it with "
-                              f"`python -m wadsim run -o {out}` before analysing it")
-    frames = frames_table(out)
-    atoms = [_snapshot(out, "atoms", k) for k in frames["frame"]]
-    pairs = [_snapshot(out, "contacts", k) for k in frames["frame"]]
+    run_dir = RunDir(out)
+    run_dir.require_complete()
+    record = run_dir.record()
+    frames = run_dir.frames()
+    atoms = [run_dir.snapshot("atoms", k) for k in frames["frame"]]
+    pairs = [run_dir.snapshot("contacts", k) for k in frames["frame"]]
     missing = [p for p in atoms + pairs if not p.is_file()]
     if missing:
         raise FileFormatError(f"snapshot {missing[0]} is missing ({len(missing)} in all)")
-    wad = Wad.load(out / WAD_FILE)
-    coeffs = info["coefficients"]
-    universe = mda.Universe(str(out / DATA_FILE), [str(p) for p in atoms],
-                            format="LAMMPSDUMP", dt=float(info["timestep"]),
-                            atom_style=MDANALYSIS_ATOM_STYLE[coeffs["representation"]])
+    wad = run_dir.wad()
+    coeffs = record.coefficients
+    universe = mda.Universe(str(run_dir.data), [str(p) for p in atoms],
+                            format="LAMMPSDUMP", dt=float(record.timestep),
+                            atom_style=MDANALYSIS_ATOM_STYLE[coeffs.representation])
     if len(universe.atoms) != wad.n_beads:
-        raise FileFormatError(f"{out / DATA_FILE} has {len(universe.atoms)} atoms, the wad "
+        raise FileFormatError(f"{run_dir.data} has {len(universe.atoms)} atoms, the wad "
                               f"{wad.n_beads}")
-    analysis = LoadBearingContacts(universe.atoms, wad.contour,
-                                   ContactLaw.from_coefficients(coeffs), wad.bead_spacing,
-                                   pair_dumps=pairs, **options)
+    reference = np.flatnonzero(frames["stage"].to_numpy() == "reference")
+    analysis = LoadBearingContacts(
+        universe.atoms, wad.contour, ContactLaw.from_coefficients(coeffs), wad.bead_spacing,
+        threshold=threshold, floor_fraction=floor_fraction,
+        reference_frame=int(reference[0]) if len(reference) else None, pair_dumps=pairs,
+        **options)
     return universe, frames, analysis
 
 
 def results_table(frames: pd.DataFrame, structure: pd.DataFrame,
-                  area_fraction: float) -> pd.DataFrame:
+                  force_floor: float = 0.0) -> pd.DataFrame:
     """Join the run's frames table (punch forces, density) with the structure of each
-    frame, matched by step: a snapshot of another run cannot slip in."""
+    frame (``analysis.results.frames``), matched by step: a snapshot of another run cannot
+    slip in. ``force_floor``: the load-bearing floor the analysis used [E_f·d²]."""
     if len(frames) != len(structure) or not np.array_equal(frames["step"].to_numpy(),
                                                            structure["step"].to_numpy()):
         raise FileFormatError("the snapshots' steps do not match the frames table: the "
@@ -359,64 +391,52 @@ def results_table(frames: pd.DataFrame, structure: pd.DataFrame,
     f = frames.reset_index(drop=True)
     rho = f["rho_d2"].to_numpy()
     lc = t["lc_over_d"].to_numpy()
-    elastic = f["elastic_energy"].to_numpy()
+    elastic = f["elastic_energy_over_Efd3"].to_numpy()
     with np.errstate(divide="ignore", invalid="ignore"):
         table = pd.DataFrame({
-            "frame": f["frame"], "stage": f["stage"], "step": f["step"], "h_over_d": f["gap"],
-            "rho_d2": rho, "phi": rho * area_fraction,
-            "S_over_Ef": 0.5 * (f["s_top"] + f["s_bottom"]), "S_top_over_Ef": f["s_top"],
-            "S_bottom_over_Ef": f["s_bottom"], "force_mismatch": f["force_mismatch"],
-            "settled": f["settled"],
-            "ke_over_elastic": np.where(elastic > 0, f["ke"] / elastic, np.nan),
+            **{c: f[c] for c in ("frame", "stage", "step", "t_over_tau", "h_over_d",
+                                 "rho_d2")},
+            "phi": rho * np.pi * FIBRE_DIAMETER**2 / 4,
+            "S_over_Ef": 0.5 * (f["S_top_over_Ef"] + f["S_bottom_over_Ef"]),
+            **{c: f[c] for c in ("S_top_over_Ef", "S_bottom_over_Ef", "force_mismatch",
+                                 "settled")},
+            "ke_over_elastic": np.where(elastic > 0, f["ke_over_Efd3"] / elastic, np.nan),
+            "elastic_energy_over_Efd3": elastic,
             **{c: t[c] for c in t.columns},
             "rho_lc_d": rho * lc, "rho_lc2": rho * lc**2, "rho_x_d3": rho / lc,
-            "xi_over_d": np.cbrt(lc / rho),
+            "xi_over_d": np.cbrt(lc / rho), "load_force_floor_over_Efd2": force_floor,
         })
-    return table[[c for c in RESULT_COLUMNS if c in table]]
+    return table[list(RESULT_COLUMNS)]
 
 
 def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
-            floor_fraction: float = DEFAULT_FLOOR_FRACTION,
-            verbose: bool = False) -> pd.DataFrame:
-    """Analyse every frame of the complete run in ``out`` and write, atomically,
-    ``results.csv`` (one row per frame, :data:`RESULT_COLUMNS`), ``segments.csv``,
-    ``crossings.csv`` and ``thresholds.csv``. Returns the results table.
+            floor_fraction: float = DEFAULT_FLOOR_FRACTION, verbose: bool = False,
+            warn: bool = True) -> pd.DataFrame:
+    """Analyse every frame of the complete run in ``out`` (:func:`open_run`'s analysis)
+    and write, atomically, ``results.csv`` (one row per frame, :data:`RESULT_COLUMNS`),
+    ``segments.csv``, ``crossings.csv`` and ``thresholds.csv``. Returns the results table.
 
-    S_over_Ef is the mean of the two punch stresses (their mismatch is a column).
-    ``floor_fraction`` × the mean crossing force of the reference frame (found in a first
-    pass over that frame) is the force floor of load-bearing crossings; it is written as
-    the column ``load_force_floor``.
+    S_over_Ef is the mean of the two punch stresses (their mismatch is a column). With
+    ``warn``, frames that are not quasi-static and a reference state that bears no load
+    are reported as :class:`~wadsim.errors.PhysicsWarning`.
     """
-    from .model import FIBRE_DIAMETER
-
-    out = Path(out)
-    floor_fraction = check_range("floor_fraction", floor_fraction, 0.0, 1.0)
-    _, frames, analysis = open_run(out, threshold=threshold)
-    reference = np.flatnonzero(frames["stage"].to_numpy() == "reference")
-    if floor_fraction > 0 and len(reference):
-        analysis.run(frames=[int(reference[0])])
-        scale = analysis.results.frames["mean_crossing_force"].iloc[0]
-        analysis.force_floor = floor_fraction * scale if np.isfinite(scale) else 0.0
+    _, frames, analysis = open_run(out, threshold=threshold, floor_fraction=floor_fraction)
     analysis.run(verbose=verbose)
-    table = results_table(frames, analysis.results.frames, np.pi * FIBRE_DIAMETER**2 / 4)
-    table["load_force_floor"] = analysis.force_floor
-    step_of = dict(zip(analysis.results.frames["frame"], analysis.results.frames["step"]))
-    record = dict(zip(frames["step"], frames["frame"]))
-
-    def by_record(df: pd.DataFrame) -> pd.DataFrame:
-        # Trajectory index → the run's frame number (they coincide for a whole run).
-        return df.assign(frame=df["frame"].map(lambda k: record[step_of[k]]))
-
-    atomic_write_text(out / RESULTS_CSV, table.to_csv(index=False))
-    atomic_write_text(out / SEGMENTS_CSV, by_record(analysis.results.segments)
-                      .to_csv(index=False))
-    atomic_write_text(out / CROSSINGS_CSV, by_record(analysis.results.crossings)
-                      .to_csv(index=False))
-    atomic_write_text(out / THRESHOLDS_CSV, by_record(analysis.results.thresholds)
-                      .to_csv(index=False))
+    res = analysis.results
+    table = results_table(frames, res.frames, res.force_floor)
+    # Trajectory index → the run's frame number (they coincide for a whole run).
+    record = dict(zip(res.frames["frame"], frames["frame"]))
+    run_dir = RunDir(out)
+    run_dir.write_table(RESULTS_CSV, table)
+    for name, detail in ((SEGMENTS_CSV, res.segments), (CROSSINGS_CSV, res.crossings),
+                         (THRESHOLDS_CSV, res.thresholds)):
+        run_dir.write_table(name, detail.assign(frame=detail["frame"].map(record)))
+    if warn:
+        for message in physics_warnings(table):
+            warnings.warn(message, PhysicsWarning, stacklevel=2)
     return table
 
 
-__all__ = ["LoadBearingContacts", "open_run", "analyze", "results_table", "link_distance",
+__all__ = ["LoadBearingContacts", "open_run", "analyze", "results_table",
            "DEFAULT_THRESHOLD", "DEFAULT_FLOOR_FRACTION", "SENSITIVITY_THRESHOLDS",
            "RESULT_COLUMNS"]

@@ -1,13 +1,14 @@
 """LAMMPS input decks, generated in one place, block by block.
 
 A :class:`Deck` is an ordered list of named blocks of LAMMPS commands. Scenes add the
-blocks they need and no others. Every LAMMPS command wadsim writes comes from this module:
-the model, contact, wall and punch blocks are filled from the templates in
-``lammps_inputs/`` (:func:`template_lines`); the blocks that depend on the run's structure
-are written here: the thermo file the runner reads, the guards that stop a run that blows
-up, the interruptible ``run`` commands and the compression frames.
+blocks they need and no others. The generic blocks every wadsim deck uses come from this
+module: the model and contact blocks, filled from the templates in ``lammps_inputs/``
+(:func:`template_lines`), the thermo file the runner reads, the guards that stop a run
+that blows up, and the interruptible ``run`` commands. The compression protocol's own
+blocks (punches, frames, checkpoints) are in :mod:`wadsim.protocol.compression`, which
+builds them from these and fills its templates through :func:`template_lines`.
 
-Contract between decks and :mod:`wadsim.runner` (all paths relative to the run folder,
+Contract between decks and :mod:`wadsim.lammps.runner` (all paths relative to the run folder,
 which is LAMMPS' working directory):
 
 ``THERMO_FILE``
@@ -32,8 +33,9 @@ from importlib import resources
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import InputError
-from .fileio import atomic_write_text
+from ..errors import InputError
+from ..fileio import atomic_write_text
+from ..model.hertz import BEAD_PAIR_RADIUS, hertz_force
 
 THERMO_FILE = "thermo.dat"
 STOP_FILE = "wadsim.stop"
@@ -41,16 +43,9 @@ INTERRUPT_RESTART = "interrupted.restart"
 NONFINITE_FIX = "wadsim_nonfinite"
 OVERLAP_FIX = "wadsim_overlap"
 OVERLAP_FORCE_FIX = "wadsim_overlap_force"
+#: The energy guards (:func:`wadsim.protocol.compression.energy_guard_lines`).
 ENERGY_FIX = "wadsim_energy"
 PUNCH_FORCE_FIX = "wadsim_punch_force"
-#: Variable holding the top punch's work before the current setup: the punch-work fix
-#: starts from zero at each setup, and ``clear`` keeps variables, so each setup adds the
-#: last one's work to it (:func:`carry_work_lines`).
-WORK_BEFORE = "wadsim_work_before"
-#: A sound run never has more energy than the punch put in; the guards allow twice that,
-#: far above the integrator's own energy error (`wadsim verify`: drift ~1e-7 of the
-#: energy of an undamped vibration) and the rectangle rule of the work sum.
-ENERGY_MARGIN = 2.0
 #: Steps between the exact check of the deepest bead overlap (``compute pair/local`` costs
 #: about two pair-force evaluations: every 100 steps adds ~2 % on the smoke preset) and
 #: between the cheap check of the largest force on a bead, which catches fast events.
@@ -171,10 +166,9 @@ def max_overlap(bead_spacing: float, diameter: float = 1.0) -> float:
 
 def overlap_force_limit(coeffs, overlap: float) -> float:
     """Force component above which a bead must be in a contact deeper than ``overlap``:
-    the bead-pair Hertz force at that overlap (R_eff = d/4, :mod:`wadsim.model`) over √3."""
-    from .model import hertz_force
-
-    return hertz_force(overlap, 0.25, coeffs.contact_modulus, coeffs.poisson_ratio) / 3**0.5
+    the bead-pair Hertz force at that overlap (R_eff = d/4, :mod:`wadsim.model.calibration`) over √3."""
+    return hertz_force(overlap, BEAD_PAIR_RADIUS, coeffs.contact_modulus,
+                       coeffs.poisson_ratio) / 3**0.5
 
 
 def overlap_guard_lines(limit: float, force_limit: float, every: int = OVERLAP_EVERY,
@@ -201,51 +195,6 @@ def overlap_guard_lines(limit: float, force_limit: float, every: int = OVERLAP_E
         "variable wadsim_fmax equal fmax",
         f"fix {OVERLAP_FORCE_FIX} all halt {force_every} v_wadsim_fmax > "
         f"{force_limit:.17g} error hard message yes",
-    ]
-
-
-def carry_work_lines(work_before: float | None = None) -> list[str]:
-    """Before a ``clear``: add the current setup's punch work to :data:`WORK_BEFORE`; or,
-    with ``work_before``, set it (a run's start: 0; a resumed run: the frames table's sum)."""
-    if work_before is not None:
-        return [f"variable {WORK_BEFORE} equal {float(work_before):.17g}"]
-    return [f"variable {WORK_BEFORE} equal $(v_{WORK_BEFORE}+v_work:%.17g)"]
-
-
-def energy_guard_lines(wall_stiffness: float, energy_floor: float,
-                       every: int = OVERLAP_EVERY) -> list[str]:
-    """Stop the run with an error when it has more energy than the top punch put in.
-
-    Nothing else does work on the wad (the bottom punch and the lateral walls are fixed;
-    damping and drag only remove energy) and a generated wad starts at rest without
-    overlaps, so kinetic plus stored energy can never exceed the punch work
-    W = :data:`WORK_BEFORE` + ``v_work``: energy from elsewhere is a numerical blow-up.
-    Two checks, every ``every`` steps, with :data:`ENERGY_MARGIN` on W plus
-    ``energy_floor`` (for a wad that starts with tiny contacts):
-
-    - kinetic energy ≤ margin·W + floor;
-    - each punch's force F = Σ F_i ≤ n^{2/5}·k^{2/5}·(5U/2)^{3/5} with U = margin·W +
-      floor, n the beads touching it and k = ``wall_stiffness`` (F_i = k·δ_i^{3/2}). A
-      Hertz contact stores U_i = (2/5)·k^{-2/3}·F_i^{5/3}, and by Hölder's inequality n
-      contacts storing U in all press with at most that force: a punch-force jump that
-      the work done cannot pay for.
-
-    Both bounds hold for any sound trajectory however far from equilibrium; they catch
-    runs that create energy, not runs that are merely too fast (the settle test measures
-    those).
-    """
-    budget = f"({ENERGY_MARGIN:.17g}*(v_{WORK_BEFORE}+v_work)+{energy_floor:.17g})"
-    factor = f"{wall_stiffness:.17g}^0.4*(2.5*{budget})^0.6"
-    return [
-        f"variable wadsim_energy_excess equal \"ke > {budget}\"",
-        f"fix {ENERGY_FIX} all halt {every} v_wadsim_energy_excess > 0 error hard message yes",
-        "compute wadsim_top_n all reduce sum f_wadsim_top[1]",
-        "compute wadsim_bottom_n all reduce sum f_wadsim_bottom[1]",
-        "variable wadsim_punch_excess equal "
-        f"\"(abs(c_wadsim_top_fz) > c_wadsim_top_n^0.4*{factor}) || "
-        f"(abs(c_wadsim_bottom_fz) > c_wadsim_bottom_n^0.4*{factor})\"",
-        f"fix {PUNCH_FORCE_FIX} all halt {every} v_wadsim_punch_excess > 0 "
-        "error hard message yes",
     ]
 
 
@@ -302,7 +251,7 @@ def template_lines(name: str, **values) -> list[str]:
 def model_lines(coeffs, data_file: str | None = None, *, boundary: str = "f f f",
                 restart_file: str | None = None) -> list[str]:
     """Commands that define the fibre model from a data file (templates ``model_bpm.in``
-    or ``model_angle.in``, then ``contacts.in``; see :mod:`wadsim.model`), or that read it
+    or ``model_angle.in``, then ``contacts.in``; see :mod:`wadsim.model.calibration`), or that read it
     back from ``restart_file``: a restart keeps the atoms, bonds, coefficients and the bpm
     bonds' rest state (a data file would make the current shape stress-free), and the
     contact block is given again because pair and neighbour settings are not all kept.
@@ -335,7 +284,7 @@ def integrator_lines(coeffs, group: str = "all", fix_id: str = "wadsim_integrate
     return [f"fix {fix_id} {group} {style}"]
 
 
-def _wall_contact(coeffs) -> str:
+def wall_contact(coeffs) -> str:
     """Frictionless, undamped Hertz for bead–wall contacts. A bead on a flat wall has
     R_eff = d/2, the crossed-fibre radius, so walls use E_f (``coeffs.wall_modulus``)."""
     return (f"granular hertz/material {coeffs.wall_modulus:.17g} 0 "
@@ -344,134 +293,4 @@ def _wall_contact(coeffs) -> str:
 
 def wall_lines(coeffs, fix_id: str, spec: str) -> list[str]:
     """A fixed frictionless Hertz wall (``fix wall/gran``), e.g. spec ``"zplane 0 NULL"``."""
-    return [f"fix {fix_id} all wall/gran {_wall_contact(coeffs)} {spec}"]
-
-
-# -- compression scene ---------------------------------------------------------------------
-
-FRAMES_FILE = "frames.dat"
-FRAMES_DIR = "frames"
-REFERENCE_RESTART = "reference.restart"
-FINAL_RESTART = "final.restart"
-#: Columns of FRAMES_FILE, one row per recorded frame.
-FRAME_COLUMNS = ("frame", "stage_code", "step", "time", "gap", "rho_d2", "s_top", "s_bottom",
-                 "ke", "work", "settled")
-#: Steps a hold lasts at least, so that the settle test does not fire on the transient
-#: pause of kinetic energy just after the punch stops.
-MIN_HOLD_STEPS = 200
-STAGE_CODES = {"compaction": 0, "reference": 1, "compression": 2, "relaxed": 3}
-RELAX_DATA = "relaxed.data"
-#: Checkpoint of frame k, written after the frame is recorded; a run resumes from the
-#: newest one (see :func:`checkpoint_lines`).
-CHECKPOINT = "checkpoint.{:04d}.restart"
-_CHECKPOINT_TMP = "checkpoint.tmp.restart"
-
-
-def punch_lines(coeffs, side: float, top_start: float, total_length: float) -> list[str]:
-    """Lateral walls at x, y = 0, L; a fixed bottom punch at z = 0 and a top punch that
-    starts at ``top_start`` and moves by ``v_top_dz`` (redefined by each ramp); template
-    ``punches.in``.
-
-    Both punches are ``fix wall/gran/region`` with ``contacts``, whose per-atom array holds
-    the force each bead feels from the wall (column 4: f_z); summed, the force on the wall
-    is minus that. S = compressive force / L² (nominal stress, initial = lateral area).
-    """
-    return template_lines("punches", wall_contact=_wall_contact(coeffs), side=float(side),
-                          top_start=float(top_start), total_length=float(total_length),
-                          area=float(side * side))
-
-
-def damping_lines(gamma: float, drag: float) -> list[str]:
-    """Cundall damping removes a fraction γ of each force component that accelerates a
-    bead, so it vanishes at equilibrium and adds no drag to the punch forces; a weak
-    viscous drag ``drag`` (force per velocity) stops beads that feel no force. Both come
-    after the wall fixes so that wall forces are damped too."""
-    lines = [f"fix wadsim_drag all viscous {drag:.17g}"] if drag > 0 else []
-    if gamma > 0:
-        lines.append(f"fix wadsim_damping all damping/cundall {gamma:.17g} {gamma:.17g}")
-    return lines
-
-
-def snapshot_lines(header: bool = True) -> list[str]:
-    """Computes for the per-contact dump: bead pairs within the pair cutoff, with their
-    distance and force (``compute pair/local``) and atom IDs (``property/local``), and the
-    header of the frames table. The ``FRAMES_DIR`` folder must exist (the build makes it)."""
-    lines = ["compute wadsim_pairs all pair/local dist fx fy fz",
-             "compute wadsim_pair_ids all property/local patom1 patom2"]
-    if header:
-        lines.append(f'print "# {" ".join(FRAME_COLUMNS)}" file {FRAMES_FILE} screen no')
-    return lines
-
-
-def reset_lines() -> list[str]:
-    """Write the current state as a data file and start over from it: bpm bonds take their
-    rest length and orientation from the data file they are read from, so every fibre's
-    current shape becomes stress-free (step and time are carried over)."""
-    return [
-        f"write_data {RELAX_DATA} nocoeff",
-        "variable reset_step equal $(step)",
-        "variable reset_time equal $(time)",
-        *carry_work_lines(),
-        "clear",
-    ]
-
-
-def record_lines(k: int, code: int) -> list[str]:
-    """Append frame ``k`` to the frames table and write its atom and contact snapshots."""
-    row = " ".join([str(k), str(code), "$(step)", "$(time:%.17g)", "$(v_gap:%.17g)",
-                    "$(v_rho_d2:%.17g)", "$(v_s_top:%.17g)", "$(v_s_bottom:%.17g)",
-                    "$(ke:%.17g)", "$(v_work:%.17g)", "$(v_settled)"])
-    return [
-        f'print "{row}" append {FRAMES_FILE} screen no',
-        f"write_dump all custom {FRAMES_DIR}/atoms.{k:04d}.dump id mol x y z "
-        "modify sort id format float %.17g",
-        f"write_dump all local {FRAMES_DIR}/contacts.{k:04d}.dump c_wadsim_pair_ids[1] "
-        "c_wadsim_pair_ids[2] c_wadsim_pairs[1] c_wadsim_pairs[2] c_wadsim_pairs[3] "
-        "c_wadsim_pairs[4] modify format float %.17g",
-    ]
-
-
-def checkpoint_lines(k: int) -> list[str]:
-    """Write the checkpoint of frame ``k`` under a temporary name and rename it, so a run
-    killed at any moment leaves only complete checkpoints; then drop frame k − 1's.
-    (``shell mv``/``rm`` run on MPI rank 0 only.)"""
-    lines = [f"write_restart {_CHECKPOINT_TMP}",
-             f"shell mv {_CHECKPOINT_TMP} {CHECKPOINT.format(k)}"]
-    if k > 0:
-        lines.append(f"shell rm {CHECKPOINT.format(k - 1)}")
-    return lines
-
-
-def settle_lines(steps: int, force_tolerance: float, ke_tolerance: float) -> list[str]:
-    """Hold for at most ``steps``, ending early once settled: punch forces agree within
-    ``force_tolerance`` and kinetic energy ≤ ``ke_tolerance`` × F·h (punch force times
-    gap, which exceeds the stored energy ∫F dh by a factor of order n − 1 for S ∼ ρ^n)."""
-    hold_min = min(MIN_HOLD_STEPS, steps)
-    return [
-        *run_lines(hold_min),
-        "variable settled equal "
-        f'"(abs(v_s_top - v_s_bottom) <= {force_tolerance:.17g}*abs(v_s_top) + 1e-12) && '
-        f'(ke <= {ke_tolerance:.17g}*abs(c_wadsim_top_fz)*v_gap)"',
-        "fix wadsim_settle all halt 100 v_settled > 0 error continue message no",
-        *run_lines(steps - hold_min),
-        "unfix wadsim_settle",
-    ]
-
-
-def frame_lines(frame, speed: float, force_tolerance: float,
-                ke_tolerance: float) -> list[str]:
-    """Move the top punch down by ``frame.ramp_distance`` at ``speed`` (each frame's setup
-    defines the punch at the previous frame's gap); hold it until the frame settles
-    (punch forces agree within ``force_tolerance``, kinetic energy below ``ke_tolerance``
-    × F·h) or for ``frame.hold_steps``; then record the frame (row, atoms, contacts)."""
-    distance = f"{frame.ramp_distance:.17g}"
-    return [
-        "variable ramp_t0 equal $(time)",
-        f"variable ramp_travel equal {speed:.17g}*(time-v_ramp_t0)",
-        f'variable top_dz equal "-ternary(v_ramp_travel < {distance}, v_ramp_travel, '
-        f'{distance})"',
-        f'variable punch_speed equal "ternary(v_ramp_travel < {distance}, {speed:.17g}, 0)"',
-        *run_lines(frame.ramp_steps),
-        *settle_lines(frame.hold_steps, force_tolerance, ke_tolerance),
-        *record_lines(frame.index, STAGE_CODES[frame.stage]),
-    ]
+    return [f"fix {fix_id} all wall/gran {wall_contact(coeffs)} {spec}"]

@@ -1,13 +1,8 @@
 """Bead contacts and fibre crossings of one frame: pure functions on numpy arrays.
 
-Beads are indexed 0..N−1 in wad order: each fibre's beads are contiguous and in contour
-order, so the neighbours of bead i along its fibre are i ± 1.
-
-Bead contacts
-    Pairs of beads closer than d, minus the pairs the model excludes from contacts (the
-    1-2, 1-3 and 1-4 neighbours along a fibre, ``special_bonds lj/coul 0 0 0``). Their
-    force is the model's Hertz law (:class:`ContactLaw`), which LAMMPS applies to the
-    same pairs.
+Bead contacts and near pairs are found by :func:`wadsim.model.beadpairs.near_pairs`
+(the model's contact exclusions); their force is the model's Hertz law
+(:class:`wadsim.model.hertz.ContactLaw`), which LAMMPS applies to the same pairs.
 
 Fibre crossings (:func:`merge_crossings`)
     One physical contact between two fibres shows up as several bead pairs, and a bead
@@ -32,101 +27,13 @@ Fibre crossings (:func:`merge_crossings`)
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
 import numpy as np
 import pandas as pd
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
-from .model import FIBRE_DIAMETER, effective_modulus
-
-#: Bead pairs along one fibre that never count as contacts (1-2, 1-3 and 1-4 neighbours),
-#: as in the model's ``special_bonds lj/coul 0 0 0``.
-EXCLUDED_NEIGHBOURS = 3
-
-
-@dataclass(frozen=True)
-class ContactLaw:
-    """Frictionless Hertz between two beads of diameter d, as ``pair granular
-    hertz/material`` computes it: F = (4/3)·E_eff·√(R_eff·δ)·δ, E_eff = E/(2(1 − ν²)),
-    R_eff = d/4, δ = d − r; repulsive along the line of centres.
-
-    ``modulus`` is the pair modulus given to LAMMPS (``Coefficients.contact_modulus``).
-    """
-
-    modulus: float
-    poisson_ratio: float
-    diameter: float = FIBRE_DIAMETER
-
-    @classmethod
-    def from_coefficients(cls, coeffs: dict) -> "ContactLaw":
-        """The law of a run's calibrated coefficients (``build.json`` → ``coefficients``)."""
-        return cls(modulus=float(coeffs["contact_modulus"]),
-                   poisson_ratio=float(coeffs["poisson_ratio"]))
-
-    def magnitude(self, distance: np.ndarray) -> np.ndarray:
-        overlap = np.clip(self.diameter - np.asarray(distance, dtype=float), 0.0, None)
-        k = 4.0 / 3.0 * effective_modulus(self.modulus, self.poisson_ratio) * \
-            math.sqrt(self.diameter / 4)
-        return k * overlap**1.5
-
-    def forces(self, positions: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """(M, 3) force on bead i from bead j for each pair."""
-        delta = positions[i] - positions[j]
-        r = np.linalg.norm(delta, axis=1)
-        return delta * (self.magnitude(r) / r)[:, None]
-
-
-@dataclass(frozen=True)
-class BeadPairs:
-    """Bead pairs of one frame, i < j (0-based)."""
-
-    i: np.ndarray
-    j: np.ndarray
-    distance: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.i)
-
-    def select(self, mask: np.ndarray) -> "BeadPairs":
-        return BeadPairs(self.i[mask], self.j[mask], self.distance[mask])
-
-
-def link_distance(bead_spacing: float, diameter: float = FIBRE_DIAMETER) -> float:
-    """Centre distance under which two beads count as near for merging (d + b/√2)."""
-    return diameter + bead_spacing / math.sqrt(2)
-
-
-def near_pairs(positions: np.ndarray, fibre_id: np.ndarray, contour: np.ndarray,
-               bead_spacing: float, *, diameter: float = FIBRE_DIAMETER,
-               excluded_neighbours: int = EXCLUDED_NEIGHBOURS) -> tuple[BeadPairs, np.ndarray]:
-    """Every bead pair that matters for contacts and merging, and which are contacts.
-
-    Returns the near pairs (distance < :func:`link_distance`, sorted by (i, j)) and a
-    mask of those that are bead contacts (distance < d and not excluded neighbours).
-    Same-fibre pairs are kept only if they are contacts or lie more than
-    link_distance + d apart along the contour (see the module docstring).
-    """
-    cutoff = link_distance(bead_spacing, diameter)
-    tree = cKDTree(positions)
-    ij = tree.query_pairs(cutoff, output_type="ndarray")
-    if len(ij) == 0:
-        empty = BeadPairs(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
-        return empty, np.zeros(0, bool)
-    i, j = ij[:, 0].astype(np.int64), ij[:, 1].astype(np.int64)
-    swap = i > j
-    i, j = np.where(swap, j, i), np.where(swap, i, j)
-    r = np.linalg.norm(positions[i] - positions[j], axis=1)
-    same = fibre_id[i] == fibre_id[j]
-    contact = (r < diameter) & ~(same & (j - i <= excluded_neighbours))
-    far_along = np.abs(contour[j] - contour[i]) > cutoff + diameter
-    keep = ~same | contact | far_along
-    order = np.lexsort((j[keep], i[keep]))
-    pairs = BeadPairs(i[keep][order], j[keep][order], r[keep][order])
-    return pairs, contact[keep][order]
+from ..model.beadpairs import BeadPairs
+from ..model.calibration import FIBRE_DIAMETER
 
 
 def crossing_labels(pairs: BeadPairs, fibre_id: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ error of ~1e-5 d on every position, 1 % of a typical contact overlap of 1e-3 d a
 more for shallow ones. Contact forces are computed from overlaps, so the analysis reads
 the same files again here, in float64, and checks they agree with what MDAnalysis holds.
 
-Two kinds of snapshot per frame (see :func:`wadsim.deck.record_lines`):
+Two kinds of snapshot per frame (see :func:`wadsim.protocol.compression.record_lines`):
 
 ``atoms.NNNN.dump``
     ``write_dump custom``: ``ITEM: ATOMS id mol x y z``, sorted by id, %.17g.
@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .errors import FileFormatError
-from .fileio import atomic_write_text
+from ..errors import FileFormatError
+from ..fileio import atomic_write_text
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Read the thermo file a wadsim deck writes (see :mod:`wadsim.deck`)."""
+"""Read the thermo file a wadsim deck writes (see :mod:`wadsim.lammps.deck`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .errors import FileFormatError
+from ..errors import FileFormatError
 
 
 def read_thermo(path: str | os.PathLike) -> pd.DataFrame:

@@ -1,0 +1,164 @@
+"""``wadsim build``: a scene → the files of a compression run in one folder.
+
+Everything is computed and checked first (the wad, the coefficients, the schedule, the
+deck); only then is the folder written (:class:`wadsim.rundir.RunDir` lists its files),
+so a build that fails on its input leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+import numpy as np
+
+from .errors import InputError
+from .fibres.generate import generate_wad
+from .fibres.wad import Wad
+from .lammps.datafile import write_data
+from .model.beadpairs import near_pairs
+from .model.calibration import Coefficients, calibrate
+from .model.hertz import ContactLaw, wall_stiffness
+from .protocol.compression import compression_deck
+from .protocol.parameters import PUNCH_CLEARANCE, Frame, schedule
+from .rundir import BuildRecord, Provenance, RunDir
+from .scene import Scene
+
+#: Throughput on the project's 2-core machine, one MPI rank, whole compression runs: bpm
+#: 2.4-2.9 M atom-steps/s at 10k-200k beads (scripts/bench_throughput.py), 3.4-3.8 M at
+#: 1.7k beads (scripts/bench_accuracy.py), where angle chains ran 2.6x faster. Used only
+#: for the time estimate.
+ATOM_STEPS_PER_S = {"bpm": 3.0e6, "angle": 7.5e6}
+#: Fraction of the hold steps a run takes on average (holds end once the frame settles):
+#: 0.41-0.78 over the smoke preset and the nine runs of the README's reduced study.
+HOLD_FRACTION = 0.6
+#: LAMMPS memory per bead (bpm/sphere, neighbour lists, wall-contact arrays), measured by
+#: scripts/bench_throughput.py: 284 MiB at 50k beads, 1096 MiB at 200k (one rank).
+BYTES_PER_BEAD = 5700
+#: Overlap [d] of the bead–wall contact whose energy the energy guards allow on top of the
+#: wad's initial energy: far below any contact the analysis resolves, far above roundoff.
+ENERGY_ALLOWANCE_OVERLAP = 1e-3
+
+
+def expected_steps(frames: list[Frame] | tuple[Frame, ...], total_steps: int) -> int:
+    """Steps a run is expected to take: every ramp, and :data:`HOLD_FRACTION` of the hold
+    steps (``total_steps`` minus the ramps: frame holds and relaxation holds)."""
+    ramps = sum(f.ramp_steps for f in frames)
+    return int(round(ramps + HOLD_FRACTION * (total_steps - ramps)))
+
+
+def initial_energy(wad: Wad, coeffs: Coefficients) -> float:
+    """Hertz energy of the wad's contacts before the run [E_f·d³]: bead pairs (the model's
+    exclusions, :func:`wadsim.model.beadpairs.near_pairs`) and beads against the lateral
+    walls and the bottom punch. A generated wad has none; a hand-made one may."""
+    pairs, is_contact = near_pairs(wad.positions, wad.fibre_id, wad.contour,
+                                   wad.bead_spacing)
+    energy = float(np.sum(ContactLaw.from_coefficients(coeffs)
+                          .energy(pairs.distance[is_contact])))
+    x, y, z = wad.positions.T
+    side = float(wad.box[0])
+    wall_gap = np.concatenate([x, side - x, y, side - y, z])
+    wall_overlap = np.clip(0.5 - wall_gap, 0.0, None)
+    return energy + float(np.sum(0.4 * wall_stiffness(coeffs) * wall_overlap**2.5))
+
+
+def _physical_memory_bytes() -> int | None:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_memory(n_beads: float) -> None:
+    """Refuse a scene whose run would not fit this machine's memory (estimate: LAMMPS'
+    per-bead memory plus the generator's and the analysis', ~1 KB per bead)."""
+    need = n_beads * (BYTES_PER_BEAD + 1000) + 200 * 2**20
+    have = _physical_memory_bytes()
+    if have is not None and need > 0.8 * have:
+        raise InputError(f"the scene has ~{n_beads:.3g} beads and needs ~{need / 2**30:.3g} "
+                         f"GiB, more than 80 % of this machine's {have / 2**30:.3g} GiB: "
+                         "lower total_length or raise bead_spacing (or build on a larger "
+                         "machine)")
+
+
+def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> BuildRecord:
+    """Generate the wad (or take ``wad``, e.g. hand-made fibres) and write every input of
+    the run into ``out``; returns the build record (also ``out/build.json``). A given wad
+    must fit the scene's box side and bead spacing.
+
+    Raises
+    ------
+    InputError, PlacementError
+        The scene or the wad cannot make a run; nothing is written.
+    """
+    run_dir = RunDir(out)
+    g = scene.generation
+    if scene.protocol.reference == "relaxed" and scene.model.representation != "bpm":
+        raise InputError("reference = 'relaxed' needs representation = 'bpm': only bpm bonds "
+                         "take their rest shape from the data file they are re-read from")
+    _check_memory(g.total_length / g.bead_spacing)
+    if wad is None:
+        wad = generate_wad(g)
+    elif not (np.isclose(wad.box[0], g.box_side) and np.isclose(wad.box[1], g.box_side)
+              and np.isclose(wad.bead_spacing, g.bead_spacing)):
+        raise InputError(f"the wad's box {wad.box[:2].tolist()} and bead spacing "
+                         f"{wad.bead_spacing:g} must match box_side {g.box_side:g} and "
+                         f"bead_spacing {g.bead_spacing:g}")
+    if wad.n_beads == 0:
+        raise InputError("the wad has no fibre: raise total_length")
+    coeffs = calibrate(g.bead_spacing, scene.model)
+    side = float(wad.box[0])
+    top_start = float(wad.positions[:, 2].max()) + 0.5 + PUNCH_CLEARANCE
+    total_length = wad.total_length
+    frames = schedule(total_length, side, top_start, g.reference_density, scene.protocol,
+                      coeffs.timestep)
+    energy_floor = initial_energy(wad, coeffs) + 0.4 * wall_stiffness(coeffs) * \
+        ENERGY_ALLOWANCE_OVERLAP**2.5
+    deck = compression_deck(scene.protocol, coeffs, side, top_start, total_length, frames,
+                            energy_floor=energy_floor)
+    rate = ATOM_STEPS_PER_S[coeffs.representation]
+    expected = expected_steps(frames, deck.total_steps)
+    record = BuildRecord(
+        n_fibres=wad.n_fibres, n_beads=wad.n_beads, side=side, top_start=top_start,
+        total_length=total_length, reference_density=g.reference_density,
+        start_density=total_length / (side * side * top_start), frames=tuple(frames),
+        n_records=len(frames) + (scene.protocol.reference == "relaxed"),
+        coefficients=coeffs, energy_floor=energy_floor, total_steps=deck.total_steps,
+        expected_steps=expected, estimated_wall_s=expected * wad.n_beads / rate,
+        max_wall_s=deck.total_steps * wad.n_beads / rate,
+        estimated_memory_mib=wad.n_beads * BYTES_PER_BEAD / 2**20 + 50,
+        provenance=Provenance.collect())
+    written = [run_dir.path, run_dir.frames_dir, run_dir.wad_file, run_dir.data,
+               run_dir.deck, run_dir.scene_file, run_dir.record_file]
+    existed = {path: path.exists() for path in written}
+    run_dir.create()
+    try:
+        wad.save(run_dir.wad_file)
+        # The box starts at the origin: MDAnalysis shifts dump coordinates by its origin.
+        write_data(run_dir.data, wad, coeffs, box_lo=[0.0, 0.0, 0.0],
+                   box_hi=[side, side, top_start + 1.0],
+                   allow_inexact=scene.model.allow_inexact)
+        run_dir.write_build(scene, record, deck.text())
+    except BaseException:
+        # Leave the folder as it was: remove what this build created, newest first.
+        for path in reversed(written):
+            if existed[path]:
+                continue
+            if path.is_dir():
+                shutil.rmtree(path, ignore_errors=True)
+            else:
+                path.unlink(missing_ok=True)
+        raise
+    return record
+
+
+def resume_deck(run_dir: RunDir, after: int) -> tuple[str, int]:
+    """The text and steps of the deck that continues the run in ``run_dir`` from frame
+    ``after``'s checkpoint: the protocol from the run's scene, the model from its build
+    record (the coefficients the run started with), the punch work so far from its frames."""
+    record = run_dir.record()
+    deck = compression_deck(run_dir.scene().protocol, record.coefficients, record.side,
+                            record.top_start, record.total_length, list(record.frames),
+                            energy_floor=record.energy_floor, resume_after=after,
+                            work_before=run_dir.work_until(after))
+    return deck.text(), deck.total_steps

@@ -1,0 +1,116 @@
+"""The frames table of a compression and what it says about quasi-staticity: pure functions.
+
+The deck appends one raw row per recorded frame (:data:`.compression.FRAME_COLUMNS`);
+:func:`frames_table` adds what follows from the rows alone: the stage names, the punch
+force mismatch and the stored elastic energy. :func:`transmission` and the two warnings
+judge whether a frame is a loaded, settled state — the premise of every number the
+analysis derives from it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .compression import FRAME_COLUMNS, STAGE_CODES
+
+_STAGES = {code: name for name, code in STAGE_CODES.items()}
+
+#: Columns of the frames table, in order.
+FRAMES_TABLE_COLUMNS = ("frame", "stage", "step", "t_over_tau", "h_over_d", "rho_d2",
+                        "S_top_over_Ef", "S_bottom_over_Ef", "ke_over_Efd3", "work_over_Efd3",
+                        "elastic_energy_over_Efd3", "settled", "force_mismatch")
+#: A frame is load-bearing when the bottom punch carries at least this fraction of the top
+#: punch's force: the wad then transmits the load rather than being pushed into as a pile.
+LOAD_BEARING_TRANSMISSION = 0.5
+
+
+def frames_table(raw: pd.DataFrame, side: float) -> pd.DataFrame:
+    """The recorded frames as a tidy table (one row per frame, :data:`FRAMES_TABLE_COLUMNS`)
+    from the raw rows the deck wrote and the box side L [d].
+
+    Added: ``stage`` (name of the stage code); ``force_mismatch`` |S_top − S_bottom|/|S_top|;
+    ``elastic_energy_over_Efd3``, the stored energy as the quasi-static punch work ∫F dh
+    between frames (trapezoidal, from the first frame or, for a relaxed reference, from
+    the relaxed frame; bpm bonds and Hertz contacts tally no energy in LAMMPS). ``work``
+    includes what damping took, so it is not that energy.
+    """
+    missing = set(FRAME_COLUMNS) - set(raw.columns)
+    if missing:
+        raise KeyError(f"frames rows lack columns {sorted(missing)}")
+    table = raw.copy()
+    table["frame"] = table["frame"].astype(int)
+    table["stage"] = table.pop("stage_code").map(_STAGES)
+    table["settled"] = table["settled"].astype(bool)
+    top, bottom = table["S_top_over_Ef"], table["S_bottom_over_Ef"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        table["force_mismatch"] = (top - bottom).abs() / top.abs()
+    force = top.to_numpy() * side * side
+    gap = table["h_over_d"].to_numpy()
+    steps = np.zeros(len(table))
+    steps[1:] = 0.5 * (force[1:] + force[:-1]) * (gap[:-1] - gap[1:])
+    start = np.flatnonzero(table["stage"].to_numpy() == "relaxed")
+    if len(start):
+        steps[: start[0] + 1] = 0.0
+    table["elastic_energy_over_Efd3"] = np.cumsum(steps)
+    return table[list(FRAMES_TABLE_COLUMNS)]
+
+
+def transmission(table: pd.DataFrame) -> np.ndarray:
+    """S_bottom / S_top per frame (NaN where the top punch feels no load), from any table
+    with the columns ``S_top_over_Ef`` and ``S_bottom_over_Ef``."""
+    top = table["S_top_over_Ef"].to_numpy(dtype=float)
+    bottom = table["S_bottom_over_Ef"].to_numpy(dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(top > 0, bottom / top, np.nan)
+
+
+def load_bearing_from(table: pd.DataFrame,
+                      threshold: float = LOAD_BEARING_TRANSMISSION) -> float | None:
+    """ρ·d² of the first frame from which on every frame is load-bearing (column
+    ``transmission`` ≥ ``threshold``); None if the last frame is not. The relaxed frame
+    is left out: it carries no load by construction, so its ratio is one of noise."""
+    table = table[table["stage"] != "relaxed"]
+    ok = table["transmission"].to_numpy(dtype=float) >= threshold
+    if not len(ok) or not ok[-1]:
+        return None
+    first = len(ok) - int(np.argmin(ok[::-1])) if not ok.all() else 0
+    return float(table["rho_d2"].iloc[first])
+
+
+def unsettled_warning(table: pd.DataFrame) -> str | None:
+    """A one-line warning when frames from ρ0 on did not settle within their hold (the
+    frames before ρ0 cannot: the bottom punch feels nothing yet), or None. Takes the frames
+    or the results table."""
+    loaded = table[table["stage"] != "compaction"]
+    bad = loaded[~loaded["settled"].astype(bool)]
+    if bad.empty:
+        return None
+    mismatch = bad["force_mismatch"]
+    worst = np.nanmax(mismatch.to_numpy()) if mismatch.notna().any() else np.nan
+    return (f"{len(bad)} of {len(loaded)} frames from rho0 on did not settle (frames "
+            f"{', '.join(str(int(k)) for k in bad['frame'])}; punch forces up to "
+            f"{worst:.0%} apart): they are not quasi-static; raise relax_steps (or "
+            "relax_time) or lower punch_speed")
+
+
+def unloaded_reference_warning(table: pd.DataFrame) -> str | None:
+    """A one-line warning when the wad is not load-bearing at ρ0 (its reference frame:
+    the bottom punch carries less than :data:`LOAD_BEARING_TRANSMISSION` of the top
+    punch's force), or None. Takes the frames or the results table."""
+    ref = table[table["stage"] == "reference"]
+    if ref.empty:
+        return None
+    share = float(transmission(ref)[0])       # NaN where the top punch feels nothing
+    if share >= LOAD_BEARING_TRANSMISSION:
+        return None
+    share = 0.0 if np.isnan(share) else share
+    return (f"at rho0 the wad is not load-bearing yet: the bottom punch carries {share:.0%} "
+            f"of the top punch's force (load-bearing from {LOAD_BEARING_TRANSMISSION:.0%}), "
+            "so the reference state is a pile being pushed, not a loaded network; raise "
+            "reference_density to start from one")
+
+
+def physics_warnings(table: pd.DataFrame) -> list[str]:
+    """Every warning of this module that applies to ``table`` (frames or results)."""
+    return [w for w in (unloaded_reference_warning(table), unsettled_warning(table)) if w]

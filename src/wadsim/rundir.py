@@ -1,0 +1,405 @@
+"""The run folder: every file a compression run keeps, and the only code that touches them.
+
+Build, run, analysis and report reach a folder through :class:`RunDir` and nothing else:
+its paths, the typed build record (:class:`BuildRecord`, ``build.json``), the frames
+table, completeness, the resume point and the roll-back of a killed run. The names of
+the files the deck itself writes come from the protocol (:mod:`wadsim.protocol.compression`)
+and the runner (:mod:`wadsim.lammps.runner`); this module joins them to a folder.
+
+====================  ====================================================================
+``scene.toml``        the fully resolved scene (every key, its value)
+``wad.npz``           the generated wad (:meth:`wadsim.fibres.wad.Wad.load`)
+``wad.data``          LAMMPS data file
+``in.wad``            LAMMPS deck: ``cd OUT && lmp -in in.wad`` (or under ``mpiexec``)
+``build.json``        the build record: coefficients, box, frame schedule, estimates,
+                      provenance (:class:`BuildRecord`)
+``thermo.dat``        raw thermo rows of the run (every ``thermo_every`` steps)
+``frames.dat``        raw rows of the recorded frames
+``frames/``           ``atoms.NNNN.dump`` and ``contacts.NNNN.dump`` of frame NNNN
+``checkpoint.NNNN.restart``, ``reference.restart``, ``final.restart``  LAMMPS restarts
+``in.resume``         the rest of a killed run's deck, from its newest checkpoint
+``log.lammps``        LAMMPS log (``log.killed.lammps``: the log of the killed run)
+``frames.csv``        the frames table (:func:`wadsim.protocol.frames.frames_table`)
+``results.csv``       one row per frame: ρ, S, l_c, ... (:mod:`wadsim.analysis`)
+``segments.csv``, ``crossings.csv``, ``thresholds.csv``  the analysis' detail tables
+====================  ====================================================================
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import shlex
+import subprocess
+import sys
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import pandas as pd
+
+from .errors import DependencyError, FileFormatError
+from .fibres.wad import Wad
+from .fileio import atomic_write_text
+from .lammps.deck import THERMO_FILE
+from .lammps.runner import LOG_FILE
+from .lammps.thermo import read_thermo
+from .model.calibration import Coefficients
+from .protocol import compression
+from .protocol.frames import frames_table
+from .protocol.parameters import Frame
+from .scene import Scene
+
+DECK_FILE = "in.wad"
+RESUME_DECK_FILE = "in.resume"
+WAD_FILE = "wad.npz"
+SCENE_FILE = "scene.toml"
+BUILD_FILE = "build.json"
+FRAMES_CSV = "frames.csv"
+RESULTS_CSV = "results.csv"
+SEGMENTS_CSV = "segments.csv"
+CROSSINGS_CSV = "crossings.csv"
+THRESHOLDS_CSV = "thresholds.csv"
+KILLED_LOG_FILE = "log.killed.lammps"
+
+
+# -- provenance ----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Provenance:
+    """Where a build came from: enough to say which code made a result, and how."""
+
+    wadsim_version: str
+    git_commit: str           # of the wadsim source tree, "+dirty" if it had changes; "" if none
+    python_version: str
+    lammps_version: str       # of the LAMMPS Python module (the in-process backend)
+    lammps_build: str         # its OS, compiler, MPI support and packages
+    command_line: str
+    created_utc: str
+
+    @classmethod
+    def collect(cls) -> "Provenance":
+        from . import __version__
+
+        return cls(wadsim_version=__version__, git_commit=_git_commit(),
+                   python_version=platform.python_version(), **_lammps_build(),
+                   command_line=shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
+                   if sys.argv and sys.argv[0] else "",
+                   created_utc=datetime.datetime.now(datetime.timezone.utc)
+                   .isoformat(timespec="seconds"))
+
+
+def _git_commit() -> str:
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"],
+                              capture_output=True, text=True, timeout=10)
+        if head.returncode != 0:
+            return ""
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--", "."],
+                               capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def _lammps_build() -> dict[str, str]:
+    from .lammps.env import import_lammps
+
+    try:
+        lammps = import_lammps()
+        with lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"]) as lmp:
+            version = str(lmp.version())
+            build = " | ".join([" ".join(lmp.get_os_info().split()),
+                                "MPI" if lmp.has_mpi_support else "serial",
+                                "packages: " + " ".join(lmp.installed_packages)])
+    except DependencyError as exc:
+        version, build = "unavailable", str(exc)
+    return {"lammps_version": version, "lammps_build": build}
+
+
+# -- the build record ----------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class BuildRecord:
+    """What ``build`` made (``build.json``): every quantity the later stages need, once.
+
+    Lengths in d, densities in d⁻², energies in E_f·d³, times in s (wall clock).
+    """
+
+    n_fibres: int
+    n_beads: int
+    side: float                   # L, the box side between the lateral walls
+    top_start: float              # top punch position at the start (the first gap)
+    total_length: float           # fibre contour length of the wad
+    reference_density: float      # ρ0·d²
+    start_density: float          # ρ·d² of the wad between the punches at the start
+    frames: tuple[Frame, ...]     # the schedule
+    n_records: int                # recorded frames, the relaxed frame included
+    coefficients: Coefficients    # the calibrated model; the run's one source of them
+    energy_floor: float           # the energy guards' allowance (initial energy + margin)
+    total_steps: int              # every hold to its end
+    expected_steps: int           # holds taking the measured fraction of their steps
+    estimated_wall_s: float       # of expected_steps, one core of the project's machine
+    max_wall_s: float             # of total_steps
+    estimated_memory_mib: float
+    provenance: Provenance
+
+    @property
+    def timestep(self) -> float:
+        return self.coefficients.timestep
+
+    def summary(self) -> str:
+        """One paragraph: the wad, the schedule, the expected cost."""
+        def when(h: float) -> str:
+            return f"{h:.0f} s" if h < 120 else f"{h / 60:.0f} min" if h < 7200 else \
+                f"{h / 3600:.1f} h"
+
+        ramps = sum(f.ramp_steps for f in self.frames)
+        holds = self.total_steps - ramps
+        share = (self.expected_steps - ramps) / holds if holds else 1.0
+        return (f"{self.n_fibres} fibres, {self.n_beads} beads, box "
+                f"{self.side:.4g} x {self.side:.4g} x {self.top_start:.4g} d; "
+                f"rho·d² {self.start_density:.4g} -> rho0 {self.reference_density:.4g} -> "
+                f"{self.frames[-1].density:.4g} in {len(self.frames)} frames; "
+                f"~{self.expected_steps} steps, about {when(self.estimated_wall_s)} on one "
+                f"core here if holds last {share:.0%} of their length as in wads "
+                f"(at most {self.total_steps} steps, {when(self.max_wall_s)}, if no hold "
+                f"ends early), ~{self.estimated_memory_mib:.0f} MiB")
+
+    def to_json(self) -> str:
+        data = asdict(self)
+        data["frames"] = [asdict(f) for f in self.frames]
+        return json.dumps(data, indent=1)
+
+    @classmethod
+    def from_json(cls, text: str, where: str = "build.json") -> "BuildRecord":
+        try:
+            data = json.loads(text)
+            missing = {f.name for f in fields(cls)} - set(data)
+            if missing:
+                raise KeyError(", ".join(sorted(missing)))
+            data["frames"] = tuple(Frame(**f) for f in data["frames"])
+            data["coefficients"] = Coefficients.from_dict(data["coefficients"])
+            data["provenance"] = Provenance(**data["provenance"])
+            return cls(**{f.name: data[f.name] for f in fields(cls)})
+        except json.JSONDecodeError as exc:
+            raise FileFormatError(f"{where} is not valid JSON: {exc}") from exc
+        except (KeyError, TypeError) as exc:
+            raise FileFormatError(f"{where} is not a build record of this wadsim "
+                                  f"(missing or unexpected: {exc}); build the run again") \
+                from exc
+
+
+# -- the folder ----------------------------------------------------------------------------
+
+class RunDir:
+    """One run folder (see the module docstring for its files).
+
+    Reading methods cache what they parse (the frames table until ``frames.dat`` changes),
+    so a whole ``wadsim run`` parses each file once.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self._record: BuildRecord | None = None
+        self._frames: tuple[tuple[int, int], pd.DataFrame] | None = None
+
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.path)!r})"
+
+    def __truediv__(self, name: str) -> Path:
+        return self.path / name
+
+    # -- paths ------------------------------------------------------------------------
+    @property
+    def deck(self) -> Path:
+        return self.path / DECK_FILE
+
+    @property
+    def resume_deck(self) -> Path:
+        return self.path / RESUME_DECK_FILE
+
+    @property
+    def data(self) -> Path:
+        return self.path / compression.DATA_FILE
+
+    @property
+    def wad_file(self) -> Path:
+        return self.path / WAD_FILE
+
+    @property
+    def scene_file(self) -> Path:
+        return self.path / SCENE_FILE
+
+    @property
+    def record_file(self) -> Path:
+        return self.path / BUILD_FILE
+
+    @property
+    def frames_file(self) -> Path:
+        return self.path / compression.FRAMES_FILE
+
+    @property
+    def thermo_file(self) -> Path:
+        return self.path / THERMO_FILE
+
+    @property
+    def frames_dir(self) -> Path:
+        return self.path / compression.FRAMES_DIR
+
+    @property
+    def final_restart(self) -> Path:
+        return self.path / compression.FINAL_RESTART
+
+    @property
+    def log(self) -> Path:
+        return self.path / LOG_FILE
+
+    def snapshot(self, kind: str, k: int) -> Path:
+        """``frames/{kind}.NNNN.dump`` of frame ``k`` (kind "atoms" or "contacts")."""
+        return self.frames_dir / f"{kind}.{k:04d}.dump"
+
+    def table(self, name: str) -> Path:
+        """A table the run writes (:data:`FRAMES_CSV`, :data:`RESULTS_CSV`, ...)."""
+        return self.path / name
+
+    # -- reading -----------------------------------------------------------------------
+    def is_built(self) -> bool:
+        return self.record_file.is_file()
+
+    def record(self) -> BuildRecord:
+        """The build record; FileFormatError if the folder was not built."""
+        if self._record is None:
+            try:
+                text = self.record_file.read_text()
+            except OSError as exc:
+                raise FileFormatError(f"{self.record_file} is missing: run `python -m wadsim "
+                                      f"build ... -o {self.path}` first") from exc
+            self._record = BuildRecord.from_json(text, str(self.record_file))
+        return self._record
+
+    def scene(self) -> Scene:
+        if not self.scene_file.is_file():
+            raise FileFormatError(f"{self.scene_file} is missing: {self.path} is an "
+                                  "incomplete build; remove it and build again")
+        return Scene.load(self.scene_file)
+
+    def wad(self) -> Wad:
+        return Wad.load(self.wad_file)
+
+    def raw_frames(self) -> pd.DataFrame:
+        """The rows of ``frames.dat`` as written (FileFormatError if missing)."""
+        return read_thermo(self.frames_file)
+
+    def frames(self) -> pd.DataFrame:
+        """The frames table (:func:`wadsim.protocol.frames.frames_table`)."""
+        try:
+            stat = self.frames_file.stat()
+        except OSError as exc:
+            raise FileFormatError(f"{self.frames_file} is missing: the run in {self.path} "
+                                  "has recorded no frame") from exc
+        key = (stat.st_mtime_ns, stat.st_size)
+        if self._frames is None or self._frames[0] != key:
+            raw = self.raw_frames()
+            try:
+                table = frames_table(raw, self.record().side)
+            except KeyError as exc:
+                raise FileFormatError(f"frames table {self.frames_file}: {exc.args[0]}") \
+                    from exc
+            self._frames = (key, table)
+        return self._frames[1].copy()
+
+    def is_complete(self) -> bool:
+        """True if the run recorded every frame and wrote its final restart."""
+        if not self.final_restart.is_file():
+            return False
+        try:
+            return len(self.frames()) == self.record().n_records
+        except FileFormatError:
+            return False
+
+    def require_complete(self) -> None:
+        if not self.is_complete():
+            raise FileFormatError(f"the run in {self.path} is not complete: finish it with "
+                                  f"`python -m wadsim run -o {self.path}` first")
+
+    def checkpoints(self) -> list[int]:
+        pattern = compression.CHECKPOINT.replace("{:04d}", "*")
+        return sorted(int(p.name.split(".")[1]) for p in self.path.glob(pattern)
+                      if p.name.split(".")[1].isdigit())
+
+    def resume_point(self) -> int | None:
+        """The newest frame with both a complete checkpoint and its row in the frames
+        table (checkpoints are renamed into place only once complete), or None."""
+        found = self.checkpoints()
+        if not found or not self.frames_file.is_file():
+            return None
+        try:
+            recorded = set(self.raw_frames()["frame"].astype(int))
+        except (FileFormatError, KeyError):
+            return None
+        usable = [k for k in found if k in recorded]
+        return usable[-1] if usable else None
+
+    def work_until(self, after: int) -> float:
+        """The top punch's work [E_f·d³] over frames 0..``after`` (for the energy guards of
+        a resumed deck)."""
+        raw = self.raw_frames()
+        return float(raw.loc[raw["frame"].astype(int) <= after, "work_over_Efd3"].sum())
+
+    # -- writing -----------------------------------------------------------------------
+    def create(self) -> bool:
+        """Make the folder and its snapshot folder; True if the folder is new."""
+        new = not self.path.exists()
+        self.frames_dir.mkdir(parents=True, exist_ok=True)
+        return new
+
+    def write_build(self, scene: Scene, record: BuildRecord, deck_text: str) -> None:
+        """The scene, the record and the deck (the wad and data file are written by their
+        own writers to :attr:`wad_file` and :attr:`data`)."""
+        atomic_write_text(self.deck, deck_text)
+        atomic_write_text(self.scene_file, scene.to_toml())
+        atomic_write_text(self.record_file, record.to_json())
+        self._record = record
+
+    def write_table(self, name: str, table: pd.DataFrame) -> Path:
+        return atomic_write_text(self.table(name), table.to_csv(index=False))
+
+    def read_table(self, name: str) -> pd.DataFrame:
+        path = self.table(name)
+        try:
+            return pd.read_csv(path)
+        except FileNotFoundError as exc:
+            raise FileFormatError(f"{path} is missing: run `python -m wadsim run -o "
+                                  f"{self.path}` (or analyze) first") from exc
+        except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError,
+                UnicodeDecodeError) as exc:
+            raise FileFormatError(f"cannot read {path}: {exc}") from exc
+
+    def roll_back(self, after: int) -> None:
+        """Remove what a killed run wrote after frame ``after``'s checkpoint: later rows of
+        the frames and thermo files and later snapshots (the resumed run writes them
+        again); the killed run's log is kept as :data:`KILLED_LOG_FILE`."""
+        lines = self.frames_file.read_text().splitlines(keepends=True)
+        kept = [ln for ln in lines if ln.startswith("#") or
+                (ln.strip() and ln.endswith("\n") and int(float(ln.split()[0])) <= after)]
+        step = max(int(float(ln.split()[2])) for ln in kept if not ln.startswith("#"))
+        atomic_write_text(self.frames_file, "".join(kept))
+        if self.thermo_file.is_file():
+            rows = self.thermo_file.read_text().splitlines(keepends=True)
+            kept, comments = rows[:1], []
+            for ln in rows[1:]:
+                if ln.startswith("#"):
+                    comments.append(ln)   # kept only if a row it heads is kept
+                elif ln.strip() and ln.endswith("\n") and int(float(ln.split()[0])) <= step:
+                    kept += comments + [ln]
+                    comments = []
+            atomic_write_text(self.thermo_file, "".join(kept))
+        for path in self.frames_dir.glob("*.dump"):
+            index = path.name.split(".")[1]
+            if index.isdigit() and int(index) > after:
+                path.unlink()
+        if self.log.is_file():
+            self.log.replace(self.path / KILLED_LOG_FILE)
