@@ -178,9 +178,11 @@ def test_defaults_follow_the_paper():
 
 
 def test_impossible_density_says_which_parameter_to_change():
+    # Backtracking and restarts fill a box to volume fraction 0.31 (generation_density
+    # 0.4); at 0.49 (φ = 0.385) worm-like fibres of L_p = 5 d no longer fit.
     with pytest.raises(PlacementError, match="lower generation_density"):
         generate_wad(persistence_length=5, total_length=3000, reference_density=0.5,
-                     generation_density=0.4, seed=1)
+                     generation_density=0.49, seed=1)
 
 
 @pytest.mark.parametrize("b", [0.3, 0.7, 1.0])

@@ -14,6 +14,7 @@ import numpy as np
 
 from .errors import InputError
 from .fibres.generate import generate_wad
+from .fibres.shape import wad_shape
 from .fibres.wad import Wad
 from .lammps.datafile import write_data
 from .model.beadpairs import near_pairs
@@ -127,7 +128,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> Build
         expected_steps=expected, estimated_wall_s=expected * wad.n_beads / rate,
         max_wall_s=deck.total_steps * wad.n_beads / rate,
         estimated_memory_mib=wad.n_beads * BYTES_PER_BEAD / 2**20 + 50,
-        provenance=Provenance.collect())
+        shape=wad_shape(wad, g.persistence_length), provenance=Provenance.collect())
     written = [run_dir.path, run_dir.frames_dir, run_dir.wad_file, run_dir.data,
                run_dir.deck, run_dir.scene_file, run_dir.record_file]
     existed = {path: path.exists() for path in written}

@@ -40,6 +40,7 @@ from pathlib import Path
 import pandas as pd
 
 from .errors import DependencyError, FileFormatError
+from .fibres.shape import WadShape
 from .fibres.wad import Wad
 from .fileio import atomic_write_text
 from .lammps.deck import THERMO_FILE
@@ -144,6 +145,7 @@ class BuildRecord:
     estimated_wall_s: float       # of expected_steps, one core of the project's machine
     max_wall_s: float             # of total_steps
     estimated_memory_mib: float
+    shape: WadShape               # the wad's sharpest bend, closest pair, fitted L_p
     provenance: Provenance
 
     @property
@@ -166,7 +168,10 @@ class BuildRecord:
                 f"~{self.expected_steps} steps, about {when(self.estimated_wall_s)} on one "
                 f"core here if holds last {share:.0%} of their length as in wads "
                 f"(at most {self.total_steps} steps, {when(self.max_wall_s)}, if no hold "
-                f"ends early), ~{self.estimated_memory_mib:.0f} MiB")
+                f"ends early), ~{self.estimated_memory_mib:.0f} MiB; fibres: sharpest bend "
+                f"{self.shape.max_bend_deg:.3g} deg, closest pair that may touch "
+                f"{self.shape.closest_pair_over_d:.4g} d, fitted L_p "
+                f"{self.shape.persistence_length_fit:.3g} d")
 
     def to_json(self) -> str:
         data = asdict(self)
@@ -183,6 +188,7 @@ class BuildRecord:
             data["frames"] = tuple(Frame(**f) for f in data["frames"])
             data["coefficients"] = Coefficients.from_dict(data["coefficients"])
             data["provenance"] = Provenance(**data["provenance"])
+            data["shape"] = WadShape(**data["shape"])
             return cls(**{f.name: data[f.name] for f in fields(cls)})
         except json.JSONDecodeError as exc:
             raise FileFormatError(f"{where} is not valid JSON: {exc}") from exc

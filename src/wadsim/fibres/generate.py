@@ -2,17 +2,29 @@
 
 Each fibre starts at a random point on one of the four lateral walls (x, y = 0 or L) with
 a direction uniform over the inward hemisphere and grows as a discrete worm-like chain of
-step l_s whose bending angles follow :mod:`wadsim.fibres.wlc`, so ⟨cos θ(s)⟩ = exp(−s/L_p). Beads
-of diameter d are placed on the centreline at exactly the bond length b from each other.
-A step is redrawn when one of its beads would come closer than d to a bead of another
-fibre, or to a bead of the same fibre more than ``self_exclusion_length`` away along the
-contour; after ``max_attempts`` redraws the fibre ends there. A fibre ends when it
-reaches a lateral wall (its centreline is cut at the plane where a bead touches the
-wall), at ``max_fibre_length``, or when the total length is reached (the last fibre is cut
-to hit it). At the top and bottom planes the tangent is reflected specularly; a fibre that
-meets them so steeply that the reflected path would overlap itself cannot be continued and
-ends there (``stats["fibres_stuck"]`` counts every fibre ended by overlaps). Bead centres
-stay at least d/2 from every wall.
+step l_s whose bending angles follow :mod:`wadsim.fibres.wlc`, so ⟨cos θ(s)⟩ =
+exp(−s/L_p). Beads of diameter d are placed on the centreline at exactly the bond length b
+from each other. A fibre ends when it reaches a lateral wall (its centreline is cut at the
+plane where a bead touches the wall), at ``max_fibre_length``, or when the total length is
+reached (the last fibre is cut to hit it). Bead centres stay at least d/2 from every wall.
+
+The top and bottom planes (z = 0, H) and the other fibres confine the walk, and the walk
+is *restricted*, not reflected: a step whose end would leave the slab, or whose beads
+would come closer than d to a bead of another fibre (or of the same fibre more than
+``self_exclusion_length`` away along the contour), is redrawn from the same bending law.
+So every accepted bend is one the chain's own law draws; a reflection would instead fold
+the tangent back by up to 180° at the plane, a hairpin the law makes with probability
+~e^{-2κ}. When ``max_attempts`` redraws fail (a fibre heading steeply into a plane, or
+into a crowd), the walk backtracks 2, 4, 8, ... steps and grows again from there, and if
+it would have to go back to its start it starts over elsewhere (``stats``: backtracks,
+fibres_restarted): a chain that meets a plane turns away over the contour its stiffness
+needs, and no fibre ends anywhere but at a lateral wall.
+
+Selection in rare draws could still pick an extreme bend, so the bending law is truncated
+at the angle whose tail probability, summed over all the wad's steps, is
+:data:`BEND_TAIL` (1e-3; 36° at the paper's L_p = 50 d, b = d/2, 107° in the smoke box):
+bends the chain all but never makes are left out, by drawing the inverse CDF on
+(tail, 1] instead of (0, 1], which changes no moment of the law by more than the tail.
 
 Pure Python/numpy; no LAMMPS. A uniform cell list with cells of side d makes each overlap
 check look at 27 cells, so the cost is linear in the number of beads.
@@ -33,6 +45,10 @@ from .wlc import Bender, UniformStream
 _RADIUS = 0.5            # bead radius [d]: bead centres keep this distance from the walls
 _CONTACT2 = 1.0          # squared contact distance d² between bead centres
 _FAILED_STARTS = 1000    # consecutive fibres that cannot start before giving up
+_RESTARTS = 100          # starts one fibre gets before it counts as failed
+#: Probability, over all the wad's steps together, of the bends the walk leaves out: the
+#: bending law is truncated at the angle whose tail holds BEND_TAIL / (number of steps).
+BEND_TAIL = 1e-3
 
 
 #: Tolerance on contour distances [d] (they are sums of b in floating point).
@@ -127,13 +143,15 @@ class _Generator:
         self.lo, self.hi_xy = _RADIUS, p.box_side - _RADIUS
         self.zlo, self.zhi = _RADIUS, self.height - _RADIUS
         self.u = UniformStream(p.seed)
-        self._bend = Bender(p.step_length, p.persistence_length, self.u)
+        n_steps = max(1.0, p.total_length / p.step_length)
+        self._bend = Bender(p.step_length, p.persistence_length, self.u,
+                            tail=BEND_TAIL / n_steps)
         self.cells = _CellList((self.side, self.side, self.height), p.self_exclusion_length)
         self.centreline: list[tuple[float, float, float]] = []
         self.centreline_fibre: list[int] = []
         self.stats = {"fibres": 0, "fibres_at_wall": 0, "fibres_at_max_length": 0,
-                      "fibres_stuck": 0, "fibres_discarded": 0, "redrawn_steps": 0,
-                      "redrawn_starts": 0}
+                      "fibres_discarded": 0, "fibres_restarted": 0, "backtracks": 0,
+                      "redrawn_steps": 0, "redrawn_starts": 0}
 
     # -- random geometry ------------------------------------------------------------------
     def _start(self):
@@ -154,12 +172,10 @@ class _Generator:
         return (along, self.hi_xy, z), (tangential, -cos_n, tz)
 
     def _step(self, a, t):
-        """Propose the next centreline vertex; returns (end, tangent, hit_lateral_wall)."""
+        """Propose the next centreline vertex; returns (end, tangent, hit_lateral_wall),
+        end None if the step would leave the slab between the top and bottom planes."""
         t = self._bend(t)
         ls = self.p.step_length
-        ez = a[2] + ls * t[2]
-        if ez < self.zlo or ez > self.zhi:
-            t = (t[0], t[1], -t[2])            # specular reflection off top/bottom
         end = [a[0] + ls * t[0], a[1] + ls * t[1], a[2] + ls * t[2]]
         if not self.zlo <= end[2] <= self.zhi:
             return None, t, False
@@ -177,7 +193,19 @@ class _Generator:
 
     # -- growth ---------------------------------------------------------------------------
     def _grow_fibre(self, fibre: int, budget: float) -> int:
-        """Grow one fibre of at most ``budget`` contour; return its bead count."""
+        """Grow one fibre of at most ``budget`` contour; return its bead count (0: no
+        start could be placed, or every regrowth failed)."""
+        for _ in range(_RESTARTS):
+            n = self._try_fibre(fibre, budget)
+            if n is None:
+                self.stats["fibres_restarted"] += 1
+                continue
+            return n
+        return 0
+
+    def _try_fibre(self, fibre: int, budget: float) -> int | None:
+        """One try at growing a fibre from a new start; its bead count, 0 if no start
+        could be placed, None if it could not be grown (its beads are removed again)."""
         p, cells = self.p, self.cells
         b = p.bead_spacing
         for _ in range(p.max_attempts):
@@ -188,50 +216,53 @@ class _Generator:
         else:
             return 0
         cells.add(*start, fibre, 0.0)
-        n_beads, s_last, q = 1, 0.0, start
-        vertices = [start]
-        a = start
+        # The walk so far, one entry per vertex: (vertex, tangent, last bead, contour of
+        # the last bead, beads placed); popping entries backtracks the walk.
+        path = [(start, t, start, 0.0, 1)]
         max_beads = int(math.floor(budget / b + 1e-9)) + 1
-        ended = None
-        while ended is None:
+        failures, trouble = 0, 0
+        while True:
+            a, t, q, s_last, n_beads = path[-1]
             for _ in range(p.max_attempts):
                 end, t_new, at_wall = self._step(a, t)
                 if end is None:
                     self.stats["redrawn_steps"] += 1
                     continue
                 new = beads_on_segment(a, end, q, b)[: max_beads - n_beads]
-                s = s_last
-                ok = True
-                for x, y, z in new:
-                    s += b
-                    if not cells.is_free(x, y, z, fibre, s):
-                        ok = False
-                        break
-                if ok:
+                if all(cells.is_free(x, y, z, fibre, s_last + (k + 1) * b)
+                       for k, (x, y, z) in enumerate(new)):
                     break
                 self.stats["redrawn_steps"] += 1
             else:
-                ended = "fibres_stuck"
-                break
-            for x, y, z in new:
-                s_last += b
-                cells.add(x, y, z, fibre, s_last)
+                # Stuck: go back 2, 4, 8, ... steps and grow again from there; once the
+                # whole fibre would go, start over elsewhere.
+                failures = failures + 1 if len(path) <= trouble else 1
+                trouble = len(path)
+                depth = 2 ** failures
+                if depth >= len(path):
+                    cells.remove_last(n_beads)
+                    return None
+                self.stats["backtracks"] += 1
+                del path[-depth:]
+                cells.remove_last(n_beads - path[-1][4])
+                continue
+            for k, (x, y, z) in enumerate(new):
+                cells.add(x, y, z, fibre, s_last + (k + 1) * b)
             n_beads += len(new)
-            if new:
-                q = new[-1]
-            a, t = end, t_new
-            vertices.append(end)
+            path.append((end, t_new, new[-1] if new else q, s_last + len(new) * b, n_beads))
             if n_beads >= max_beads:
                 ended = "fibres_at_max_length"
-            elif at_wall:
+                break
+            if at_wall:
                 ended = "fibres_at_wall"
+                break
         if n_beads < 2:
             cells.remove_last(n_beads)
             self.stats["fibres_discarded"] += 1
             return 0
         self.stats[ended] += 1
-        self.centreline.extend(vertices)
-        self.centreline_fibre.extend([fibre] * len(vertices))
+        self.centreline.extend(v[0] for v in path)
+        self.centreline_fibre.extend([fibre] * len(path))
         return n_beads
 
     def run(self) -> Wad:

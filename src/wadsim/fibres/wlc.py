@@ -91,17 +91,28 @@ class Bender:
     """Draws the next unit tangent of a discrete worm-like chain from the current one.
 
     The polar angle follows the von Mises–Fisher law with κ from
-    :func:`concentration_for_step`, the azimuth is uniform. Scalar Python arithmetic: one
-    call per step is cheaper this way than through numpy.
+    :func:`concentration_for_step`, the azimuth is uniform. ``tail`` > 0 leaves out the
+    bends whose probability per step is below it (the generator leaves out 1e-3 over the
+    whole wad: bends the chain's own law all but never makes, which would be hairpins
+    where a confined walk selects them). Scalar Python arithmetic: one call per step is
+    cheaper this way than through numpy.
     """
 
     def __init__(self, step_length: float, persistence_length: float,
-                 uniforms: UniformStream):
+                 uniforms: UniformStream, tail: float = 0.0):
         self.kappa = concentration_for_step(step_length, persistence_length)
+        self.tail = float(tail)
         self._u = uniforms
 
+    @property
+    def max_bend(self) -> float:
+        """The largest bend [rad] drawn: π, or the angle whose tail holds ``tail``."""
+        return math.acos(sample_cos_theta(self.kappa, self.tail)) if self.tail else math.pi
+
     def __call__(self, t: tuple[float, float, float]) -> tuple[float, float, float]:
-        c = sample_cos_theta(self.kappa, self._u())
+        # With ``tail`` the law is truncated where its tail probability is ``tail``: u on
+        # (tail, 1] instead of (0, 1] is the inverse CDF of the truncated law, exactly.
+        c = sample_cos_theta(self.kappa, self.tail + (1.0 - self.tail) * self._u())
         sn = math.sqrt(max(0.0, 1.0 - c * c))
         phi = 2.0 * math.pi * self._u()
         (ux, uy, uz), (vx, vy, vz) = _perpendicular_basis(*t)
