@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import shutil
 import subprocess
 import sys
 
@@ -10,6 +12,7 @@ import pandas as pd
 import pytest
 
 from wadsim.builder import build
+from wadsim.rundir import DIGESTED, file_digest
 from wadsim.study.report import FIT_COLUMNS, report
 from wadsim.scene import Scene
 
@@ -20,14 +23,15 @@ NOISE = 0.03        # relative scatter of each realization (standard error 1.7 %
 
 
 @pytest.fixture(scope="module")
-def build_record(tmp_path_factory) -> str:
-    """A real build record (of the small smoke wad): the synthetic folders' provenance."""
+def build_record(tmp_path_factory):
+    """A real build (of the small smoke wad): the synthetic folders' provenance, data
+    file and deck."""
     out = tmp_path_factory.mktemp("record")
     build(Scene.preset("smoke"), out)
-    return (out / "build.json").read_text()
+    return out
 
 
-def _write_run(out, reference: str, seed: int, record: str):
+def _write_run(out, reference: str, seed: int, record):
     """A run folder with scene.toml, a build record and a results.csv following the
     paper's claims: unrelaxed l_c ∝ ρ^{-1/2}, S = K(ρ² − ρ0²); relaxed l_c ∝ ρ^{-1} up
     to 3ρ0, then ρ^{-1/2}. Both punches carry S, and every frame settled."""
@@ -35,7 +39,11 @@ def _write_run(out, reference: str, seed: int, record: str):
     out.mkdir(parents=True)
     scene = Scene.preset("paper").with_settings([f'reference="{reference}"', f"seed={seed}"])
     (out / "scene.toml").write_text(scene.to_toml())
-    (out / "build.json").write_text(record)
+    for name in ("wad.data", "in.wad"):
+        shutil.copy(record / name, out / name)
+    info = json.loads((record / "build.json").read_text())
+    info["inputs_digest"] = {name: file_digest(out / name) for name in DIGESTED}
+    (out / "build.json").write_text(json.dumps(info))
     if reference == "unrelaxed":
         lc = 200 * (RHO / RHO0) ** -0.5
         stages = ["reference"] + ["compression"] * (len(RHO) - 1)
@@ -124,7 +132,7 @@ def test_report_cli_errors_are_one_line(study, tmp_path):
     assert "lacks columns" in proc.stderr and "Traceback" not in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "wadsim", "report", str(tmp_path / "none"),
                            "-o", str(tmp_path / "f")], capture_output=True, text=True)
-    assert proc.returncode == 2 and "results.csv is missing" in proc.stderr
+    assert proc.returncode == 2 and "build.json is missing" in proc.stderr
 
 
 def test_settled_only_keeps_rho0_and_the_frames_settled_in_every_realization(study):

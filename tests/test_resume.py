@@ -52,7 +52,7 @@ def test_a_killed_run_resumes_to_the_same_results(smoke_run, tmp_path):
     after = RunDir(out).resume_point()
     assert after >= 3
     run(out, quiet=True)
-    assert (out / "log.killed.lammps").is_file()
+    assert (out / "log.killed.1.lammps").is_file()
     # The energy guards of the resumed deck start from the punch work done before it.
     work = RunDir(smoke_run).frames()["work_over_Efd3"]
     first = (out / "in.resume").read_text().split(f"variable {compression.WORK_BEFORE} equal ")

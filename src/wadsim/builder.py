@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import os
 import shutil
+import warnings
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, PhysicsWarning
 from .fibres.generate import generate_wad
 from .fibres.shape import wad_shape
 from .fibres.wad import Wad
@@ -63,6 +64,22 @@ def initial_energy(wad: Wad, coeffs: Coefficients) -> float:
     return energy + float(np.sum(0.4 * wall_stiffness(coeffs) * wall_overlap**2.5))
 
 
+#: The largest stable timestep measured on free chains, per bead spacing (``wadsim verify``:
+#: 0.5-0.7·b for bpm chains, set by the bead rotations; ≥ 1·b for angle chains). Contacts
+#: and walls stiffen a wad, so a timestep above half of it is warned about.
+STABLE_TIMESTEP_FRACTION = {"bpm": 0.5, "angle": 1.0}
+
+
+def _warn_about_timestep(coeffs: Coefficients) -> None:
+    limit = STABLE_TIMESTEP_FRACTION[coeffs.representation] * coeffs.bead_spacing
+    if coeffs.timestep > 0.5 * limit:
+        warnings.warn(f"timestep {coeffs.timestep:g} is {coeffs.timestep / limit:.0%} of the "
+                      f"stable limit of free {coeffs.representation} chains at this bead "
+                      f"spacing ({limit:g}); contacts stiffen the wad, and the run may blow "
+                      f"up or report frames settled that only the damping held still: keep "
+                      f"it below {0.5 * limit:g}", PhysicsWarning, stacklevel=3)
+
+
 def _physical_memory_bytes() -> int | None:
     try:
         return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
@@ -82,17 +99,23 @@ def _check_memory(n_beads: float) -> None:
                          "machine)")
 
 
-def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> BuildRecord:
+def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
+          force: bool = False) -> BuildRecord:
     """Generate the wad (or take ``wad``, e.g. hand-made fibres) and write every input of
     the run into ``out``; returns the build record (also ``out/build.json``). A given wad
-    must fit the scene's box side and bead spacing.
+    must fit the scene's box side and bead spacing. A folder that holds a run's frames is
+    refused unless ``force``, which removes that run first (and nothing else in the folder).
 
     Raises
     ------
     InputError, PlacementError
-        The scene or the wad cannot make a run; nothing is written.
+        The scene or the wad cannot make a run, or the folder holds a run; nothing is
+        written.
     """
     run_dir = RunDir(out)
+    if run_dir.has_run() and not force:
+        raise InputError(f"{out} holds the frames of a run: build into another folder, or "
+                         "give --force (force=True) to remove that run and build anew")
     g = scene.generation
     if scene.protocol.reference == "relaxed" and scene.model.representation != "bpm":
         raise InputError("reference = 'relaxed' needs representation = 'bpm': only bpm bonds "
@@ -108,6 +131,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> Build
     if wad.n_beads == 0:
         raise InputError("the wad has no fibre: raise total_length")
     coeffs = calibrate(g.bead_spacing, scene.model)
+    _warn_about_timestep(coeffs)
     side = float(wad.box[0])
     top_start = float(wad.positions[:, 2].max()) + 0.5 + PUNCH_CLEARANCE
     total_length = wad.total_length
@@ -128,10 +152,13 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> Build
         expected_steps=expected, estimated_wall_s=expected * wad.n_beads / rate,
         max_wall_s=deck.total_steps * wad.n_beads / rate,
         estimated_memory_mib=wad.n_beads * BYTES_PER_BEAD / 2**20 + 50,
-        shape=wad_shape(wad, g.persistence_length), provenance=Provenance.collect())
+        shape=wad_shape(wad, g.persistence_length), provenance=Provenance.collect(),
+        inputs_digest={})
     written = [run_dir.path, run_dir.frames_dir, run_dir.wad_file, run_dir.data,
                run_dir.deck, run_dir.scene_file, run_dir.record_file]
     existed = {path: path.exists() for path in written}
+    if force:
+        run_dir.clear()
     run_dir.create()
     try:
         wad.save(run_dir.wad_file)
@@ -139,7 +166,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None) -> Build
         write_data(run_dir.data, wad, coeffs, box_lo=[0.0, 0.0, 0.0],
                    box_hi=[side, side, top_start + 1.0],
                    allow_inexact=scene.model.allow_inexact)
-        run_dir.write_build(scene, record, deck.text())
+        record = run_dir.write_build(scene, record, deck.text())
     except BaseException:
         # Leave the folder as it was: remove what this build created, newest first.
         for path in reversed(written):

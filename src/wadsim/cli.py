@@ -38,9 +38,13 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from .fileio import atomic_write_text
     from .verify import SCENES, run_verification
 
+    from .model.calibration import check_bead_spacing
+
     unknown = [s for s in args.scenes or [] if s not in SCENES]
     if unknown:
         raise InputError(f"unknown scene(s) {unknown}; choose from {sorted(SCENES)}")
+    for b in args.bead_spacing:              # all of them before the first run
+        check_bead_spacing(b)
     table = run_verification(bead_spacings=args.bead_spacing, scenes=args.scenes,
                              workdir=args.workdir)
     shown = table.assign(passed=table["passed"].map({True: "yes", False: "NO", None: "-"}))
@@ -65,7 +69,7 @@ def _scene_from_args(args: argparse.Namespace):
 def _cmd_build(args: argparse.Namespace) -> int:
     from .builder import build
 
-    record = build(_scene_from_args(args), args.output)
+    record = build(_scene_from_args(args), args.output, force=args.force)
     print(record.summary())
     print(f"wrote {args.output}/in.wad; run it with: cd {args.output} && lmp -in in.wad")
     return EXIT_OK
@@ -143,6 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build", help="generate a wad and write the LAMMPS inputs of its "
                                          "compression run (then: cd OUT && lmp -in in.wad)")
     _add_scene_arguments(build)
+    build.add_argument("--force", action="store_true",
+                       help="the folder holds a run: remove that run's files and build anew")
     build.set_defaults(func=_cmd_build)
     run = sub.add_parser("run", help="build (if needed) and run a compression; skips a "
                                      "complete run")
@@ -217,4 +223,13 @@ def _dispatch(args: argparse.Namespace) -> int:
         return EXIT_INTERRUPTED
     except WadsimError as exc:
         print(f"wadsim: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except UnicodeDecodeError as exc:
+        print(f"wadsim: error: a file is not UTF-8 text ({exc.reason} at byte {exc.start})",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        # A full disk, a read-only folder, -o naming a file: the cause and the file.
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"wadsim: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -73,3 +73,7 @@ class ConsistencyError(WadsimError):
 class PhysicsWarning(UserWarning):
     """A result that is computed correctly but is not what its name promises: frames that
     did not settle (not quasi-static), a reference state that bears no load."""
+
+
+class FolderInUseError(InputError):
+    """Another process holds the run folder (its lock file names the process)."""

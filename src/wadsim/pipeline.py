@@ -37,15 +37,27 @@ def run_compression(out: str | os.PathLike, scene: Scene | None = None, *,
     load are reported as :class:`~wadsim.errors.PhysicsWarning`.
     """
     run_dir = RunDir(out)
+    with run_dir.lock("wadsim run"):
+        return _run_locked(run_dir, scene, backend=backend, lmp_command=lmp_command,
+                           quiet=quiet, warn=warn)
+
+
+def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, quiet,
+                warn) -> pd.DataFrame:
+    out = run_dir.path
     if run_dir.is_built():
+        run_dir.check_inputs()
         if scene is not None and run_dir.scene() != scene:
             raise InputError(f"{out} already holds a different scene; choose another output "
-                             "folder or remove it")
-        run_dir.scene()          # a build without its scene is incomplete: say so now
+                             "folder, or start over with `python -m wadsim build ... --force`")
+    elif scene is None:
+        raise InputError(f"{out} holds no build: give a scene file or --preset (e.g. "
+                         f"`python -m wadsim run --preset smoke -o {out}`)")
     else:
-        build(scene or Scene(), out)
+        build(scene, out)
     record = run_dir.record()
     if not run_dir.is_complete():
+        log.info(record.summary())
         after = run_dir.resume_point()
         if after is None:
             deck, steps = run_dir.deck, record.total_steps
@@ -68,5 +80,5 @@ def run_compression(out: str | os.PathLike, scene: Scene | None = None, *,
     run_dir.write_table(FRAMES_CSV, table)
     if warn:
         for message in physics_warnings(table):
-            warnings.warn(message, PhysicsWarning, stacklevel=2)
+            warnings.warn(message, PhysicsWarning, stacklevel=3)
     return table

@@ -12,13 +12,14 @@ and the runner (:mod:`wadsim.lammps.runner`); this module joins them to a folder
 ``wad.data``          LAMMPS data file
 ``in.wad``            LAMMPS deck: ``cd OUT && lmp -in in.wad`` (or under ``mpiexec``)
 ``build.json``        the build record: coefficients, box, frame schedule, estimates,
-                      provenance (:class:`BuildRecord`)
+                      provenance, digests of the inputs (:class:`BuildRecord`)
 ``thermo.dat``        raw thermo rows of the run (every ``thermo_every`` steps)
 ``frames.dat``        raw rows of the recorded frames
 ``frames/``           ``atoms.NNNN.dump`` and ``contacts.NNNN.dump`` of frame NNNN
 ``checkpoint.NNNN.restart``, ``reference.restart``, ``final.restart``  LAMMPS restarts
 ``in.resume``         the rest of a killed run's deck, from its newest checkpoint
-``log.lammps``        LAMMPS log (``log.killed.lammps``: the log of the killed run)
+``log.lammps``        LAMMPS log (``log.killed.N.lammps``: the log of the N-th killed run)
+``wadsim.lock``       held by the process running or analysing the folder
 ``frames.csv``        the frames table (:func:`wadsim.protocol.frames.frames_table`)
 ``results.csv``       one row per frame: ρ, S, l_c, ... (:mod:`wadsim.analysis`)
 ``segments.csv``, ``crossings.csv``, ``thresholds.csv``  the analysis' detail tables
@@ -28,23 +29,28 @@ and the runner (:mod:`wadsim.lammps.runner`); this module joins them to a folder
 from __future__ import annotations
 
 import datetime
+import hashlib
 import json
 import os
 import platform
 import shlex
+import socket
 import subprocess
 import sys
-from dataclasses import asdict, dataclass, fields
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import pandas as pd
 
-from .errors import DependencyError, FileFormatError
+from .errors import DependencyError, FileFormatError, FolderInUseError, InputError
 from .fibres.shape import WadShape
 from .fibres.wad import Wad
-from .fileio import atomic_write_text
-from .lammps.deck import THERMO_FILE
-from .lammps.runner import LOG_FILE
+from .fileio import atomic_write_set, atomic_write_text
+from .lammps.deck import INTERRUPT_RESTART, STOP_FILE, THERMO_FILE
+from .lammps.runner import DECK_FILE as RUNNER_DECK_FILE
+from .lammps.runner import LOG_FILE, SCREEN_FILE
 from .lammps.thermo import read_thermo
 from .model.calibration import Coefficients
 from .protocol import compression
@@ -62,7 +68,21 @@ RESULTS_CSV = "results.csv"
 SEGMENTS_CSV = "segments.csv"
 CROSSINGS_CSV = "crossings.csv"
 THRESHOLDS_CSV = "thresholds.csv"
-KILLED_LOG_FILE = "log.killed.lammps"
+#: The log of the n-th killed run of a folder (n = 1, 2, ...), kept for a post-mortem.
+KILLED_LOG_FILE = "log.killed.{}.lammps"
+#: Held by the process that runs or analyses the folder (pid, host, command, since).
+LOCK_FILE = "wadsim.lock"
+#: The inputs whose digests the build record keeps: a run's results are theirs alone.
+DIGESTED = (SCENE_FILE, compression.DATA_FILE, DECK_FILE)
+
+
+def file_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes (hex)."""
+    sha = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            sha.update(block)
+    return sha.hexdigest()
 
 
 # -- provenance ----------------------------------------------------------------------------
@@ -147,6 +167,7 @@ class BuildRecord:
     estimated_memory_mib: float
     shape: WadShape               # the wad's sharpest bend, closest pair, fitted L_p
     provenance: Provenance
+    inputs_digest: dict[str, str]  # SHA-256 of scene.toml, wad.data and in.wad as built
 
     @property
     def timestep(self) -> float:
@@ -199,6 +220,29 @@ class BuildRecord:
 
 
 # -- the folder ----------------------------------------------------------------------------
+
+def _lock_holder(path: Path) -> dict | None:
+    """Who holds the lock at ``path``, or None if it is stale (its process is gone, or the
+    file was left empty by a writer that died a minute or more ago)."""
+    try:
+        holder = json.loads(path.read_text() or "{}")
+    except (OSError, json.JSONDecodeError):
+        holder = {}
+    if not holder:
+        try:
+            age = datetime.datetime.now().timestamp() - path.stat().st_mtime
+        except OSError:
+            return None
+        return None if age > 60 else {"command": "(starting)"}
+    if holder.get("host") == socket.gethostname():
+        try:
+            os.kill(int(holder["pid"]), 0)
+        except ProcessLookupError:
+            return None
+        except (PermissionError, KeyError, ValueError, TypeError):
+            pass
+    return holder
+
 
 class RunDir:
     """One run folder (see the module docstring for its files).
@@ -318,13 +362,16 @@ class RunDir:
         return self._frames[1].copy()
 
     def is_complete(self) -> bool:
-        """True if the run recorded every frame and wrote its final restart."""
-        if not self.final_restart.is_file():
-            return False
+        """True if the run recorded every frame, with its snapshots: what is on disk, not
+        whether the deck got as far as its final restart."""
         try:
-            return len(self.frames()) == self.record().n_records
+            frames = self.frames()
+            if len(frames) != self.record().n_records:
+                return False
         except FileFormatError:
             return False
+        return all(self.snapshot(kind, int(k)).is_file() for k in frames["frame"]
+                   for kind in ("atoms", "contacts"))
 
     def require_complete(self) -> None:
         if not self.is_complete():
@@ -362,16 +409,97 @@ class RunDir:
         self.frames_dir.mkdir(parents=True, exist_ok=True)
         return new
 
-    def write_build(self, scene: Scene, record: BuildRecord, deck_text: str) -> None:
-        """The scene, the record and the deck (the wad and data file are written by their
-        own writers to :attr:`wad_file` and :attr:`data`)."""
+    def write_build(self, scene: Scene, record: BuildRecord, deck_text: str) -> BuildRecord:
+        """The scene, the deck and, last, the record with the digests of the inputs (the
+        wad and data file are written before, by their own writers, to :attr:`wad_file`
+        and :attr:`data`). Returns the record as written."""
         atomic_write_text(self.deck, deck_text)
         atomic_write_text(self.scene_file, scene.to_toml())
+        record = replace(record, inputs_digest={name: file_digest(self.path / name)
+                                                for name in DIGESTED})
         atomic_write_text(self.record_file, record.to_json())
         self._record = record
+        return record
+
+    def check_inputs(self) -> None:
+        """Refuse (InputError) a folder whose scene, data file or deck changed after the
+        build: its frames, if any, would be labelled with inputs they did not come from."""
+        record = self.record()
+        changed = [name for name in DIGESTED
+                   if not (self.path / name).is_file()
+                   or file_digest(self.path / name) != record.inputs_digest.get(name)]
+        if changed:
+            raise InputError(
+                f"{', '.join(str(self.path / n) for n in changed)} no longer "
+                f"{'matches' if len(changed) == 1 else 'match'} the build record "
+                f"({self.record_file}): a run's inputs are fixed once built; build into "
+                f"another folder, or start over with `python -m wadsim build ... --force "
+                f"-o {self.path}`")
+
+    def has_run(self) -> bool:
+        """True if a run has recorded anything here (frames, checkpoints, snapshots)."""
+        return self.frames_file.is_file() or bool(self.checkpoints()) or \
+            (self.frames_dir.is_dir() and any(self.frames_dir.glob("*.dump")))
+
+    def clear(self) -> None:
+        """Remove every file a build or run of wadsim writes here (and nothing else)."""
+        names = [DECK_FILE, RESUME_DECK_FILE, WAD_FILE, SCENE_FILE, BUILD_FILE, FRAMES_CSV,
+                 RESULTS_CSV, SEGMENTS_CSV, CROSSINGS_CSV, THRESHOLDS_CSV, THERMO_FILE,
+                 compression.DATA_FILE, compression.FRAMES_FILE, compression.RELAX_DATA,
+                 compression.REFERENCE_RESTART, compression.FINAL_RESTART, INTERRUPT_RESTART,
+                 STOP_FILE, LOG_FILE, SCREEN_FILE, RUNNER_DECK_FILE]
+        for name in names:
+            (self.path / name).unlink(missing_ok=True)
+        patterns = [compression.CHECKPOINT.replace("{:04d}", "*"),
+                    KILLED_LOG_FILE.replace("{}", "*")]
+        for pattern in patterns:
+            for path in self.path.glob(pattern):
+                path.unlink()
+        if self.frames_dir.is_dir():
+            for path in self.frames_dir.glob("*.dump"):
+                path.unlink()
+            if not any(self.frames_dir.iterdir()):
+                self.frames_dir.rmdir()
+        self._record, self._frames = None, None
+
+    @contextmanager
+    def lock(self, command: str) -> Iterator[None]:
+        """Hold the folder for ``command`` (run, analyze): a second process that asks is
+        told who holds it (FolderInUseError). A lock left by a process that is gone (same
+        host, no such pid) is taken over."""
+        path = self.path / LOCK_FILE
+        mine = {"pid": os.getpid(), "host": socket.gethostname(), "command": command,
+                "since": datetime.datetime.now(datetime.timezone.utc)
+                .isoformat(timespec="seconds")}
+        self.path.mkdir(parents=True, exist_ok=True)
+        for _ in range(2):
+            try:
+                fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+            except FileExistsError:
+                holder = _lock_holder(path)
+                if holder is None:              # stale: its process is gone
+                    path.unlink(missing_ok=True)
+                    continue
+                raise FolderInUseError(
+                    f"{self.path} is in use: `{holder.get('command', '?')}` by pid "
+                    f"{holder.get('pid', '?')} on {holder.get('host', '?')} since "
+                    f"{holder.get('since', '?')} ({path}); wait for it to finish, or "
+                    "remove the lock if that process is gone") from None
+            with os.fdopen(fd, "w") as fh:
+                json.dump(mine, fh)
+            break
+        try:
+            yield
+        finally:
+            path.unlink(missing_ok=True)
 
     def write_table(self, name: str, table: pd.DataFrame) -> Path:
         return atomic_write_text(self.table(name), table.to_csv(index=False))
+
+    def write_tables(self, tables: dict[str, pd.DataFrame]) -> None:
+        """Write tables as one set: all renamed into place once all are written."""
+        atomic_write_set({self.table(name): t.to_csv(index=False)
+                          for name, t in tables.items()})
 
     def read_table(self, name: str) -> pd.DataFrame:
         path = self.table(name)
@@ -408,4 +536,7 @@ class RunDir:
             if index.isdigit() and int(index) > after:
                 path.unlink()
         if self.log.is_file():
-            self.log.replace(self.path / KILLED_LOG_FILE)
+            n = 1
+            while (self.path / KILLED_LOG_FILE.format(n)).exists():
+                n += 1
+            self.log.replace(self.path / KILLED_LOG_FILE.format(n))

@@ -98,12 +98,21 @@ class Scene:
     @classmethod
     def from_mapping(cls, mapping: dict[str, Any], base: "Scene | None" = None) -> "Scene":
         flat: dict[str, Any] = {}
+        given_as: dict[str, str] = {}       # canonical key -> how the mapping named it
         for key, value in mapping.items():
-            if isinstance(value, dict) and key in ("generation", "model", "protocol"):
-                flat.update(value)
-            else:
-                flat[key] = value
-        flat = {ALIASES.get(k, k): v for k, v in flat.items()}
+            items = value.items() if isinstance(value, dict) and \
+                key in ("generation", "model", "protocol") else [(key, value)]
+            where = f"[{key}] " if isinstance(value, dict) else ""
+            for name, item in items:
+                canonical = ALIASES.get(name, name)
+                if canonical in given_as:
+                    raise InputError(f"{given_as[canonical]} and {where}{name} both set "
+                                     f"{canonical}: give it once")
+                given_as[canonical] = f"{where}{name}"
+                flat[canonical] = item
+        if "rho_max_d2" in flat and "compaction_ratio" in flat:
+            raise InputError("compaction_ratio and rho_max_d2 both set the final density: "
+                             "give one of them")
         base = base or cls()
         groups = {"generation": (GenerationParameters, base.generation),
                   "model": (ModelParameters, base.model),
@@ -174,6 +183,9 @@ class Scene:
             data = tomllib.loads(path.read_text())
         except OSError as exc:
             raise FileFormatError(f"cannot read scene file {path}: {exc.strerror}") from exc
+        except UnicodeDecodeError as exc:
+            raise FileFormatError(f"scene file {path} is not UTF-8 text (a TOML file): "
+                                  f"{exc.reason} at byte {exc.start}") from exc
         except tomllib.TOMLDecodeError as exc:
             raise FileFormatError(f"scene file {path} is not valid TOML: {exc}") from exc
         return cls.from_mapping(data)

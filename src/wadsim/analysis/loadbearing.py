@@ -354,6 +354,7 @@ def open_run(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
 
     run_dir = RunDir(out)
     run_dir.require_complete()
+    run_dir.check_inputs()
     record = run_dir.record()
     frames = run_dir.frames()
     atoms = [run_dir.snapshot("atoms", k) for k in frames["frame"]]
@@ -420,17 +421,21 @@ def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
     ``warn``, frames that are not quasi-static and a reference state that bears no load
     are reported as :class:`~wadsim.errors.PhysicsWarning`.
     """
-    _, frames, analysis = open_run(out, threshold=threshold, floor_fraction=floor_fraction)
-    analysis.run(verbose=verbose)
-    res = analysis.results
-    table = results_table(frames, res.frames, res.force_floor)
-    # Trajectory index → the run's frame number (they coincide for a whole run).
-    record = dict(zip(res.frames["frame"], frames["frame"]))
     run_dir = RunDir(out)
-    run_dir.write_table(RESULTS_CSV, table)
-    for name, detail in ((SEGMENTS_CSV, res.segments), (CROSSINGS_CSV, res.crossings),
-                         (THRESHOLDS_CSV, res.thresholds)):
-        run_dir.write_table(name, detail.assign(frame=detail["frame"].map(record)))
+    with run_dir.lock("wadsim analyze"):
+        _, frames, analysis = open_run(out, threshold=threshold,
+                                       floor_fraction=floor_fraction)
+        analysis.run(verbose=verbose)
+        res = analysis.results
+        table = results_table(frames, res.frames, res.force_floor)
+        # Trajectory index → the run's frame number (they coincide for a whole run).
+        record = dict(zip(res.frames["frame"], frames["frame"]))
+        # One set: results.csv never stands beside detail tables of another analysis.
+        run_dir.write_tables({
+            RESULTS_CSV: table,
+            **{name: detail.assign(frame=detail["frame"].map(record)) for name, detail in
+               ((SEGMENTS_CSV, res.segments), (CROSSINGS_CSV, res.crossings),
+                (THRESHOLDS_CSV, res.thresholds))}})
     if warn:
         for message in physics_warnings(table):
             warnings.warn(message, PhysicsWarning, stacklevel=2)

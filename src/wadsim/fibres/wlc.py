@@ -173,13 +173,14 @@ def tangent_correlation(chains: Sequence[np.ndarray], max_lag: int) -> np.ndarra
 
 def fit_persistence_length(correlation: np.ndarray, spacing: float,
                            max_lag: int | None = None) -> float:
-    """L_p from a least-squares fit of ln C(k·b) = −k·b / L_p through the origin."""
+    """L_p from a least-squares fit of ln C(k·b) = −k·b / L_p through the origin; inf for
+    chains whose tangents do not decorrelate (straight fibres)."""
     c = np.asarray(correlation)[: None if max_lag is None else max_lag + 1]
     lags = np.arange(len(c)) * spacing
     ok = np.isfinite(c) & (c > 0)
     s, y = lags[ok], np.log(c[ok])
     slope = float(np.dot(s, y) / np.dot(s, s))
-    return -1.0 / slope
+    return -1.0 / slope if slope < 0 else math.inf
 
 
 def windowed_mean_square_distance(chains: Sequence[np.ndarray],

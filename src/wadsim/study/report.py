@@ -12,6 +12,7 @@ figures show), Fig. 2 (l_c vs ρ) and Fig. 4 (S vs ρ) as PNG and PDF, and a tex
 from __future__ import annotations
 
 import os
+import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -21,7 +22,6 @@ import pandas as pd
 from ..analysis.scaling import (combine_realizations, detect_regimes, fit_power_law,
                                 fit_stress, local_slopes)
 from ..errors import FileFormatError, InputError
-from ..fileio import atomic_write_text
 from ..protocol.frames import LOAD_BEARING_TRANSMISSION, load_bearing_from, transmission
 from ..rundir import RESULTS_CSV, RunDir
 
@@ -59,6 +59,7 @@ _NEEDED_COLUMNS = ("stage", "rho_d2", "S_over_Ef", "S_top_over_Ef", "S_bottom_ov
 def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
     """A run's flat scene, results table and provenance (from its build record)."""
     run_dir = RunDir(out)
+    run_dir.check_inputs()
     table = run_dir.read_table(RESULTS_CSV)
     missing = set(_NEEDED_COLUMNS) - set(table.columns)
     if missing:
@@ -76,13 +77,27 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
     the first frame and the frames from the case's load-bearing density on
     (:func:`load_bearing_from`); below it the first frame keeps its S (the zero of ΔS)
     but not its l_c, which is a pile's."""
-    groups: dict[tuple, list[tuple[Path, dict, pd.DataFrame, dict]]] = {}
+    seen: dict[Path, Path] = {}
     for out in map(Path, outs):
+        if out.resolve() in seen:
+            raise InputError(f"{out} is given twice (as {seen[out.resolve()]}): a folder is "
+                             "one realization")
+        seen[out.resolve()] = out
+    groups: dict[tuple, list[tuple[Path, dict, pd.DataFrame, dict]]] = {}
+    for out in seen.values():
         scene, table, provenance = _read_run(out)
         key = tuple(sorted((k, v) for k, v in scene.items() if k != "seed"))
         groups.setdefault(key, []).append((out, scene, table, provenance))
-    cases = []
     for members in groups.values():
+        by_seed: dict[int, Path] = {}
+        for out, scene, *_ in members:
+            if scene["seed"] in by_seed:
+                raise InputError(f"{by_seed[scene['seed']]} and {out} are the same scene and "
+                                 f"seed {scene['seed']}: the same realization twice")
+            by_seed[scene["seed"]] = out
+    labels = _case_labels([members[0][1] for members in groups.values()])
+    cases = []
+    for members, label in zip(groups.values(), labels):
         scene = members[0][1]
         reference, rho0 = scene["reference"], float(scene["reference_density"])
         start = "relaxed" if reference == "relaxed" else "reference"
@@ -97,7 +112,6 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
                   for t in tables]
         combined = combine_realizations(tables, ["lc_over_d", "lc_geom_over_d", "S_over_Ef",
                                                  "transmission", "settled"])
-        label = f"{reference}, rho0·d² = {rho0:.3g}"
         keep = np.ones(len(combined), bool)
         if settled_only:
             keep &= combined["settled"].to_numpy() == 1.0
@@ -115,6 +129,15 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
                           [m[3] for m in members]))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
+
+
+def _case_labels(scenes: list[dict]) -> list[str]:
+    """A label per case: its reference state and ρ0, then every other scene key in which
+    the cases differ (the seed aside), so that no two cases share a label."""
+    keys = sorted(k for k in scenes[0] if k not in ("seed", "reference", "reference_density")
+                  and len({repr(s.get(k)) for s in scenes}) > 1)
+    return [", ".join([f"{s['reference']}, rho0·d² = {float(s['reference_density']):.3g}"] +
+                      [f"{k} = {s[k]!r}" for k in keys]) for s in scenes]
 
 
 def curves(cases: list[Case]) -> pd.DataFrame:
@@ -272,26 +295,33 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     if not outs:
         raise InputError("report needs at least one run folder")
     figdir = Path(figdir)
-    figdir.mkdir(parents=True, exist_ok=True)
+    # Everything that can fail on input first: the runs, the experiment and its ranges.
     cases = load_cases(outs, settled_only=settled_only, load_bearing_only=load_bearing_only)
     fits = pd.concat([case_fits(c) for c in cases], ignore_index=True)
-    figures = [("fig2_lc", plot_study_lc), ("fig4_stress", plot_study_stress)]
-    for name, plot in figures:
-        ax = plot(cases)
-        for ext in ("png", "pdf"):
-            ax.figure.savefig(figdir / f"{name}.{ext}", dpi=150, bbox_inches="tight")
-        plt.close(ax.figure)
+    figures = [("fig2_lc", lambda: plot_study_lc(cases)),
+               ("fig4_stress", lambda: plot_study_stress(cases))]
     if experiment is not None:
         data, rows = experiment_fits(experiment, experiment_ranges or [])
         fits = pd.concat([fits, rows], ignore_index=True)
-        ax = plot_experiment(data, cases)
-        for ext in ("png", "pdf"):
-            ax.figure.savefig(figdir / f"fig5_experiment.{ext}", dpi=150, bbox_inches="tight")
-        plt.close(ax.figure)
-    atomic_write_text(figdir / FITS_CSV, fits.to_csv(index=False))
-    atomic_write_text(figdir / CURVES_CSV, curves(cases).to_csv(index=False))
-    atomic_write_text(figdir / RUNS_CSV, runs_table(cases).to_csv(index=False))
-    atomic_write_text(figdir / SUMMARY_TXT, summary(cases, fits) + "\n")
+        figures.append(("fig5_experiment", lambda: plot_experiment(data, cases)))
+    # Then the set of outputs, drawn in a staging folder and moved in together, so that a
+    # failure leaves the previous report whole rather than half replaced.
+    figdir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=".wadsim-report-", dir=figdir) as staging:
+        staging = Path(staging)
+        for name, plot in figures:
+            ax = plot()
+            for ext in ("png", "pdf"):
+                ax.figure.savefig(staging / f"{name}.{ext}", dpi=150, bbox_inches="tight")
+            plt.close(ax.figure)
+        tables = {FITS_CSV: fits.to_csv(index=False),
+                  CURVES_CSV: curves(cases).to_csv(index=False),
+                  RUNS_CSV: runs_table(cases).to_csv(index=False),
+                  SUMMARY_TXT: summary(cases, fits) + "\n"}
+        for name, text in tables.items():
+            (staging / name).write_text(text)
+        for path in sorted(staging.iterdir()):
+            os.replace(path, figdir / path.name)
     return fits
 
 
