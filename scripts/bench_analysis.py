@@ -35,7 +35,7 @@ from wadsim.analysis import LoadBearingContacts
 from wadsim.model.beadpairs import near_pairs
 from wadsim.model.hertz import ContactLaw
 from wadsim.lammps.datafile import MDANALYSIS_ATOM_STYLE, write_data
-from wadsim.lammps.dumps import write_atoms_dump
+from wadsim.lammps.dumps import PAIR_COLUMNS, write_atoms_dump
 from wadsim.fibres.generate import generate_wad
 from wadsim.model.calibration import calibrate
 
@@ -60,8 +60,7 @@ with tempfile.TemporaryDirectory() as tmp:
     with open(tmp / "contacts.dump", "w") as fh:
         fh.write(f"ITEM: TIMESTEP\n1\nITEM: NUMBER OF ENTRIES\n{len(i)}\n"
                  "ITEM: BOX BOUNDS ff ff ff\n" + "".join(f"{lo} {hi}\n" for lo, hi in box) +
-                 "ITEM: ENTRIES c_wadsim_pair_ids[1] c_wadsim_pair_ids[2] c_wadsim_pairs[1] "
-                 "c_wadsim_pairs[2] c_wadsim_pairs[3] c_wadsim_pairs[4]\n")
+                 f"ITEM: ENTRIES {' '.join(PAIR_COLUMNS)}\n")
         np.savetxt(fh, rows, fmt=["%d", "%d", "%.17g", "%.17g", "%.17g", "%.17g"])
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t0 = time.perf_counter()

@@ -3,7 +3,7 @@
     python scripts/example_wad.py [OUTDIR]     (default: runs/example)
 """
 
-import sys
+import argparse
 from pathlib import Path
 
 import matplotlib
@@ -14,7 +14,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 from wadsim.fibres.generate import generate_wad  # noqa: E402
 from wadsim.study.plotting import plot_wad  # noqa: E402
 
-out = Path(sys.argv[1] if len(sys.argv) > 1 else "runs/example")
+parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+parser.add_argument("outdir", nargs="?", default="runs/example",
+                    help="folder for wad.npz and wad.png (default: %(default)s)")
+out = Path(parser.parse_args().outdir)
 # L_p = 20 d in a 5 L_p × 5 L_p box, 1500 L_p of fibre (the paper's proportions), generated
 # at half the paper's reference density.
 wad = generate_wad(persistence_length=20, seed=1)

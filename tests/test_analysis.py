@@ -13,7 +13,8 @@ from wadsim.analysis import LoadBearingContacts
 from wadsim.model.beadpairs import near_pairs
 from wadsim.model.hertz import ContactLaw
 from wadsim.lammps.datafile import MDANALYSIS_ATOM_STYLE, write_data
-from wadsim.lammps.dumps import read_atoms_dump, read_pairs_dump, write_atoms_dump
+from wadsim.lammps.dumps import (PAIR_COLUMNS, read_atoms_dump, read_pairs_dump,
+                                 write_atoms_dump)
 from wadsim.errors import ConsistencyError, FileFormatError
 from wadsim.model.calibration import calibrate
 from wadsim.fibres.wad import Wad
@@ -48,9 +49,7 @@ def _write_pairs_dump(path, step, positions, fibre_id, contour, scale=1.0, drop=
                    for a, b, d, (x, y, z) in zip(i, j, r, f))   # LAMMPS may list j first
     path.write_text(f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ENTRIES\n{len(i)}\n"
                     "ITEM: BOX BOUNDS ff ff ff\n0 40\n0 40\n0 12\n"
-                    "ITEM: ENTRIES c_wadsim_pair_ids[1] c_wadsim_pair_ids[2] "
-                    "c_wadsim_pairs[1] c_wadsim_pairs[2] c_wadsim_pairs[3] c_wadsim_pairs[4]\n"
-                    + rows)
+                    f"ITEM: ENTRIES {' '.join(PAIR_COLUMNS)}\n" + rows)
     return path
 
 
@@ -81,13 +80,13 @@ def test_known_crossings_and_segments_per_frame(hand_run):
     assert res["lc_count_over_d"].iloc[0] == pytest.approx(wad.total_length / 6)
     seg = ana.results.segments
     load0 = seg[(seg["frame"] == 0) & (seg["network"] == "load")]
-    assert load0["length"].tolist() == pytest.approx([7.0, 18.0], abs=1e-9)
+    assert load0["length_over_d"].tolist() == pytest.approx([7.0, 18.0], abs=1e-9)
     assert res["n_dangling"].tolist() == [8, 6]
     cross = ana.results.crossings
-    assert cross.loc[cross["frame"] == 0, "s_a"].tolist() == pytest.approx([5, 12, 30],
+    assert cross.loc[cross["frame"] == 0, "s_a_over_d"].tolist() == pytest.approx([5, 12, 30],
                                                                             abs=1e-9)
     # The three crossings press equally (same overlap 0.02 d at one bead pair each).
-    f = cross.loc[cross["frame"] == 0, "force"].to_numpy()
+    f = cross.loc[cross["frame"] == 0, "force_over_Efd2"].to_numpy()
     np.testing.assert_allclose(f, LAW.magnitude(np.array([0.98]))[0], rtol=1e-12)
 
 

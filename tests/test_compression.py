@@ -206,7 +206,7 @@ def test_run_writes_results_checked_against_lammps(unrelaxed):
     segments = pd.read_csv(out / "segments.csv")
     load_last = segments[(segments["frame"] == last["frame"]) & (segments["network"] == "load")]
     assert len(load_last) == last["n_segments"]
-    assert load_last["length"].mean() == pytest.approx(last["lc_over_d"])
+    assert load_last["length_over_d"].mean() == pytest.approx(last["lc_over_d"])
 
 
 def test_analysis_of_a_tampered_contact_dump_fails(unrelaxed, tmp_path):

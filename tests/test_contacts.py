@@ -67,11 +67,12 @@ def test_two_straight_fibres_cross_once_at_any_angle(angle_deg, b):
     assert len(table) == 1
     row = table.iloc[0]
     assert (row.fibre_a, row.fibre_b) == (0, 1)
-    assert row.s_a == pytest.approx(40.0, abs=1e-9)
-    assert row.s_b == pytest.approx(40.0, abs=1e-9)
-    assert row.z == pytest.approx(0.485, abs=1e-9)
+    assert row.s_a_over_d == pytest.approx(40.0, abs=1e-9)
+    assert row.s_b_over_d == pytest.approx(40.0, abs=1e-9)
+    assert row.z_over_d == pytest.approx(0.485, abs=1e-9)
     # Net force on the lower fibre: straight down, the sum of its bead-pair forces.
-    assert row.fz < 0 and abs(row.fx) < 1e-12 * abs(row.fz) + 1e-18
+    assert row.fz_over_Efd2 < 0
+    assert abs(row.fx_over_Efd2) < 1e-12 * abs(row.fz_over_Efd2) + 1e-18
     if angle_deg == 1:
         assert row.n_pairs > 20
 
@@ -84,17 +85,17 @@ def test_known_crossings_and_segments():
     crossers = [line([x, -10, 0.98], [0, 1, 0], 41) for x in (5.0, 12.0, 30.0)]
     table, (pos, fid, s) = crossings_of([base, *crossers])
     assert table[["fibre_a", "fibre_b"]].values.tolist() == [[0, 1], [0, 2], [0, 3]]
-    np.testing.assert_allclose(table["s_a"], [5, 12, 30], atol=1e-9)
-    np.testing.assert_allclose(table["s_b"], [10, 10, 10], atol=1e-9)
+    np.testing.assert_allclose(table["s_a_over_d"], [5, 12, 30], atol=1e-9)
+    np.testing.assert_allclose(table["s_b_over_d"], [10, 10, 10], atol=1e-9)
     start = np.array([0.0, 0, 0, 0])
     end = np.array([40.0, 20, 20, 20])
     seg, dangling = segments(*contact_points(table), start, end)
     assert seg["fibre"].tolist() == [0, 0]
-    np.testing.assert_allclose(seg["length"], [7, 18], atol=1e-9)
+    np.testing.assert_allclose(seg["length_over_d"], [7, 18], atol=1e-9)
     assert len(dangling) == 8
-    np.testing.assert_allclose(dangling.loc[dangling["fibre"] == 0, "length"], [5, 10],
+    np.testing.assert_allclose(dangling.loc[dangling["fibre"] == 0, "length_over_d"], [5, 10],
                                atol=1e-9)
-    assert mean_length(seg["length"]) == pytest.approx(12.5)
+    assert mean_length(seg["length_over_d"]) == pytest.approx(12.5)
     assert count_length(100.0, 3) == pytest.approx(100 / 6)
 
 
@@ -122,7 +123,7 @@ def test_intermittent_contact_merges_only_while_the_fibres_stay_close(height, am
     else:
         # Each trough is one crossing, at the trough along the straight fibre (to within a
         # bead spacing: the wavy fibre's beads do not sit on the troughs).
-        np.testing.assert_allclose(table["s_a"] - 1.0, np.arange(0, 25, 8.0), atol=B)
+        np.testing.assert_allclose(table["s_a_over_d"] - 1.0, np.arange(0, 25, 8.0), atol=B)
 
 
 def test_a_fibre_crossing_itself_is_one_self_contact():
@@ -140,10 +141,10 @@ def test_a_fibre_crossing_itself_is_one_self_contact():
     assert len(table) == 1
     row = table.iloc[0]
     assert row.fibre_a == row.fibre_b == 0
-    loop = row.s_b - row.s_a
+    loop = row.s_b_over_d - row.s_a_over_d
     assert loop == pytest.approx(2 * np.pi * 5, rel=0.02)
     seg, dangling = segments(*contact_points(table), [0.0], [s[-1]])
-    np.testing.assert_allclose(seg["length"], [loop])
+    np.testing.assert_allclose(seg["length_over_d"], [loop])
     assert len(dangling) == 2
 
 
@@ -153,7 +154,7 @@ def test_bonded_neighbours_and_a_lone_straight_fibre_have_no_contacts():
     assert len(table) == 0
     seg, dangling = segments(*contact_points(table), [0.0], [29.7])
     assert len(seg) == len(dangling) == 0
-    assert math.isnan(mean_length(seg["length"]))
+    assert math.isnan(mean_length(seg["length_over_d"]))
     assert math.isnan(count_length(100.0, 0))
 
 
@@ -232,8 +233,8 @@ def test_random_contact_law_on_phantom_fibres():
     fibres = isotropic_lines(side, rho, b, seed=11)
     table, (pos, fid, s) = crossings_of(fibres, b)
     rho_actual = sum((len(f) - 1) * b for f in fibres) / side**3
-    inner = table[np.all((table[["x", "y", "z"]] > 1) & (table[["x", "y", "z"]] < side - 1),
-                         axis=1)]
+    point = table[["x_over_d", "y_over_d", "z_over_d"]]
+    inner = table[np.all((point > 1) & (point < side - 1), axis=1)]
     mid = 0.5 * (pos[1:] + pos[:-1])
     bond_inner = np.all((mid > 1) & (mid < side - 1), axis=1) & (fid[1:] == fid[:-1])
     inner_length = np.count_nonzero(bond_inner) * b
@@ -246,4 +247,4 @@ def test_random_contact_law_on_phantom_fibres():
     seg, _ = segments(*contact_points(table), starts, ends)
     rate = 2 * len(table) / np.sum(ends - starts)
     expected = poisson_interior_mean(rate, ends - starts)
-    assert mean_length(seg["length"]) == pytest.approx(expected, rel=0.05)
+    assert mean_length(seg["length_over_d"]) == pytest.approx(expected, rel=0.05)

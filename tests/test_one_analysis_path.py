@@ -61,7 +61,7 @@ def test_open_run_gives_the_results_of_wadsim_analyze(analysed):
                                   crossings["load_bearing"].to_numpy())
     # The floor is the reference frame's mean crossing force times the fraction.
     ref = int(np.flatnonzero(frames["stage"] == "reference")[0])
-    mean_ref = res.crossings.loc[res.crossings["frame"] == ref, "force"].mean()
+    mean_ref = res.crossings.loc[res.crossings["frame"] == ref, "force_over_Efd2"].mean()
     assert res.force_floor == pytest.approx(FLOOR_FRACTION * mean_ref, rel=1e-12)
 
 

@@ -3,6 +3,7 @@ resumes from its last checkpoint and ends bit-identical to an uninterrupted run.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -24,8 +25,12 @@ SMOKE = Scene.preset("smoke")
 def test_same_scene_and_seed_give_bit_identical_inputs(tmp_path):
     build(SMOKE, tmp_path / "a")
     build(SMOKE, tmp_path / "b")
-    for name in ("wad.data", "in.wad", "scene.toml", "build.json"):
+    for name in ("wad.data", "in.wad", "scene.toml"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    # The build records agree on everything but when and how each build was made.
+    a, b = (json.loads((tmp_path / k / "build.json").read_text()) for k in ("a", "b"))
+    assert a.pop("provenance").keys() == b.pop("provenance").keys()
+    assert a == b
 
 
 def test_a_fresh_build_has_no_resume_point(tmp_path):

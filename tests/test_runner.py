@@ -127,6 +127,23 @@ def test_deck_without_thermo_is_an_error(tmp_path):
                     require_thermo=False).thermo.empty
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_any_lammps_input_runs_and_returns_its_thermo(tmp_path, backend):
+    # A plain LAMMPS input, no wadsim blocks: its thermo comes from the log. An ideal gas
+    # (no forces) of N = 108 atoms created at T = 0.1 keeps T and its kinetic energy,
+    # (3N − 3)/2·T, which LJ units print per atom: (3/2)(N − 1)/N·T (to the log's digits).
+    deck = tmp_path / "in.gas"
+    deck.write_text("units lj\natom_style atomic\nlattice fcc 0.8442\n"
+                    "region box block 0 3 0 3 0 3\ncreate_box 1 box\ncreate_atoms 1 box\n"
+                    "mass 1 1.0\npair_style zero 2.5\npair_coeff * *\n"
+                    "velocity all create 0.1 4928459 loop geom\nfix 1 all nve\n"
+                    "thermo_style custom step ke temp\nthermo 10\nrun 50\n")
+    result = run_deck(deck, tmp_path, backend=backend, quiet=True)
+    assert result.thermo["step"].tolist() == [0, 10, 20, 30, 40, 50]
+    np.testing.assert_allclose(result.thermo["Temp"], 0.1, rtol=1e-9)
+    np.testing.assert_allclose(result.thermo["KinEng"], 1.5 * 107 / 108 * 0.1, rtol=1e-5)
+
+
 def test_bad_backend_arguments(tmp_path):
     with pytest.raises(InputError, match="backend must be"):
         make_runner("gpu")

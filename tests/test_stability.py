@@ -181,7 +181,7 @@ def test_soft_contacts_stop_where_hertz_says_their_overlap_passes_the_guard(tmp_
         warnings.simplefilter("ignore")
         run(tmp_path / "base", base, quiet=True)
     crossings = pd.read_csv(tmp_path / "base" / "crossings.csv")
-    deepest = crossings.loc[crossings["frame"] == crossings["frame"].max(), "max_overlap"].max()
+    deepest = crossings.loc[crossings["frame"] == crossings["frame"].max(), "max_overlap_over_d"].max()
     predicted = deepest * 100 ** (2 / 3)
     limit = deckmod.max_overlap(base.generation.bead_spacing)
     assert predicted > 2 * limit      # far past the guard, not a marginal case

@@ -100,7 +100,8 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     table = analyze(args.output,
                     threshold=DEFAULT_THRESHOLD if args.threshold is None else args.threshold,
                     floor_fraction=DEFAULT_FLOOR_FRACTION if args.floor_fraction is None
-                    else args.floor_fraction, verbose=not args.quiet)
+                    else args.floor_fraction,
+                    verbose=not args.quiet and sys.stderr.isatty())
     _print_results(table)
     print(f"results written to {args.output}/results.csv (segments.csv, crossings.csv, "
           "thresholds.csv beside it)")
@@ -129,14 +130,21 @@ def _add_scene_arguments(parser: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m wadsim", description=__doc__.split("\n")[0])
     parser.add_argument("--version", action="version", version=f"wadsim {__version__}")
+    # -q/-v on every subcommand: quiet hides progress bars and the log, verbose shows more.
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress bars, only warnings and errors")
+    common.add_argument("-v", "--verbose", action="store_true", help="log more detail")
     sub = parser.add_subparsers(dest="command", required=True)
-    info = sub.add_parser("info", help="versions, and a check of every LAMMPS style wadsim needs")
+    info = sub.add_parser("info", parents=[common],
+                          help="versions, and a check of every LAMMPS style wadsim needs")
     info.add_argument("--external", action="store_true",
                       help="check the lmp executable (WADSIM_LMP or lmp) instead of the "
                            "Python module; implied when WADSIM_LMP is set")
     info.set_defaults(func=_cmd_info)
-    verify = sub.add_parser("verify", help="run the fibre-model verification scenes against "
-                                           "beam theory and Hertz contact")
+    verify = sub.add_parser("verify", parents=[common],
+                            help="run the fibre-model verification scenes against "
+                            "beam theory and Hertz contact")
     verify.add_argument("--bead-spacing", type=float, nargs="+", default=[0.5, 1.0],
                         help="bead spacings b/d to verify (default: 0.5 1.0)")
     verify.add_argument("--scenes", nargs="+", help="run only these scenes")
@@ -144,21 +152,23 @@ def build_parser() -> argparse.ArgumentParser:
                         help="CSV file for the table (default: verification.csv)")
     verify.add_argument("--workdir", help="keep the LAMMPS runs in this folder")
     verify.set_defaults(func=_cmd_verify)
-    build = sub.add_parser("build", help="generate a wad and write the LAMMPS inputs of its "
-                                         "compression run (then: cd OUT && lmp -in in.wad)")
+    build = sub.add_parser("build", parents=[common],
+                           help="generate a wad and write the LAMMPS inputs of its "
+                                "compression run (then: cd OUT && lmp -in in.wad)")
     _add_scene_arguments(build)
     build.add_argument("--force", action="store_true",
                        help="the folder holds a run: remove that run's files and build anew")
     build.set_defaults(func=_cmd_build)
-    run = sub.add_parser("run", help="build (if needed) and run a compression; skips a "
-                                     "complete run")
+    run = sub.add_parser("run", parents=[common],
+                         help="build (if needed) and run a compression; skips a complete run")
     _add_scene_arguments(run)
     run.add_argument("--backend", choices=["python", "subprocess"],
-                     help="LAMMPS in-process (default) or as lmp/WADSIM_LMP subprocess")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+                     help="LAMMPS through its Python module (default) or as an "
+                          "lmp/WADSIM_LMP subprocess")
     run.set_defaults(func=_cmd_run)
-    analyze = sub.add_parser("analyze", help="load-bearing contacts, segment lengths l_c and "
-                                             "stress of every frame of a complete run")
+    analyze = sub.add_parser("analyze", parents=[common],
+                             help="load-bearing contacts, segment lengths l_c and stress of "
+                                  "every frame of a complete run")
     analyze.add_argument("output", help="run folder (as given to build/run -o)")
     analyze.add_argument("--threshold", type=float,
                          help="a crossing carries load above this fraction of the frame's "
@@ -166,10 +176,10 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument("--floor-fraction", type=float,
                          help="and above this fraction of the mean crossing force of the "
                               "reference frame (default 0.01)")
-    analyze.add_argument("--quiet", action="store_true", help="no progress bar")
     analyze.set_defaults(func=_cmd_analyze)
-    rep = sub.add_parser("report", help="combine runs into cases, fit l_c(rho) and S(rho) "
-                                        "regimes, draw Figs. 2 and 4")
+    rep = sub.add_parser("report", parents=[common],
+                         help="combine runs into cases, fit l_c(rho) and S(rho) regimes, "
+                              "draw Figs. 2 and 4")
     rep.add_argument("runs", nargs="+", help="run folders (realizations are grouped by scene)")
     rep.add_argument("-o", "--output", required=True, help="folder for fits.csv and figures")
     rep.add_argument("--experiment", help="CSV of measured stress: columns rho_over_rho0, S "
@@ -189,7 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logger = logging.getLogger("wadsim")
-    logger.setLevel(logging.WARNING if getattr(args, "quiet", False) else logging.INFO)
+    logger.setLevel(logging.WARNING if args.quiet else
+                    logging.DEBUG if args.verbose else logging.INFO)
     if not logger.handlers:
         handler = logging.StreamHandler()
         handler.setFormatter(logging.Formatter("wadsim: %(message)s"))

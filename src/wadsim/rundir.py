@@ -94,7 +94,7 @@ class Provenance:
     wadsim_version: str
     git_commit: str           # of the wadsim source tree, "+dirty" if it had changes; "" if none
     python_version: str
-    lammps_version: str       # of the LAMMPS Python module (the in-process backend)
+    lammps_version: str       # of the LAMMPS Python module (the python backend)
     lammps_build: str         # its OS, compiler, MPI support and packages
     command_line: str
     created_utc: str

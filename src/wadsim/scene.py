@@ -7,6 +7,7 @@ which parameter is wrong and what range it must lie in.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -205,3 +206,62 @@ def _unresolved_generation(current: GenerationParameters, flat: dict) -> dict:
                 values[key] = None
     values.update({k: v for k, v in flat.items() if k in values})
     return values
+
+
+# -- the scene keys as a table (the README's, generated so that it cannot drift) ------------
+
+
+def _attribute_docs(cls) -> dict[str, str]:
+    """``name: description`` of each field, from the class docstring's Attributes section."""
+    text = (cls.__doc__ or "").split("Attributes\n    ----------\n", 1)[-1]
+    docs: dict[str, list[str]] = {}
+    name = None
+    for line in text.splitlines():
+        if line.startswith("    ") and not line.startswith("        ") and " : " in line:
+            name = line.strip().split(" : ")[0]
+            docs[name] = []
+        elif name and line.startswith("        "):
+            docs[name].append(line.strip())
+    return {k: " ".join(v) for k, v in docs.items()}
+
+
+def _summary(description: str) -> str:
+    """The first sentence and the allowed range of a field's description."""
+    description = description.replace("``", "`")
+    first = re.split(r"(?<=\.)\s+(?=[A-Z`(])", description, maxsplit=1)[0].rstrip(".")
+    found = re.search(r"Range ((?:0 or )?[\[(][^\])]*[\])])", description)
+    return first + (f"; range {found.group(1)}" if found and found.group(1) not in first
+                    else "")
+
+
+def key_table(scene: "Scene | None" = None) -> list[dict[str, str]]:
+    """One row per scene key: ``key``, ``group``, ``default`` (in ``scene``, by default
+    the defaults) and ``meaning`` (with unit and range, from the parameter classes)."""
+    scene = scene or Scene()
+    rows = []
+    for group, klass in (("generation", GenerationParameters), ("model", ModelParameters),
+                         ("protocol", ProtocolParameters)):
+        docs = _attribute_docs(klass)
+        values = getattr(scene, group).to_dict()
+        derived = derived_defaults(scene.generation.persistence_length,
+                                   scene.generation.bead_spacing,
+                                   scene.generation.reference_density)
+        for field in fields(klass):
+            value = values[field.name]
+            default = "not set" if value is None else \
+                f"{value!r} (derived)" if group == "generation" and field.name in derived \
+                else repr(value)
+            rows.append({"key": field.name, "group": group, "default": default,
+                         "meaning": _summary(docs.get(field.name, ""))})
+    return rows
+
+
+def key_table_markdown() -> str:
+    """The scene keys as a Markdown table (the README's)."""
+    lines = ["| key | default | meaning |", "|---|---|---|"]
+    for row in key_table():
+        meaning = row["meaning"].replace("|", "\\|")
+        lines.append(f"| `{row['key']}` | {row['default']} | {meaning} |")
+    aliases = ", ".join(f"`{a}` for `{k}`" for a, k in ALIASES.items())
+    lines += ["", f"Also accepted: {aliases}; `rho_max_d2` for `compaction_ratio`·ρ0."]
+    return "\n".join(lines) + "\n"

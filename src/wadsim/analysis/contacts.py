@@ -65,8 +65,9 @@ def crossing_labels(pairs: BeadPairs, fibre_id: np.ndarray) -> np.ndarray:
 
 
 #: Columns of the crossings table (one row per fibre crossing).
-CROSSING_COLUMNS = ("fibre_a", "fibre_b", "s_a", "s_b", "x", "y", "z", "fx", "fy", "fz",
-                    "force", "n_pairs", "max_overlap")
+CROSSING_COLUMNS = ("fibre_a", "fibre_b", "s_a_over_d", "s_b_over_d", "x_over_d", "y_over_d",
+                    "z_over_d", "fx_over_Efd2", "fy_over_Efd2", "fz_over_Efd2",
+                    "force_over_Efd2", "n_pairs", "max_overlap_over_d")
 
 
 def merge_crossings(pairs: BeadPairs, is_contact: np.ndarray, forces: np.ndarray,
@@ -76,9 +77,10 @@ def merge_crossings(pairs: BeadPairs, is_contact: np.ndarray, forces: np.ndarray
     ``labels`` (:func:`crossing_labels`); ``forces`` (one row per contact, on bead i).
 
     Columns :data:`CROSSING_COLUMNS`: fibres a ≤ b, force-weighted contour positions
-    s_a, s_b [d] and point x, y, z (midpoint of the bead centres) [d], the vector sum of
-    the pair forces on fibre a, its magnitude ``force`` [E_f·d²], the number of bead pairs
-    and the deepest overlap [d]. Rows are sorted by (fibre_a, fibre_b, s_a).
+    ``s_a_over_d``, ``s_b_over_d`` and point ``x_over_d``... (midpoint of the bead
+    centres), the vector sum of the pair forces on fibre a ``fx_over_Efd2``... and its
+    magnitude ``force_over_Efd2``, the number of bead pairs and the deepest overlap
+    ``max_overlap_over_d``. Rows are sorted by (fibre_a, fibre_b, s_a).
     """
     ci, cj = pairs.i[is_contact], pairs.j[is_contact]
     if len(ci) == 0:
@@ -101,20 +103,21 @@ def merge_crossings(pairs: BeadPairs, is_contact: np.ndarray, forces: np.ndarray
     out = {
         "fibre_a": fibre_a,
         "fibre_b": fibre_b,
-        "s_a": np.bincount(group, w * contour[ci], k) / wsum,
-        "s_b": np.bincount(group, w * contour[cj], k) / wsum,
+        "s_a_over_d": np.bincount(group, w * contour[ci], k) / wsum,
+        "s_b_over_d": np.bincount(group, w * contour[cj], k) / wsum,
     }
-    for axis, name in enumerate("xyz"):
+    for axis, name in enumerate(("x_over_d", "y_over_d", "z_over_d")):
         out[name] = np.bincount(group, w * mid[:, axis], k) / wsum
-    for axis, name in enumerate(("fx", "fy", "fz")):
+    for axis, name in enumerate(("fx_over_Efd2", "fy_over_Efd2", "fz_over_Efd2")):
         out[name] = np.bincount(group, forces[:, axis], k)
-    out["force"] = np.sqrt(out["fx"]**2 + out["fy"]**2 + out["fz"]**2)
+    out["force_over_Efd2"] = np.sqrt(out["fx_over_Efd2"]**2 + out["fy_over_Efd2"]**2
+                                     + out["fz_over_Efd2"]**2)
     out["n_pairs"] = count
     overlap = np.zeros(k)
     np.maximum.at(overlap, group, diameter - pairs.distance[is_contact])
-    out["max_overlap"] = overlap
+    out["max_overlap_over_d"] = overlap
     table = pd.DataFrame(out)
-    return table.sort_values(["fibre_a", "fibre_b", "s_a"], kind="stable",
+    return table.sort_values(["fibre_a", "fibre_b", "s_a_over_d"], kind="stable",
                              ignore_index=True)
 
 

@@ -39,8 +39,8 @@ from ..protocol.frames import physics_warnings
 from ..rundir import CROSSINGS_CSV, RESULTS_CSV, SEGMENTS_CSV, THRESHOLDS_CSV, RunDir
 from ..validation import check_range
 from .contacts import crossing_labels, load_bearing, merge_crossings
-from .segments import (contact_points, count_length, exponential_test, mean_length,
-                       segments)
+from .segments import (SEGMENT_COLUMNS, contact_points, count_length, exponential_test,
+                       mean_length, segments)
 
 DEFAULT_THRESHOLD = 0.05
 DEFAULT_FLOOR_FRACTION = 0.01
@@ -107,8 +107,8 @@ class LoadBearingContacts(AnalysisBase):
         ``n_dangling``, ``dangling_mean_over_d``, ``segment_cv`` and ``expon_pvalue``
         (load-bearing segments against an exponential law), ``lammps_checked``.
     results.segments : pandas.DataFrame
-        Every segment: ``frame, network ("load" | "geometric"), fibre, s_start, s_end,
-        length`` [d].
+        Every segment: ``frame, network ("load" | "geometric")`` and
+        :data:`wadsim.analysis.segments.SEGMENT_COLUMNS` (contour positions and length [d]).
     results.crossings : pandas.DataFrame
         Every crossing: ``frame`` and :data:`wadsim.analysis.contacts.CROSSING_COLUMNS`, plus
         ``load_bearing``.
@@ -165,7 +165,7 @@ class LoadBearingContacts(AnalysisBase):
             return 0.0
         ts = self._trajectory[self.reference_frame]
         *_, crossings = self._contacts(int(ts.data.get("step", ts.frame)))
-        scale = float(crossings["force"].mean()) if len(crossings) else float("nan")
+        scale = float(crossings["force_over_Efd2"].mean()) if len(crossings) else float("nan")
         return self.floor_fraction * scale if np.isfinite(scale) else 0.0
 
     def _contacts(self, step: int):
@@ -185,7 +185,7 @@ class LoadBearingContacts(AnalysisBase):
         step = int(self._ts.data.get("step", frame))
         floor = self.results.force_floor
         positions, pairs, is_contact, forces, labels, crossings = self._contacts(step)
-        crossings["load_bearing"] = load_bearing(crossings["force"].to_numpy(),
+        crossings["load_bearing"] = load_bearing(crossings["force_over_Efd2"].to_numpy(),
                                                  self.threshold, floor)
         checked = False
         if self.pair_dumps is not None:
@@ -196,38 +196,38 @@ class LoadBearingContacts(AnalysisBase):
         load = crossings[crossings["load_bearing"].to_numpy()]
         seg, dangling = segments(*contact_points(load), self.fibre_start, self.fibre_end)
         geo_seg, _ = segments(*contact_points(crossings), self.fibre_start, self.fibre_end)
-        lengths = seg["length"].to_numpy()
+        lengths = seg["length_over_d"].to_numpy()
         cv, pvalue = exponential_test(lengths, n_samples=self.exponential_samples) \
             if self.exponential_samples else (float("nan"), float("nan"))
         self._rows.append({
             "frame": frame, "step": step, "n_bead_contacts": int(is_contact.sum()),
             "n_geom_contacts": len(crossings), "n_load_contacts": len(load),
             "n_self_contacts": int((load["fibre_a"] == load["fibre_b"]).sum()),
-            "mean_crossing_force_over_Efd2": float(crossings["force"].mean())
+            "mean_crossing_force_over_Efd2": float(crossings["force_over_Efd2"].mean())
             if len(crossings) else float("nan"),
             "lc_over_d": mean_length(lengths),
-            "lc_geom_over_d": mean_length(geo_seg["length"].to_numpy()),
+            "lc_geom_over_d": mean_length(geo_seg["length_over_d"].to_numpy()),
             "lc_count_over_d": count_length(self.total_length, len(load)),
             "lc_geom_count_over_d": count_length(self.total_length, len(crossings)),
             "n_segments": len(seg), "n_dangling": len(dangling),
-            "dangling_mean_over_d": mean_length(dangling["length"].to_numpy()),
+            "dangling_mean_over_d": mean_length(dangling["length_over_d"].to_numpy()),
             "segment_cv": cv, "expon_pvalue": pvalue, "lammps_checked": checked,
         })
         for network, table in (("load", seg), ("geometric", geo_seg)):
             self._segments.append(table.assign(frame=frame, network=network))
         self._crossings.append(crossings.assign(frame=frame))
-        force = crossings["force"].to_numpy()
+        force = crossings["force_over_Efd2"].to_numpy()
         for t in self.thresholds:
             mask = load_bearing(force, t, floor)
             tseg, _ = segments(*contact_points(crossings[mask]), self.fibre_start,
                                self.fibre_end)
             self._thresholds.append({
                 "frame": frame, "threshold": t, "n_load_contacts": int(mask.sum()),
-                "lc_over_d": mean_length(tseg["length"].to_numpy()),
+                "lc_over_d": mean_length(tseg["length_over_d"].to_numpy()),
                 "lc_count_over_d": count_length(self.total_length, int(mask.sum()))})
 
     def _conclude(self):
-        seg_cols = ["frame", "network", "fibre", "s_start", "s_end", "length"]
+        seg_cols = ["frame", "network", *SEGMENT_COLUMNS]
         self.results.frames = pd.DataFrame(self._rows)
         self.results.segments = pd.concat(self._segments, ignore_index=True)[seg_cols] \
             if self._segments else pd.DataFrame(columns=seg_cols)
@@ -300,7 +300,7 @@ class LoadBearingContacts(AnalysisBase):
                 f"{lmp_forces[k].tolist()})")
         lmp_crossings = merge_crossings(pairs, is_contact, lmp_forces, labels, self.fibre_id,
                                         self.contour, positions, d)
-        lmp_load = load_bearing(lmp_crossings["force"].to_numpy(), self.threshold,
+        lmp_load = load_bearing(lmp_crossings["force_over_Efd2"].to_numpy(), self.threshold,
                                 self.results.force_floor)
         same = (len(lmp_crossings) == len(crossings)
                 and np.array_equal(lmp_crossings[["fibre_a", "fibre_b"]].to_numpy(),

@@ -17,14 +17,14 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-SEGMENT_COLUMNS = ("fibre", "s_start", "s_end", "length")
+SEGMENT_COLUMNS = ("fibre", "s_start_over_d", "s_end_over_d", "length_over_d")
 
 
 def contact_points(crossings: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     """(fibre, s) of the two contact points of every crossing."""
     fibre = np.concatenate([crossings["fibre_a"].to_numpy(np.int64),
                             crossings["fibre_b"].to_numpy(np.int64)])
-    s = np.concatenate([crossings["s_a"].to_numpy(float), crossings["s_b"].to_numpy(float)])
+    s = np.concatenate([crossings["s_a_over_d"].to_numpy(float), crossings["s_b_over_d"].to_numpy(float)])
     return fibre, s
 
 
@@ -41,8 +41,9 @@ def segments(fibre: np.ndarray, s: np.ndarray, fibre_start: np.ndarray,
     order = np.lexsort((s, fibre))
     fibre, s = fibre[order], s[order]
     inner = np.flatnonzero(fibre[1:] == fibre[:-1])
-    seg = pd.DataFrame({"fibre": fibre[inner], "s_start": s[inner], "s_end": s[inner + 1]})
-    seg["length"] = seg["s_end"] - seg["s_start"]
+    seg = pd.DataFrame({"fibre": fibre[inner], "s_start_over_d": s[inner],
+                        "s_end_over_d": s[inner + 1]})
+    seg["length_over_d"] = seg["s_end_over_d"] - seg["s_start_over_d"]
     if len(fibre):
         first = np.concatenate([[True], fibre[1:] != fibre[:-1]])
         last = np.concatenate([fibre[1:] != fibre[:-1], [True]])
@@ -51,11 +52,12 @@ def segments(fibre: np.ndarray, s: np.ndarray, fibre_start: np.ndarray,
     fs, fe = fibre[first], fibre[last]
     dangling = pd.DataFrame({
         "fibre": np.concatenate([fs, fe]),
-        "s_start": np.concatenate([np.asarray(fibre_start, float)[fs], s[last]]),
-        "s_end": np.concatenate([s[first], np.asarray(fibre_end, float)[fe]]),
+        "s_start_over_d": np.concatenate([np.asarray(fibre_start, float)[fs], s[last]]),
+        "s_end_over_d": np.concatenate([s[first], np.asarray(fibre_end, float)[fe]]),
     })
-    dangling["length"] = dangling["s_end"] - dangling["s_start"]
-    dangling = dangling.sort_values(["fibre", "s_start"], kind="stable", ignore_index=True)
+    dangling["length_over_d"] = dangling["s_end_over_d"] - dangling["s_start_over_d"]
+    dangling = dangling.sort_values(["fibre", "s_start_over_d"], kind="stable",
+                                    ignore_index=True)
     return seg, dangling
 
 

@@ -67,7 +67,8 @@ class GenerationParameters:
         checked for overlap; ``None`` means 3·b, the 1-4 neighbours the model excludes from
         contacts, so every pair the model lets touch starts apart. Range [b, 10].
     max_attempts : int
-        Redraws of a step whose beads overlap before the fibre is ended there. [1, 10000]
+        Redraws of a step (it would overlap, or leave the slab) before the walk backtracks.
+        Range [1, 10000].
     seed : int
         Seed of the random generator; the same seed gives a bit-identical wad.
     """

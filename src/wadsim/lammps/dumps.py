@@ -8,10 +8,10 @@ the same files again here, in float64, and checks they agree with what MDAnalysi
 Two kinds of snapshot per frame (see :func:`wadsim.protocol.compression.record_lines`):
 
 ``atoms.NNNN.dump``
-    ``write_dump custom``: ``ITEM: ATOMS id mol x y z``, sorted by id, %.17g.
+    ``write_dump custom``: ``ITEM: ATOMS id mol type x y z radius``, sorted by id, %.17g.
 ``contacts.NNNN.dump``
-    ``write_dump local``: ``patom1 patom2 dist fx fy fz`` of every bead pair within the
-    pair cutoff (``compute pair/local``); the force is the one on ``patom1``.
+    ``write_dump local``: :data:`PAIR_COLUMNS` of every bead pair within the pair cutoff
+    (``compute pair/local``); the force is the one on ``atom1``.
 """
 
 from __future__ import annotations
@@ -107,9 +107,10 @@ def read_atoms_dump(path: str | os.PathLike) -> AtomsSnapshot:
                          positions=np.ascontiguousarray(table[["x", "y", "z"]].to_numpy()))
 
 
-#: Column names of the contacts dump, as the deck writes them.
-PAIR_COLUMNS = ("c_wadsim_pair_ids[1]", "c_wadsim_pair_ids[2]", "c_wadsim_pairs[1]",
-                "c_wadsim_pairs[2]", "c_wadsim_pairs[3]", "c_wadsim_pairs[4]")
+#: Column names of the contacts dump, as the deck writes them (``modify colname``): the two
+#: atom IDs, the centre distance and the force on the first atom.
+PAIR_COLUMNS = ("atom1", "atom2", "distance_over_d", "fx_over_Efd2", "fy_over_Efd2",
+                "fz_over_Efd2")
 
 
 def read_pairs_dump(path: str | os.PathLike) -> PairsSnapshot:

@@ -33,8 +33,9 @@ from pathlib import Path
 import pandas as pd
 from tqdm.auto import tqdm
 
-from . import deck as deckmod
 from ..errors import DependencyError, InputError, LammpsRunError, RunInterrupted
+from . import deck as deckmod
+from .env import import_lammps
 from .pymodule import DEPENDENCY_EXIT
 from .thermo import first_nonfinite, last_step, read_thermo
 
@@ -75,6 +76,19 @@ class RunResult:
     thermo: pd.DataFrame
     wall_time_s: float
     backend: str
+
+
+def _log_thermo(log_path: Path) -> pd.DataFrame:
+    """The thermo output of every run in a LAMMPS log, one table (the LAMMPS package's own
+    log reader; columns as LAMMPS names them, ``Step`` as ``step``); empty without any."""
+    import_lammps()                      # the package needs its MPI library first
+    from lammps.formats import LogFile
+
+    if not log_path.is_file():
+        return pd.DataFrame()
+    runs = [pd.DataFrame(run) for run in LogFile(str(log_path)).runs]
+    thermo = pd.concat(runs, ignore_index=True) if runs else pd.DataFrame()
+    return thermo.rename(columns={"Step": "step"})
 
 
 class _StopSignal(BaseException):
@@ -209,13 +223,18 @@ class LammpsRunner(ABC):
         self.quiet = quiet
 
     def run(self, deck: deckmod.Deck | str | os.PathLike, workdir: str | os.PathLike, *,
-            total_steps: int | None = None, require_thermo: bool = True,
+            total_steps: int | None = None, require_thermo: bool | None = None,
             append_thermo: bool = False) -> RunResult:
-        """Run ``deck`` (a :class:`~wadsim.lammps.deck.Deck` or a deck file) in ``workdir``.
+        """Run ``deck`` (a :class:`~wadsim.lammps.deck.Deck` or any LAMMPS input file) in
+        ``workdir``.
 
-        A :class:`~wadsim.lammps.deck.Deck` is written to ``workdir/in.wadsim`` first and supplies
-        ``total_steps`` for the progress bar. The thermo file of an earlier run is removed
-        first, unless ``append_thermo`` (a resumed deck appends to it).
+        A :class:`~wadsim.lammps.deck.Deck` is written to ``workdir/in.wadsim`` first and
+        supplies ``total_steps`` for the progress bar. The thermo file of an earlier run is
+        removed first, unless ``append_thermo`` (a resumed deck appends to it). The thermo
+        comes from wadsim's full-precision ``THERMO_FILE`` when the deck writes one, else
+        from the LAMMPS log (any input file's ``thermo`` output, columns as LAMMPS names
+        them). ``require_thermo`` (default: for a :class:`Deck`) makes a missing thermo
+        file an error.
 
         Raises
         ------
@@ -226,6 +245,8 @@ class LammpsRunner(ABC):
         """
         workdir = Path(workdir).resolve()
         workdir.mkdir(parents=True, exist_ok=True)
+        if require_thermo is None:
+            require_thermo = isinstance(deck, deckmod.Deck)
         if isinstance(deck, deckmod.Deck):
             total_steps = deck.total_steps if total_steps is None else total_steps
             deck_path = deck.write(workdir / DECK_FILE)
@@ -282,8 +303,9 @@ class LammpsRunner(ABC):
                 raise LammpsRunError(
                     f"LAMMPS finished but wrote no thermo file {thermo_path.name} "
                     f"(log: {log_path})", log_path=log_path)
-            return pd.DataFrame()
-        thermo = read_thermo(thermo_path)
+            thermo = _log_thermo(log_path)
+        else:
+            thermo = read_thermo(thermo_path)
         if required and thermo.empty:
             raise LammpsRunError(f"LAMMPS finished but {thermo_path} has no rows",
                                  log_path=log_path)
@@ -427,7 +449,7 @@ def make_runner(backend: str | None = None, *, lmp_command: str | list[str] | No
 def run_deck(deck: deckmod.Deck | str | os.PathLike, workdir: str | os.PathLike, *,
              backend: str | None = None, lmp_command: str | list[str] | None = None,
              quiet: bool = False, total_steps: int | None = None,
-             require_thermo: bool = True, append_thermo: bool = False) -> RunResult:
+             require_thermo: bool | None = None, append_thermo: bool = False) -> RunResult:
     """Run ``deck`` in ``workdir`` with the chosen backend; see :meth:`LammpsRunner.run`."""
     runner = make_runner(backend, lmp_command=lmp_command, quiet=quiet)
     return runner.run(deck, workdir, total_steps=total_steps, require_thermo=require_thermo,

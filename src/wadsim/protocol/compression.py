@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 
 from ..errors import InputError
 from ..lammps import deck as deckmod
+from ..lammps.dumps import PAIR_COLUMNS
 from ..model.hertz import wall_stiffness
 from .parameters import Frame, ProtocolParameters
 
@@ -122,11 +123,12 @@ def record_lines(k: int, code: int) -> list[str]:
                     "$(ke:%.17g)", "$(v_work:%.17g)", "$(v_settled)"])
     return [
         f'print "{row}" append {FRAMES_FILE} screen no',
-        f"write_dump all custom {FRAMES_DIR}/atoms.{k:04d}.dump id mol x y z "
+        f"write_dump all custom {FRAMES_DIR}/atoms.{k:04d}.dump id mol type x y z radius "
         "modify sort id format float %.17g",
         f"write_dump all local {FRAMES_DIR}/contacts.{k:04d}.dump c_wadsim_pair_ids[1] "
         "c_wadsim_pair_ids[2] c_wadsim_pairs[1] c_wadsim_pairs[2] c_wadsim_pairs[3] "
-        "c_wadsim_pairs[4] modify format float %.17g",
+        "c_wadsim_pairs[4] modify format float %.17g "
+        + " ".join(f"colname {n} {name}" for n, name in enumerate(PAIR_COLUMNS, start=1)),
     ]
 
 

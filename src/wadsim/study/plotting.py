@@ -42,7 +42,8 @@ def plot_wad(wad: Wad, ax=None, projection: str = "xz", max_fibres: int | None =
 
 def plot_stress(results, ax=None, label: str | None = None, settled_only: bool = False):
     """S/E_f from both punches against ρ·d² (log–log) from a results table
-    (:func:`wadsim.analysis.analyze`, ``results.csv``). Unsettled frames are hollow."""
+    (:func:`wadsim.analysis.analyze`, ``results.csv``). Unsettled frames are hollow; frames
+    whose bottom punch feels no load are marked at the foot of the axis; ρ0 is dotted."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -56,8 +57,13 @@ def plot_stress(results, ax=None, label: str | None = None, settled_only: bool =
     bottom = loaded["S_bottom_over_Ef"]
     ax.plot(loaded["rho_d2"], bottom.where(bottom > 0), "--", color=colour,
             label=None if label else "bottom punch")
+    unloaded = loaded[bottom <= 0]
+    if len(unloaded):     # off a log axis: marked at its foot instead of left out unseen
+        ax.plot(unloaded["rho_d2"], np.full(len(unloaded), 0.02), "v", color=colour,
+                mfc="none", transform=ax.get_xaxis_transform(),
+                label=None if label else "bottom punch: no load")
     _settled_markers(ax, loaded, "S_top_over_Ef", colour)
-    return _log_log(ax, "S / E_f")
+    return _log_log(ax, "$S/E_f$", rho0=_reference_density(results))
 
 
 def _settled_markers(ax, table, column: str, colour) -> None:
@@ -88,7 +94,7 @@ def plot_segment_length(results, ax=None, label: str | None = None, geometric: b
     if guides and len(shown) >= 2:
         _slope_guides(ax, shown["rho_d2"].iloc[0], shown["lc_over_d"].iloc[0],
                       shown["rho_d2"].max())
-    return _log_log(ax, "l_c / d")
+    return _log_log(ax, "$l_c/d$", rho0=_reference_density(results))
 
 
 def _slope_guides(ax, rho0: float, lc0: float, rho1: float) -> None:
@@ -100,7 +106,16 @@ def _slope_guides(ax, rho0: float, lc0: float, rho1: float) -> None:
                 linestyle=style, label=f"slope {slope:g}")
 
 
-def _log_log(ax, ylabel: str, xlabel: str = "ρ·d²", fontsize=None):
+def _reference_density(results) -> float | None:
+    """ρ·d² of a results table's reference frame (None without one)."""
+    ref = results[results["stage"] == "reference"] if "stage" in results else results[:0]
+    return float(ref["rho_d2"].iloc[0]) if len(ref) else None
+
+
+def _log_log(ax, ylabel: str, xlabel: str = r"$\rho d^2$", fontsize=None,
+             rho0: float | None = None):
+    if rho0 is not None:
+        ax.axvline(rho0, color="0.6", linewidth=0.8, linestyle=":", label=r"$\rho_0$")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(xlabel)
@@ -128,9 +143,10 @@ def plot_network(positions, fibre_id, crossings, ax=None, projection: str = "xz"
     chains = [c[:, [i, j]] for c in np.split(positions, cut)]
     ax.add_collection(LineCollection(chains, colors="0.8", linewidths=linewidth))
     shown = crossings[crossings["load_bearing"].astype(bool)] if load_only else crossings
-    shown = shown[shown["force"] > 0].sort_values("force")
+    shown = shown[shown["force_over_Efd2"] > 0].sort_values("force_over_Efd2")
     if len(shown):
-        dots = ax.scatter(shown["xyz"[i]], shown["xyz"[j]], c=shown["force"], s=12,
+        dots = ax.scatter(shown[f"{'xyz'[i]}_over_d"], shown[f"{'xyz'[j]}_over_d"],
+                          c=shown["force_over_Efd2"], s=12,
                           cmap=cmap, norm=LogNorm(), zorder=3)
         ax.figure.colorbar(dots, ax=ax, label="contact force / (E_f·d²)")
     ax.autoscale_view()
@@ -162,7 +178,7 @@ def plot_study_lc(cases, ax=None, guides: bool = True):
             anchor = (t["rho_d2"].iloc[0], t["lc_over_d"].iloc[0], t["rho_d2"].max())
     if guides and anchor is not None:
         _slope_guides(ax, *anchor)
-    return _log_log(ax, "l_c / d", fontsize=7)
+    return _log_log(ax, "$l_c/d$", fontsize=7)
 
 
 def plot_study_stress(cases, ax=None):
@@ -177,7 +193,7 @@ def plot_study_stress(cases, ax=None):
         err = t["S_over_Ef_err"].where(np.isfinite(t["S_over_Ef_err"]), 0)
         ax.errorbar(t["rho_d2"], t["S_over_Ef"], yerr=err, marker=_MARKERS[k % 6],
                     linestyle="-", capsize=2, label=f"{case.label} ({len(case.runs)} runs)")
-    return _log_log(ax, "S / E_f", fontsize=7)
+    return _log_log(ax, "$S/E_f$", fontsize=7)
 
 
 def plot_experiment(data, cases=(), ax=None):
@@ -194,4 +210,4 @@ def plot_experiment(data, cases=(), ax=None):
         t = case.table[case.table["S_over_Ef"] > 0]
         ax.plot(t["rho_d2"] / case.rho0, t["S_over_Ef"] / t["S_over_Ef"].max(),
                 marker=_MARKERS[k % 6], linestyle="-", label=case.label)
-    return _log_log(ax, "S / S_max", xlabel="ρ / ρ0", fontsize=7)
+    return _log_log(ax, r"$S/S_\mathrm{max}$", xlabel=r"$\rho/\rho_0$", fontsize=7)

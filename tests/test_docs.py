@@ -1,0 +1,67 @@
+"""The README and docs/ say what the code does: the scene-key table is the code's, every
+linked page exists, and every code block marked runnable runs."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from wadsim.scene import Scene, key_table, key_table_markdown
+
+ROOT = Path(__file__).parent.parent
+README = ROOT / "README.md"
+PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def test_the_readme_scene_key_table_is_generated_from_the_scene():
+    text = README.read_text()
+    begin, end = "<!-- scene-keys:begin -->\n", "<!-- scene-keys:end -->"
+    table = text[text.index(begin) + len(begin):text.index(end)]
+    # Regenerate with: python -c "from wadsim.scene import key_table_markdown as k; print(k())"
+    assert table == key_table_markdown()
+    keys = set(re.findall(r"^\| `(\w+)` \|", table, flags=re.M))
+    assert keys == set(Scene().to_flat()) == {row["key"] for row in key_table()}
+
+
+def test_every_row_of_the_key_table_says_what_the_key_means():
+    for row in key_table():
+        assert len(row["meaning"]) > 10, row
+
+
+def test_every_page_the_readme_links_to_exists():
+    links = re.findall(r"\]\((docs/[^)#]+)\)", README.read_text())
+    assert links, "the README links to its documentation"
+    missing = [link for link in links if not (ROOT / link).is_file()]
+    assert missing == []
+
+
+def _runnable_blocks():
+    for page in PAGES:
+        text = page.read_text()
+        for match in re.finditer(r"<!-- runnable[^>]*-->\n```python\n(.*?)```", text, re.S):
+            line = text[:match.start()].count("\n") + 1
+            yield pytest.param(match.group(1), id=f"{page.name}:{line}")
+
+
+BLOCKS = list(_runnable_blocks())
+
+
+def test_there_are_runnable_blocks():
+    # The MDAnalysis recipe of docs/formats.md at least; a marker that no longer matches
+    # its block would otherwise drop it from the tests without a word.
+    assert any("formats.md" in p.id for p in BLOCKS)
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+@pytest.mark.parametrize("code", BLOCKS)
+def test_a_runnable_block_runs(code, smoke_run, tmp_path):
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                          text=True, env={**os.environ, "WADSIM_RUN": str(smoke_run)},
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
