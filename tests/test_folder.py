@@ -265,3 +265,18 @@ def test_a_timestep_near_the_stability_limit_is_warned_about(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error", PhysicsWarning)
         wadsim.build(TINY, tmp_path / "default")                # 0.1·b: no warning
+
+
+def test_a_run_refused_at_its_build_leaves_no_folder(tmp_path):
+    # The wad cannot reach ρ0 (a reference density below the generated one is refused by
+    # the scene; here the generator cannot place the fibre): nothing is left behind.
+    from wadsim.errors import PlacementError
+
+    scene = Scene.preset("smoke").with_settings(["persistence_length=5.0",
+                                                 "total_length=3000.0", "box_side=25.0",
+                                                 "reference_density=0.5",
+                                                 "generation_density=0.49",
+                                                 "compaction_ratio=1.2"])
+    with pytest.raises(PlacementError):
+        wadsim.run(tmp_path / "new", scene, quiet=True)
+    assert not (tmp_path / "new").exists()

@@ -195,9 +195,7 @@ class BuildRecord:
                 f"{self.shape.persistence_length_fit:.3g} d")
 
     def to_json(self) -> str:
-        data = asdict(self)
-        data["frames"] = [asdict(f) for f in self.frames]
-        return json.dumps(data, indent=1)
+        return json.dumps(asdict(self), indent=1)
 
     @classmethod
     def from_json(cls, text: str, where: str = "build.json") -> "BuildRecord":
@@ -471,6 +469,7 @@ class RunDir:
         mine = {"pid": os.getpid(), "host": socket.gethostname(), "command": command,
                 "since": datetime.datetime.now(datetime.timezone.utc)
                 .isoformat(timespec="seconds")}
+        created = not self.path.exists()
         self.path.mkdir(parents=True, exist_ok=True)
         for _ in range(2):
             try:
@@ -492,6 +491,8 @@ class RunDir:
             yield
         finally:
             path.unlink(missing_ok=True)
+            if created and not any(self.path.iterdir()):   # a command that made nothing
+                self.path.rmdir()
 
     def write_table(self, name: str, table: pd.DataFrame) -> Path:
         return atomic_write_text(self.table(name), table.to_csv(index=False))
