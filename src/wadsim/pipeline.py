@@ -66,9 +66,12 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, q
             text, steps = resume_deck(run_dir, after)
             deck = atomic_write_text(run_dir.resume_deck, text)
             log.info("resuming %s from the checkpoint of frame %d", out, after)
+        # The bar counts to the expected steps (holds end once frames settle), not to the
+        # upper bound every hold would take.
+        expected = round(steps * record.expected_steps / max(record.total_steps, 1))
         try:
             run_deck(deck, run_dir.path, backend=backend, lmp_command=lmp_command,
-                     quiet=quiet, total_steps=steps, append_thermo=after is not None)
+                     quiet=quiet, total_steps=expected, append_thermo=after is not None)
         except RunInterrupted as exc:
             raise RunInterrupted(f"{exc}; `python -m wadsim run -o {out}` resumes it from "
                                  "its last recorded frame",

@@ -113,7 +113,8 @@ def _stop_signals() -> Iterator[None]:
 
 
 class _Progress:
-    """tqdm bar fed from the growing thermo file by a background thread."""
+    """tqdm bar fed from the growing thermo file by a background thread; its total is the
+    steps the caller expects (raised to the steps done if the run takes longer)."""
 
     def __init__(self, thermo_path: Path, total_steps: int | None, quiet: bool):
         self._path = thermo_path
@@ -143,6 +144,8 @@ class _Progress:
         if self._first is None:
             self._first = step
         self._bar.n = step - self._first
+        if self._bar.total and self._bar.n > self._bar.total:
+            self._bar.total = self._bar.n     # an estimate the run outlasted
         self._bar.refresh()
 
     def _poll(self) -> None:
