@@ -52,7 +52,7 @@ def test_open_run_gives_the_results_of_wadsim_analyze(analysed):
     universe, frames, analysis = wadsim.open_run(out, floor_fraction=FLOOR_FRACTION)
     analysis.run()
     res = analysis.results
-    api = results_table(frames, res.frames, res.force_floor)
+    api = results_table(frames, analysis)
     cli = pd.read_csv(out / "results.csv")
     pd.testing.assert_frame_equal(api.reset_index(drop=True), cli, check_dtype=False,
                                   rtol=1e-12)

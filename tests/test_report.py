@@ -20,6 +20,10 @@ RHO0 = 2.93e-3
 RHO = RHO0 * np.geomspace(1.0, 10.0, 16)
 BREAK = 3 * RHO0
 NOISE = 0.03        # relative scatter of each realization (standard error 1.7 % per frame)
+#: The mechanism's columns, constant: the report combines and draws them as they are.
+MECHANISM = {"nonaffinity": 0.2, "nonaffinity_load": 0.1, "orientation_zz": 0.3,
+             "orientation_max": 0.4, "formation_rate_d2": 100.0,
+             "random_contact_rate_d2": 50.0, "lc_regime_rate_d2": 80.0}
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +64,7 @@ def _write_run(out, reference: str, seed: int, record):
     pd.DataFrame({"frame": np.arange(len(rho)), "stage": stages, "rho_d2": rho,
                   "lc_over_d": lc, "lc_geom_over_d": lc_geom,
                   "S_over_Ef": s, "S_top_over_Ef": s, "S_bottom_over_Ef": s,
-                  "settled": True}).to_csv(out / "results.csv", index=False)
+                  "settled": True, **MECHANISM}).to_csv(out / "results.csv", index=False)
 
 
 @pytest.fixture
@@ -83,9 +87,14 @@ def test_report_fits_recover_the_laws_with_their_uncertainties(study):
     assert sorted(runs["run"]) == sorted(map(str, outs))
     assert runs["case"].str.startswith("unrelaxed").sum() == 3
     assert runs["wadsim_version"].notna().all() and runs["lammps_version"].notna().all()
-    for name in ("fig2_lc", "fig4_stress"):
+    for name in ("fig2_lc", "fig4_stress", "figm_mechanism"):
         for ext in ("png", "pdf"):
             assert (tmp / "figs" / f"{name}.{ext}").stat().st_size > 1000
+    # The mechanism is combined over realizations: constant columns, mean = value, SE = 0.
+    curves_ = pd.read_csv(tmp / "figs" / "curves.csv")
+    for column, value in MECHANISM.items():
+        np.testing.assert_allclose(curves_[column], value)
+        np.testing.assert_allclose(curves_[f"{column}_err"], 0.0, atol=1e-12)
     un = fits[fits["case"].str.startswith("unrelaxed")]
     lc = un[(un["quantity"] == "lc") & (un["regime"] == "all")].iloc[0]
     assert lc["slope_lo"] < -0.5 < lc["slope_hi"]

@@ -39,10 +39,17 @@ from ..protocol.frames import physics_warnings
 from ..rundir import CROSSINGS_CSV, RESULTS_CSV, SEGMENTS_CSV, THRESHOLDS_CSV, RunDir
 from ..validation import check_range
 from .contacts import crossing_labels, load_bearing, merge_crossings
+from .mechanism import (bond_tangents, bonds_in_segments, match_crossings, material_points,
+                        nonaffinity, orientation_summary, orientation_tensor,
+                        reference_rates)
 from .segments import (SEGMENT_COLUMNS, contact_points, count_length, exponential_test,
                        mean_length, segments)
 
 DEFAULT_THRESHOLD = 0.05
+#: Two load-bearing crossings of consecutive frames are one contact when they join the same
+#: fibres within this distance [d] along each: a fibre diameter, far more than a quasi-static
+#: frame moves a contact along a fibre, far less than the spacing of contacts (l_c > 2 d).
+DEFAULT_MATCH_TOLERANCE = 1.0
 DEFAULT_FLOOR_FRACTION = 0.01
 SENSITIVITY_THRESHOLDS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 #: Force agreement asked of the snapshot's Hertz forces against LAMMPS' own: positions
@@ -94,6 +101,11 @@ class LoadBearingContacts(AnalysisBase):
         :class:`~wadsim.errors.ConsistencyError`.
     exponential_samples : int
         Bootstrap samples of the exponential test (0: no test).
+    punch_gaps : sequence of float or None
+        The punch gap h [d] of each trajectory frame, for the nonaffinity (the affine map
+        scales z about the bottom punch by the gap ratio); None: no nonaffinity.
+    match_tolerance : float
+        Crossings of consecutive frames are one contact within this [d] on each fibre.
 
     Attributes
     ----------
@@ -105,7 +117,12 @@ class LoadBearingContacts(AnalysisBase):
         all crossings, NaN without segments), ``lc_count_over_d`` and
         ``lc_geom_count_over_d`` (total length / contact points), ``n_segments``,
         ``n_dangling``, ``dangling_mean_over_d``, ``segment_cv`` and ``expon_pvalue``
-        (load-bearing segments against an exponential law), ``lammps_checked``.
+        (load-bearing segments against an exponential law), ``lammps_checked``; and the
+        mechanism (:mod:`wadsim.analysis.mechanism`): ``orientation_zz``,
+        ``orientation_max`` (all fibre) and ``..._load`` (load-bearing segments);
+        since the previous analysed frame, ``nonaffinity`` (beads), ``nonaffinity_load``
+        (the load-bearing crossings' material points; both need ``punch_gaps``) and the
+        load-bearing crossings ``n_kept``, ``n_formed``, ``n_lost``.
     results.segments : pandas.DataFrame
         Every segment: ``frame, network ("load" | "geometric")`` and
         :data:`wadsim.analysis.segments.SEGMENT_COLUMNS` (contour positions and length [d]).
@@ -121,6 +138,7 @@ class LoadBearingContacts(AnalysisBase):
                  floor_fraction: float = DEFAULT_FLOOR_FRACTION,
                  force_floor: float | None = None, thresholds=SENSITIVITY_THRESHOLDS,
                  full_precision: bool = True, pair_dumps=None, exponential_samples: int = 199,
+                 punch_gaps=None, match_tolerance: float = DEFAULT_MATCH_TOLERANCE,
                  verbose: bool = False):
         super().__init__(atoms.universe.trajectory, verbose=verbose)
         self.atoms = atoms
@@ -146,15 +164,24 @@ class LoadBearingContacts(AnalysisBase):
             raise InputError(f"pair_dumps has {len(self.pair_dumps)} files for a trajectory "
                              f"of {len(self._trajectory)} frames")
         self.exponential_samples = int(exponential_samples)
+        self.punch_gaps = None if punch_gaps is None else np.asarray(punch_gaps, dtype=float)
+        if self.punch_gaps is not None and len(self.punch_gaps) != len(self._trajectory):
+            raise InputError(f"punch_gaps has {len(self.punch_gaps)} values for a trajectory "
+                             f"of {len(self._trajectory)} frames")
+        self.match_tolerance = check_range("match_tolerance", match_tolerance, 0.0, 1e3,
+                                           unit=" d")
         self.contour = np.asarray(contour, dtype=float)
         if len(self.contour) != len(atoms):
             raise InputError(f"contour has {len(self.contour)} values for {len(atoms)} atoms")
         self.fibre_id, self.fibre_start, self.fibre_end = _fibres(atoms, self.contour)
         self.total_length = float(np.sum(self.fibre_end - self.fibre_start))
+        self._first_bead = np.searchsorted(self.fibre_id,
+                                           np.arange(self.fibre_id[-1] + 2))
 
     # -- AnalysisBase hooks -------------------------------------------------------------
     def _prepare(self):
         self._rows, self._segments, self._crossings, self._thresholds = [], [], [], []
+        self._previous = None          # (positions, load-bearing crossings, gap)
         self.results.force_floor = self._floor()
 
     def _floor(self) -> float:
@@ -212,6 +239,7 @@ class LoadBearingContacts(AnalysisBase):
             "n_segments": len(seg), "n_dangling": len(dangling),
             "dangling_mean_over_d": mean_length(dangling["length_over_d"].to_numpy()),
             "segment_cv": cv, "expon_pvalue": pvalue, "lammps_checked": checked,
+            **self._mechanism(frame, positions, load, seg),
         })
         for network, table in (("load", seg), ("geometric", geo_seg)):
             self._segments.append(table.assign(frame=frame, network=network))
@@ -225,6 +253,33 @@ class LoadBearingContacts(AnalysisBase):
                 "frame": frame, "threshold": t, "n_load_contacts": int(mask.sum()),
                 "lc_over_d": mean_length(tseg["length_over_d"].to_numpy()),
                 "lc_count_over_d": count_length(self.total_length, int(mask.sum()))})
+
+    def _mechanism(self, frame: int, positions: np.ndarray, load: pd.DataFrame,
+                   seg: pd.DataFrame) -> dict:
+        """Orientation of all fibre and of the load-bearing segments; nonaffinity and
+        contact kinetics since the previous analysed frame (:mod:`.mechanism`)."""
+        tangents, first = bond_tangents(positions, self.fibre_id)
+        in_load = bonds_in_segments(first, self.fibre_id, self.contour, seg)
+        zz, top = orientation_summary(orientation_tensor(tangents))
+        zz_load, top_load = orientation_summary(orientation_tensor(tangents[in_load]))
+        row = {"orientation_zz": zz, "orientation_max": top, "orientation_zz_load": zz_load,
+               "orientation_max_load": top_load, "nonaffinity": np.nan,
+               "nonaffinity_load": np.nan, "n_kept": np.nan, "n_formed": np.nan,
+               "n_lost": np.nan}
+        gap = np.nan if self.punch_gaps is None else float(self.punch_gaps[frame])
+        if self._previous is not None:
+            before, before_load, gap_before = self._previous
+            kept, formed, lost = match_crossings(before_load, load, self.match_tolerance)
+            row.update(n_kept=kept, n_formed=formed, n_lost=lost)
+            if np.isfinite(gap) and np.isfinite(gap_before):
+                fibre, s = contact_points(load)
+                row["nonaffinity"] = nonaffinity(before, positions, gap_before, gap)
+                row["nonaffinity_load"] = nonaffinity(
+                    material_points(before, self._first_bead, self.bead_spacing, fibre, s),
+                    material_points(positions, self._first_bead, self.bead_spacing, fibre,
+                                    s), gap_before, gap)
+        self._previous = (positions, load, gap)
+        return row
 
     def _conclude(self):
         seg_cols = ["frame", "network", *SEGMENT_COLUMNS]
@@ -340,7 +395,11 @@ RESULT_COLUMNS = (
     "n_geom_contacts", "lc_geom_over_d", "lc_count_over_d", "lc_geom_count_over_d",
     "rho_lc_d", "rho_lc2", "rho_x_d3", "xi_over_d", "n_segments", "n_dangling",
     "dangling_mean_over_d", "n_self_contacts", "segment_cv", "expon_pvalue",
-    "mean_crossing_force_over_Efd2", "load_force_floor_over_Efd2")
+    "mean_crossing_force_over_Efd2", "load_force_floor_over_Efd2",
+    # The mechanism (wadsim.analysis.mechanism), since the previous frame:
+    "nonaffinity", "nonaffinity_load", "orientation_zz", "orientation_max",
+    "orientation_zz_load", "orientation_max_load", "n_kept", "n_formed", "n_lost",
+    "formation_rate_d2", "net_rate_d2", "random_contact_rate_d2", "lc_regime_rate_d2")
 
 
 def open_run(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
@@ -375,15 +434,20 @@ def open_run(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
         universe.atoms, wad.contour, ContactLaw.from_coefficients(coeffs), wad.bead_spacing,
         threshold=threshold, floor_fraction=floor_fraction,
         reference_frame=int(reference[0]) if len(reference) else None, pair_dumps=pairs,
-        **options)
+        punch_gaps=frames["h_over_d"].to_numpy(), **options)
     return universe, frames, analysis
 
 
-def results_table(frames: pd.DataFrame, structure: pd.DataFrame,
-                  force_floor: float = 0.0) -> pd.DataFrame:
+def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts") -> pd.DataFrame:
     """Join the run's frames table (punch forces, density) with the structure of each
-    frame (``analysis.results.frames``), matched by step: a snapshot of another run cannot
-    slip in. ``force_floor``: the load-bearing floor the analysis used [E_f·d²]."""
+    frame that ``analysis`` (run on every frame) found, matched by step: a snapshot of
+    another run cannot slip in. The results table of :func:`analyze` (results.csv).
+
+    Formation rates are per unit density increase [d²] since the previous frame: of the
+    load-bearing crossings formed (``formation_rate_d2``), net (``net_rate_d2``), and the
+    two references of :func:`wadsim.analysis.mechanism.reference_rates`."""
+    structure = analysis.results.frames
+    force_floor, total_length = analysis.results.force_floor, analysis.total_length
     if len(frames) != len(structure) or not np.array_equal(frames["step"].to_numpy(),
                                                            structure["step"].to_numpy()):
         raise FileFormatError("the snapshots' steps do not match the frames table: the "
@@ -393,7 +457,11 @@ def results_table(frames: pd.DataFrame, structure: pd.DataFrame,
     rho = f["rho_d2"].to_numpy()
     lc = t["lc_over_d"].to_numpy()
     elastic = f["elastic_energy_over_Efd3"].to_numpy()
+    n_load = t["n_load_contacts"].to_numpy(dtype=float)
+    d_rho = np.r_[np.nan, np.diff(rho)]
+    random_rate, _ = reference_rates(total_length, 0.0, 1.0)
     with np.errstate(divide="ignore", invalid="ignore"):
+        d_rho = np.where(d_rho > 0, d_rho, np.nan)     # the relaxed frame: no compression
         table = pd.DataFrame({
             **{c: f[c] for c in ("frame", "stage", "step", "t_over_tau", "h_over_d",
                                  "rho_d2")},
@@ -406,6 +474,11 @@ def results_table(frames: pd.DataFrame, structure: pd.DataFrame,
             **{c: t[c] for c in t.columns},
             "rho_lc_d": rho * lc, "rho_lc2": rho * lc**2, "rho_x_d3": rho / lc,
             "xi_over_d": np.cbrt(lc / rho), "load_force_floor_over_Efd2": force_floor,
+            "formation_rate_d2": t["n_formed"].to_numpy(dtype=float) / d_rho,
+            "net_rate_d2": np.r_[np.nan, np.diff(n_load)] / d_rho,
+            "random_contact_rate_d2": random_rate,
+            "lc_regime_rate_d2": [reference_rates(total_length, n, r)[1]
+                                  for n, r in zip(n_load, rho)],
         })
     return table[list(RESULT_COLUMNS)]
 
@@ -427,7 +500,7 @@ def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
                                        floor_fraction=floor_fraction)
         analysis.run(verbose=verbose)
         res = analysis.results
-        table = results_table(frames, res.frames, res.force_floor)
+        table = results_table(frames, analysis)
         # Trajectory index → the run's frame number (they coincide for a whole run).
         record = dict(zip(res.frames["frame"], frames["frame"]))
         # One set: results.csv never stands beside detail tables of another analysis.

@@ -211,3 +211,44 @@ def plot_experiment(data, cases=(), ax=None):
         ax.plot(t["rho_d2"] / case.rho0, t["S_over_Ef"] / t["S_over_Ef"].max(),
                 marker=_MARKERS[k % 6], linestyle="-", label=case.label)
     return _log_log(ax, r"$S/S_\mathrm{max}$", xlabel=r"$\rho/\rho_0$", fontsize=7)
+
+
+def plot_study_mechanism(cases, axes=None):
+    """The mechanism against ρ·d², one curve per case, error bars = standard error over
+    realizations, on Fig. 2's axis: nonaffinity of the beads (solid) and of the
+    load-bearing crossings (dashed); the orientation tensor's zz component and largest
+    eigenvalue (dashed; 1/3 for isotropic fibre); and the rate of formation of
+    load-bearing crossings per unit density increase with its two references, random
+    contacts (dotted, grey: a rate set by d) and the paper's l_c-controlled regime
+    (dash-dotted). Returns the three axes."""
+    import matplotlib.pyplot as plt
+
+    if axes is None:
+        fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    ax_n, ax_o, ax_r = axes
+
+    def draw(ax, t, column, style, label, colour=None):
+        err = t[f"{column}_err"].where(np.isfinite(t[f"{column}_err"]), 0)
+        shown = t[column] > 0
+        return ax.errorbar(t["rho_d2"][shown], t[column][shown], yerr=err[shown],
+                           linestyle=style, marker="o", markersize=3, capsize=2,
+                           color=colour, label=label)
+
+    for k, case in enumerate(cases):
+        t = case.table
+        line = draw(ax_n, t, "nonaffinity", "-", case.label)
+        colour = line.lines[0].get_color()
+        draw(ax_n, t, "nonaffinity_load", "--", None, colour)
+        draw(ax_o, t, "orientation_zz", "-", case.label, colour)
+        draw(ax_o, t, "orientation_max", "--", None, colour)
+        draw(ax_r, t, "formation_rate_d2", "-", case.label, colour)
+        ax_r.plot(t["rho_d2"], t["lc_regime_rate_d2"], "-.", color=colour, linewidth=0.8)
+        if k == 0:
+            ax_r.plot(t["rho_d2"], t["random_contact_rate_d2"], ":", color="grey",
+                      label="random contacts")
+    ax_o.axhline(1 / 3, color="grey", linewidth=0.8, linestyle=":", label="isotropic")
+    _log_log(ax_n, "nonaffinity (beads —, load-bearing --)", fontsize=7)
+    _log_log(ax_o, r"$\langle t_z t_z \rangle$ (—), largest eigenvalue (--)", fontsize=7)
+    ax_o.set_yscale("linear")
+    _log_log(ax_r, r"load-bearing crossings formed per $\Delta\rho d^2$", fontsize=7)
+    return axes

@@ -29,6 +29,9 @@ from ..rundir import RESULTS_CSV, RunDir
 SLOPE_WINDOW = 3
 FITS_CSV = "fits.csv"
 CURVES_CSV = "curves.csv"
+#: The mechanism's columns of results.csv the report combines and draws (Fig. M).
+MECHANISM_COLUMNS = ("nonaffinity", "nonaffinity_load", "orientation_zz", "orientation_max",
+                     "formation_rate_d2", "random_contact_rate_d2", "lc_regime_rate_d2")
 #: One row per run folder the report used: its case, seed and provenance.
 RUNS_CSV = "runs.csv"
 SUMMARY_TXT = "summary.txt"
@@ -53,7 +56,7 @@ class Case:
 
 #: Columns of results.csv the report reads.
 _NEEDED_COLUMNS = ("stage", "rho_d2", "S_over_Ef", "S_top_over_Ef", "S_bottom_over_Ef",
-                   "settled", "lc_over_d", "lc_geom_over_d")
+                   "settled", "lc_over_d", "lc_geom_over_d", *MECHANISM_COLUMNS)
 
 
 def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
@@ -111,7 +114,8 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
         tables = [t.assign(transmission=transmission(t), settled=t["settled"].astype(float))
                   for t in tables]
         combined = combine_realizations(tables, ["lc_over_d", "lc_geom_over_d", "S_over_Ef",
-                                                 "transmission", "settled"])
+                                                 "transmission", "settled",
+                                                 *MECHANISM_COLUMNS])
         keep = np.ones(len(combined), bool)
         if settled_only:
             keep &= combined["settled"].to_numpy() == 1.0
@@ -281,8 +285,9 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
            settled_only: bool = False, load_bearing_only: bool = False) -> pd.DataFrame:
     """Fits, figures and summary of the runs ``outs``; writes ``figdir/fits.csv``,
     ``curves.csv``, ``runs.csv`` (the runs used and their provenance), ``summary.txt``,
-    ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}`` (and ``fig5_experiment`` with
-    ``experiment``) and returns the fits table. ``settled_only``,
+    ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}``, ``figm_mechanism.{png,pdf}``
+    (nonaffinity, orientation and contact formation against ρ) and, with
+    ``experiment``, ``fig5_experiment``; returns the fits table. ``settled_only``,
     ``load_bearing_only``: fit and draw only the frames that settled in every
     realization, or those from the load-bearing density on (see :func:`load_cases`)."""
     import matplotlib
@@ -290,7 +295,8 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plotting import plot_experiment, plot_study_lc, plot_study_stress
+    from .plotting import (plot_experiment, plot_study_lc, plot_study_mechanism,
+                           plot_study_stress)
 
     if not outs:
         raise InputError("report needs at least one run folder")
@@ -299,7 +305,8 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     cases = load_cases(outs, settled_only=settled_only, load_bearing_only=load_bearing_only)
     fits = pd.concat([case_fits(c) for c in cases], ignore_index=True)
     figures = [("fig2_lc", lambda: plot_study_lc(cases)),
-               ("fig4_stress", lambda: plot_study_stress(cases))]
+               ("fig4_stress", lambda: plot_study_stress(cases)),
+               ("figm_mechanism", lambda: plot_study_mechanism(cases)[0])]
     if experiment is not None:
         data, rows = experiment_fits(experiment, experiment_ranges or [])
         fits = pd.concat([fits, rows], ignore_index=True)

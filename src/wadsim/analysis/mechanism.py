@@ -1,0 +1,146 @@
+"""The paper's mechanism, measured frame by frame: nonaffinity, orientation, contact kinetics.
+
+Pure numpy/pandas functions (paper, section 3.1: contacts form at a rate set by d while the
+deformation is nearly affine, at a rate set by l_c once the load-sharing structure makes it
+nonaffine; Toll's n = 5 regime needs preferential alignment).
+
+Nonaffinity (:func:`nonaffinity`)
+    Between two frames the punches impose uniaxial compression: z scaled about the bottom
+    punch (z = 0) by the gap ratio h₁/h₀, x and y held by the lateral walls. With u the
+    measured bead displacement and u_aff = (0, 0, z₀·(h₁/h₀ − 1)) the affine one, the
+    normalised nonaffine measure is ⟨|u − u_aff|²⟩ / ⟨|u_aff|²⟩: 0 for an affine step, 1
+    when the nonaffine part is as large as the imposed one.
+Orientation (:func:`orientation_tensor`)
+    The length-weighted mean ⟨t⊗t⟩ of unit bond tangents (every bond of a chain has the
+    same length b, so each bond counts once): trace 1, 1/3·I for isotropic fibres; its zz
+    component (alignment with the compression axis) and its largest eigenvalue (Toll's
+    alignment, whatever its direction).
+Contact kinetics (:func:`match_crossings`)
+    Load-bearing crossings of consecutive frames are the same contact when they join the
+    same two fibres at contour positions within ``tolerance`` on each; the rest were formed
+    or lost. The references for the formation rate per unit density increase
+    (:func:`reference_rates`): random contacts (Philipse, the paper's ref. [6]: ρ·d·l_c =
+    2/π, i.e. N = (π/4)·d·L·ρ crossings for fibre length L, dN/dρ = (π/4)·d·L) and the
+    paper's l_c-controlled regime (ρ·l_c² = const, N = L/(2 l_c) ∝ ρ^{1/2}, dN/dρ = N/(2ρ)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+
+def affine_displacement(z_before: np.ndarray, gap_before: float, gap_after: float) \
+        -> np.ndarray:
+    """(N, 3) displacement of uniaxial compression between punches at z = 0 and the gap."""
+    z = np.asarray(z_before, dtype=float)
+    out = np.zeros((len(z), 3))
+    out[:, 2] = z * (gap_after / gap_before - 1.0)
+    return out
+
+
+def nonaffinity(before: np.ndarray, after: np.ndarray, gap_before: float, gap_after: float,
+                mask: np.ndarray | None = None) -> float:
+    """⟨|u − u_aff|²⟩ / ⟨|u_aff|²⟩ over the beads of ``mask`` (all by default) between two
+    frames' positions (N, 3) [d]; NaN where the punches did not move or no bead is given."""
+    before, after = np.asarray(before, dtype=float), np.asarray(after, dtype=float)
+    if mask is not None:
+        before, after = before[mask], after[mask]
+    if len(before) == 0 or gap_after == gap_before:
+        return float("nan")
+    aff = affine_displacement(before[:, 2], gap_before, gap_after)
+    imposed = float(np.mean(np.sum(aff**2, axis=1)))
+    if imposed == 0.0:
+        return float("nan")
+    return float(np.mean(np.sum((after - before - aff) ** 2, axis=1)) / imposed)
+
+
+def material_points(positions: np.ndarray, first_bead: np.ndarray, bead_spacing: float,
+                    fibre: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Positions (M, 3) of the points at contour positions ``s`` [d] of fibres ``fibre``,
+    interpolated along each bead chain (``first_bead``: index of each fibre's first bead,
+    plus the bead count at the end); the same material points in any frame."""
+    positions = np.asarray(positions, dtype=float)
+    fibre = np.asarray(fibre, dtype=np.int64)
+    start, stop = first_bead[fibre], first_bead[fibre + 1] - 1
+    at = np.clip(start + np.asarray(s, dtype=float) / bead_spacing, start, stop)
+    lo = np.minimum(np.floor(at).astype(np.int64), np.maximum(stop - 1, start))
+    w = (at - lo)[:, None]
+    hi = np.minimum(lo + 1, stop)
+    return (1 - w) * positions[lo] + w * positions[hi]
+
+
+def bond_tangents(positions: np.ndarray, fibre_id: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit tangents (M, 3) of every bond within a fibre and the index of its first bead."""
+    positions = np.asarray(positions, dtype=float)
+    first = np.flatnonzero(np.diff(fibre_id) == 0)
+    bonds = positions[first + 1] - positions[first]
+    return bonds / np.linalg.norm(bonds, axis=1, keepdims=True), first
+
+
+def orientation_tensor(tangents: np.ndarray) -> np.ndarray:
+    """⟨t⊗t⟩ (3, 3) of unit tangents (equal weights: bonds of one length); NaNs if none."""
+    t = np.asarray(tangents, dtype=float)
+    if len(t) == 0:
+        return np.full((3, 3), np.nan)
+    return t.T @ t / len(t)
+
+
+def orientation_summary(tensor: np.ndarray) -> tuple[float, float]:
+    """(zz component, largest eigenvalue) of an orientation tensor."""
+    if not np.all(np.isfinite(tensor)):
+        return float("nan"), float("nan")
+    return float(tensor[2, 2]), float(np.linalg.eigvalsh(tensor)[-1])
+
+
+def bonds_in_segments(first_bead: np.ndarray, fibre_id: np.ndarray, contour: np.ndarray,
+                      seg: pd.DataFrame) -> np.ndarray:
+    """Mask of the bonds (given by their first bead) whose midpoint lies in one of the
+    segments ``seg`` (columns ``fibre``, ``s_start_over_d``, ``s_end_over_d``)."""
+    mask = np.zeros(len(first_bead), bool)
+    if len(seg) == 0 or len(first_bead) == 0:
+        return mask
+    fib = fibre_id[first_bead]
+    mid = 0.5 * (contour[first_bead] + contour[first_bead + 1])
+    for f, group in seg.groupby("fibre"):
+        on = np.flatnonzero(fib == f)
+        starts = group["s_start_over_d"].to_numpy()
+        ends = group["s_end_over_d"].to_numpy()
+        order = np.argsort(starts)
+        starts, ends = starts[order], ends[order]
+        k = np.searchsorted(starts, mid[on], side="right") - 1
+        inside = (k >= 0) & (mid[on] <= ends[np.maximum(k, 0)])
+        mask[on[inside]] = True
+    return mask
+
+
+def match_crossings(before: pd.DataFrame, after: pd.DataFrame,
+                    tolerance: float) -> tuple[int, int, int]:
+    """(kept, formed, lost) between two frames' crossings (columns ``fibre_a``,
+    ``fibre_b``, ``s_a_over_d``, ``s_b_over_d``): one-to-one matches of the same fibre
+    pair whose contour positions differ by at most ``tolerance`` [d] on each fibre,
+    nearest first."""
+    kept = 0
+    groups_after = {key: g for key, g in after.groupby(["fibre_a", "fibre_b"])}
+    for key, old in before.groupby(["fibre_a", "fibre_b"]):
+        new = groups_after.get(key)
+        if new is None:
+            continue
+        da = np.abs(old["s_a_over_d"].to_numpy()[:, None] - new["s_a_over_d"].to_numpy())
+        db = np.abs(old["s_b_over_d"].to_numpy()[:, None] - new["s_b_over_d"].to_numpy())
+        cost = np.where((da <= tolerance) & (db <= tolerance), da + db, np.inf)
+        while np.isfinite(cost).any():
+            i, j = np.unravel_index(np.argmin(cost), cost.shape)
+            kept += 1
+            cost[i, :] = np.inf
+            cost[:, j] = np.inf
+    return kept, len(after) - kept, len(before) - kept
+
+
+def reference_rates(total_length: float, n_crossings: float, rho_d2: float,
+                    diameter: float = 1.0) -> tuple[float, float]:
+    """dN/dρ [d²] of random contacts, (π/4)·d·L, and of the paper's l_c-controlled regime,
+    N/(2ρ), at ``n_crossings`` load-bearing crossings and density ``rho_d2``."""
+    random_contacts = np.pi / 4 * diameter * total_length
+    lc_regime = n_crossings / (2 * rho_d2) if rho_d2 > 0 else float("nan")
+    return float(random_contacts), float(lc_regime)

@@ -1,0 +1,114 @@
+"""Nonaffinity, orientation and contact kinetics from exact cases (wadsim.analysis.mechanism)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from wadsim.analysis.mechanism import (affine_displacement, bond_tangents, bonds_in_segments,
+                                       match_crossings, material_points, nonaffinity,
+                                       orientation_summary, orientation_tensor,
+                                       reference_rates)
+from wadsim.fibres.geometry import woodpile
+
+RNG = np.random.default_rng(5)
+
+
+def _beads(n=2000, side=20.0, height=30.0):
+    return RNG.uniform([0, 0, 0], [side, side, height], size=(n, 3))
+
+
+def test_an_affinely_compressed_wad_has_no_nonaffinity():
+    before = _beads()
+    after = before.copy()
+    after[:, 2] *= 24.0 / 30.0                   # the punch gap from 30 d to 24 d
+    assert nonaffinity(before, after, 30.0, 24.0) == pytest.approx(0.0, abs=1e-28)
+
+
+def test_a_known_added_displacement_gives_its_known_nonaffinity():
+    # u − u_aff = a uniform sideways shift s: the measure is s² / ⟨(z·(h1/h0 − 1))²⟩.
+    before = _beads()
+    after = before + affine_displacement(before[:, 2], 30.0, 27.0) + [0.05, 0.0, 0.0]
+    imposed = np.mean((before[:, 2] * (27.0 / 30.0 - 1)) ** 2)
+    assert nonaffinity(before, after, 30.0, 27.0) == pytest.approx(0.05**2 / imposed,
+                                                                  rel=1e-12)
+    # Over a subset, the same law on the subset's beads.
+    low = before[:, 2] < 10
+    imposed_low = np.mean((before[low, 2] * (27.0 / 30.0 - 1)) ** 2)
+    assert nonaffinity(before, after, 30.0, 27.0, mask=low) == pytest.approx(
+        0.05**2 / imposed_low, rel=1e-12)
+    # No compression, nothing to normalise by.
+    assert np.isnan(nonaffinity(before, after, 30.0, 30.0))
+
+
+def test_isotropic_bonds_have_an_orientation_tensor_of_a_third():
+    # Freely jointed chains (isotropic unit steps): ⟨t⊗t⟩ = I/3; each diagonal entry has
+    # the variance of t_z², 1/5 − 1/9 = 4/45, over n bonds: 4 standard errors allowed.
+    n = 20000
+    steps = RNG.normal(size=(n, 3))
+    steps /= np.linalg.norm(steps, axis=1, keepdims=True)
+    positions = np.cumsum(steps, axis=0)
+    tangents, _ = bond_tangents(positions, np.zeros(n, np.int64))
+    tensor = orientation_tensor(tangents)
+    assert np.trace(tensor) == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(np.diag(tensor), 1 / 3, atol=4 * np.sqrt(4 / 45 / n))
+    zz, top = orientation_summary(tensor)
+    assert zz == pytest.approx(1 / 3, abs=4 * np.sqrt(4 / 45 / n))
+
+
+def test_a_woodpile_has_its_exact_orientation():
+    # Layers along x and along y, as many bonds each: diag(1/2, 1/2, 0) exactly.
+    fibres = woodpile(side=12.0, span=4.0, n_layers=4, spacing=0.5)
+    positions = np.concatenate(fibres)
+    fibre_id = np.concatenate([np.full(len(f), k) for k, f in enumerate(fibres)])
+    tangents, _ = bond_tangents(positions, fibre_id)
+    np.testing.assert_allclose(orientation_tensor(tangents), np.diag([0.5, 0.5, 0.0]),
+                               atol=1e-15)
+    assert orientation_summary(orientation_tensor(tangents)) == pytest.approx((0.0, 0.5))
+
+
+def _crossings(rows):
+    return pd.DataFrame(rows, columns=["fibre_a", "fibre_b", "s_a_over_d", "s_b_over_d"])
+
+
+def test_contacts_of_a_rigidly_moved_frame_are_all_kept():
+    # Moving the wad rigidly moves no contact along a fibre: every crossing is kept.
+    before = _crossings([(0, 1, 5.0, 10.0), (0, 1, 30.0, 2.0), (1, 2, 7.0, 7.0),
+                         (3, 3, 1.0, 20.0)])
+    assert match_crossings(before, before.copy(), tolerance=1.0) == (4, 0, 0)
+    # Crossings that slide within the tolerance are kept; one lost, one formed elsewhere.
+    after = _crossings([(0, 1, 5.4, 9.7), (0, 1, 30.0, 2.0), (1, 2, 9.5, 7.0),
+                        (3, 3, 1.0, 20.0)])
+    assert match_crossings(before, after, tolerance=1.0) == (3, 1, 1)
+    # Two crossings of one pair near each other are matched one to one, nearest first.
+    twins = _crossings([(0, 1, 5.0, 10.0), (0, 1, 5.6, 10.0)])
+    assert match_crossings(twins, _crossings([(0, 1, 5.5, 10.0)]), 1.0) == (1, 0, 1)
+
+
+def test_material_points_follow_the_bead_chain():
+    positions = np.column_stack([np.arange(5) * 0.5, np.zeros(5), np.zeros(5)])
+    positions = np.concatenate([positions, positions + [0, 3.0, 0]])
+    first = np.array([0, 5, 10])
+    points = material_points(positions, first, 0.5, np.array([0, 1, 1]),
+                             np.array([0.75, 0.0, 2.0]))
+    np.testing.assert_allclose(points, [[0.75, 0, 0], [0, 3, 0], [2.0, 3, 0]], atol=1e-15)
+
+
+def test_bonds_in_load_bearing_segments():
+    fibre_id = np.repeat([0, 1], 5)
+    contour = np.tile(np.arange(5) * 1.0, 2)
+    _, first = bond_tangents(np.column_stack([contour, fibre_id, 0 * contour]), fibre_id)
+    seg = pd.DataFrame({"fibre": [0, 1], "s_start_over_d": [1.0, 0.0],
+                        "s_end_over_d": [3.0, 1.0]})
+    # Bond midpoints 0.5, 1.5, 2.5, 3.5 on each fibre.
+    assert bonds_in_segments(first, fibre_id, contour, seg).tolist() == \
+        [False, True, True, False, True, False, False, False]
+
+
+def test_reference_formation_rates():
+    # Random contacts: N = (π/4)·d·L·ρ crossings; the l_c regime: N ∝ ρ^{1/2}.
+    random_rate, lc_rate = reference_rates(total_length=1000.0, n_crossings=40,
+                                           rho_d2=0.2)
+    assert random_rate == pytest.approx(np.pi / 4 * 1000.0)
+    assert lc_rate == pytest.approx(40 / (2 * 0.2))
