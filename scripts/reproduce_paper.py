@@ -22,7 +22,7 @@ from pathlib import Path
 
 from wadsim.errors import WadsimError
 from wadsim import run
-from wadsim.study.report import report
+from wadsim.study.report import SUMMARY_TXT, report
 from wadsim.scene import Scene
 
 #: (folder, reference state, ρ0 as a multiple of the preset's)
@@ -82,6 +82,7 @@ def main() -> int:
         if args.task is None:
             report([out for out, _ in todo], args.output / "report",
                    settled_only=args.settled_only, load_bearing_only=args.load_bearing_only)
+            print((args.output / "report" / SUMMARY_TXT).read_text(), end="")
     except WadsimError as exc:
         print(f"reproduce_paper: {exc}", file=sys.stderr)
         return 2

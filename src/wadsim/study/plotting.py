@@ -247,8 +247,8 @@ def plot_study_mechanism(cases, axes=None):
             ax_r.plot(t["rho_d2"], t["random_contact_rate_d2"], ":", color="grey",
                       label="random contacts")
     ax_o.axhline(1 / 3, color="grey", linewidth=0.8, linestyle=":", label="isotropic")
-    _log_log(ax_n, "nonaffinity (beads —, load-bearing --)", fontsize=7)
-    _log_log(ax_o, r"$\langle t_z t_z \rangle$ (—), largest eigenvalue (--)", fontsize=7)
+    _log_log(ax_n, "nonaffinity (beads —, load-bearing --)", fontsize=6)
+    _log_log(ax_o, r"$\langle t_z t_z \rangle$ (—), largest eigenvalue (--)", fontsize=6)
     ax_o.set_yscale("linear")
-    _log_log(ax_r, r"load-bearing crossings formed per $\Delta\rho d^2$", fontsize=7)
+    _log_log(ax_r, r"load-bearing crossings formed per $\Delta\rho d^2$", fontsize=6)
     return axes

@@ -11,6 +11,7 @@ figures show), Fig. 2 (l_c vs ρ) and Fig. 4 (S vs ρ) as PNG and PDF, and a tex
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from dataclasses import asdict, dataclass, field
@@ -22,6 +23,7 @@ import pandas as pd
 from ..analysis.scaling import (combine_realizations, detect_regimes, fit_power_law,
                                 fit_stress, local_slopes)
 from ..errors import FileFormatError, InputError
+from ..fibres.parameters import derived_defaults
 from ..protocol.frames import LOAD_BEARING_TRANSMISSION, load_bearing_from, transmission
 from ..rundir import RESULTS_CSV, RunDir
 
@@ -137,9 +139,16 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
 
 def _case_labels(scenes: list[dict]) -> list[str]:
     """A label per case: its reference state and ρ0, then every other scene key in which
-    the cases differ (the seed aside), so that no two cases share a label."""
+    the cases differ (the seed aside, and values that only follow ρ0 as their defaults
+    do), so that no two cases share a label."""
+    def derived(s: dict, key: str) -> bool:    # follows L_p, b and ρ0 as by default
+        values = derived_defaults(s["persistence_length"], s["bead_spacing"],
+                                  s["reference_density"])
+        return key in values and math.isclose(s[key], values[key], rel_tol=1e-12)
+
     keys = sorted(k for k in scenes[0] if k not in ("seed", "reference", "reference_density")
-                  and len({repr(s.get(k)) for s in scenes}) > 1)
+                  and len({repr(s.get(k)) for s in scenes}) > 1
+                  and not all(derived(s, k) for s in scenes))
     return [", ".join([f"{s['reference']}, rho0·d² = {float(s['reference_density']):.3g}"] +
                       [f"{k} = {s[k]!r}" for k in keys]) for s in scenes]
 
