@@ -257,9 +257,6 @@ class RunDir:
     def __repr__(self) -> str:
         return f"RunDir({str(self.path)!r})"
 
-    def __truediv__(self, name: str) -> Path:
-        return self.path / name
-
     # -- paths ------------------------------------------------------------------------
     @property
     def deck(self) -> Path:
@@ -487,6 +484,9 @@ class RunDir:
             with os.fdopen(fd, "w") as fh:
                 json.dump(mine, fh)
             break
+        else:       # a stale lock taken over twice and recreated each time: another taker
+            raise FolderInUseError(f"{self.path} is being taken by another process ({path}); "
+                                   "try again")
         try:
             yield
         finally:
