@@ -163,7 +163,8 @@ _MARKERS = ("o", "^", "*", "s", "D", "v")
 def plot_study_lc(cases, ax=None, guides: bool = True):
     """The paper's Fig. 2: l_c/d (load-bearing contacts) against ρ·d², log–log, one
     curve per case (:class:`wadsim.study.report.Case`), error bars = standard error over
-    realizations; guide lines of slope −1 and −1/2."""
+    realizations, hollow where a frame did not settle in every realization; guide lines
+    of slope −1 and −1/2."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -172,8 +173,10 @@ def plot_study_lc(cases, ax=None, guides: bool = True):
     for k, case in enumerate(cases):
         t = case.table[np.isfinite(case.table["lc_over_d"].to_numpy(dtype=float))]
         err = t["lc_over_d_err"].where(np.isfinite(t["lc_over_d_err"]), 0)
-        ax.errorbar(t["rho_d2"], t["lc_over_d"], yerr=err, marker=_MARKERS[k % 6],
-                    linestyle="-", capsize=2, label=f"{case.label} ({len(case.runs)} runs)")
+        bars = ax.errorbar(t["rho_d2"], t["lc_over_d"], yerr=err, marker=_MARKERS[k % 6],
+                           linestyle="-", capsize=2,
+                           label=f"{case.label} ({len(case.runs)} runs)")
+        _unsettled_hollow(ax, t, "lc_over_d", _MARKERS[k % 6], bars)
         if anchor is None and len(t):
             anchor = (t["rho_d2"].iloc[0], t["lc_over_d"].iloc[0], t["rho_d2"].max())
     if guides and anchor is not None:
@@ -183,7 +186,8 @@ def plot_study_lc(cases, ax=None, guides: bool = True):
 
 def plot_study_stress(cases, ax=None):
     """The paper's Fig. 4: S/E_f against ρ·d², log–log, one curve per case, error bars
-    = standard error over realizations."""
+    = standard error over realizations, hollow where a frame did not settle in every
+    realization."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -191,9 +195,21 @@ def plot_study_stress(cases, ax=None):
     for k, case in enumerate(cases):
         t = case.table[case.table["S_over_Ef"] > 0]
         err = t["S_over_Ef_err"].where(np.isfinite(t["S_over_Ef_err"]), 0)
-        ax.errorbar(t["rho_d2"], t["S_over_Ef"], yerr=err, marker=_MARKERS[k % 6],
-                    linestyle="-", capsize=2, label=f"{case.label} ({len(case.runs)} runs)")
+        bars = ax.errorbar(t["rho_d2"], t["S_over_Ef"], yerr=err, marker=_MARKERS[k % 6],
+                           linestyle="-", capsize=2,
+                           label=f"{case.label} ({len(case.runs)} runs)")
+        _unsettled_hollow(ax, t, "S_over_Ef", _MARKERS[k % 6], bars)
     return _log_log(ax, "$S/E_f$", fontsize=7)
+
+
+def _unsettled_hollow(ax, table, column: str, marker: str, bars) -> None:
+    """Draw hollow the frames that did not settle in every realization (``settled`` is
+    the fraction that did), as the single-run plots do."""
+    if "settled" not in table:
+        return
+    open_ = table[table["settled"].to_numpy(dtype=float) < 1.0]
+    ax.plot(open_["rho_d2"], open_[column], marker, linestyle="none", mfc="white",
+            color=bars.lines[0].get_color(), zorder=3)
 
 
 def plot_experiment(data, cases=(), ax=None):
