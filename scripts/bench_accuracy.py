@@ -51,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from benchtools import report
+from benchtools import report, toml_value
 
 from wadsim.errors import LammpsRunError
 from wadsim.fileio import atomic_write_text
@@ -130,12 +130,6 @@ def _label(knob: str, value) -> str:
         f"{knob}={value:.4g}" if isinstance(value, float) else f"{knob}={value}"
 
 
-def _toml(value) -> str:
-    """A value as ``--set`` parses it (TOML)."""
-    return ("true" if value else "false") if isinstance(value, bool) else \
-        f'"{value}"' if isinstance(value, str) else repr(value)
-
-
 def _scene(base: Scene, knob: str, value, seed: int) -> Scene:
     """The base with the reference settings and ``knob`` = ``value``."""
     settings = {**REFERENCE, "seed": seed}
@@ -143,7 +137,7 @@ def _scene(base: Scene, knob: str, value, seed: int) -> Scene:
         settings[knob] = value
     if settings["representation"] == "angle":
         settings["allow_inexact"] = True    # refused for crimped fibres otherwise
-    return base.with_settings([f"{k}={_toml(v)}" for k, v in settings.items()])
+    return base.with_settings([f"{k}={toml_value(v)}" for k, v in settings.items()])
 
 
 def _run_one(out: Path, scene: Scene, woodpile: tuple[str, float] | None = None) -> dict:

@@ -13,3 +13,10 @@ def report(table: pd.DataFrame, out: Path) -> None:
     print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     atomic_write_text(out, table.to_csv(index=False))
     print(f"written {out}")
+
+
+def toml_value(value) -> str:
+    """A value as ``--set`` parses it (TOML)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return f'"{value}"' if isinstance(value, str) else repr(value)

@@ -113,8 +113,10 @@ def test_relaxation_holds_of_a_relaxed_build_follow_relax_time(tmp_path):
     holds = [f.hold_steps for f in built.frames]
     assert holds == [1000] * 2 + [10000] * 6
     ramps = sum(f.ramp_steps for f in built.frames)
-    # Each of the relax_iterations rest-shape resets is followed by one full hold.
-    assert built.total_steps == ramps + sum(holds) + 2 * 10000
+    # Each of the relax_iterations rest-shape resets is followed by one full hold; the
+    # preset's protocol check holds every frame from ρ0 on twice.
+    checked = sum(f.hold_steps for f in built.frames if f.stage != "compaction")
+    assert built.total_steps == ramps + sum(holds) + 2 * 10000 + checked
 
 
 def test_relaxed_reference_needs_bpm(tmp_path):
@@ -147,7 +149,9 @@ def test_build_writes_a_complete_run_folder(tmp_path):
     # relaxation holds at rho0 alike), never more than all of them.
     ramps = sum(f.ramp_steps for f in result.frames)
     holds = sum(f.hold_steps for f in result.frames) + \
-        scene.protocol.relax_iterations * scene.protocol.relax_steps
+        scene.protocol.relax_iterations * scene.protocol.relax_steps + \
+        scene.protocol.protocol_check * sum(f.hold_steps for f in result.frames
+                                            if f.stage != "compaction")
     assert result.total_steps == ramps + holds
     assert ramps < result.expected_steps < result.total_steps
     assert result.estimated_wall_s < result.max_wall_s

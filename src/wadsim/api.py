@@ -21,7 +21,8 @@ from .study.report import report
 
 
 def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | None = None,
-        lmp_command: str | None = None, quiet: bool = False, analyse: bool = True,
+        lmp_command: str | None = None, ranks: int | None = None, quiet: bool = False,
+        analyse: bool = True,
         threshold: float = DEFAULT_THRESHOLD,
         floor_fraction: float = DEFAULT_FLOOR_FRACTION) -> pd.DataFrame:
     """Build ``scene`` into the folder ``out`` unless it is built, run its compression in
@@ -33,10 +34,11 @@ def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | No
     settle and a reference state that bears no load are reported as
     :class:`~wadsim.errors.PhysicsWarning`. ``backend``: ``"python"`` (the LAMMPS Python
     module, in a child process) or ``"subprocess"`` (``lmp_command``, ``WADSIM_LMP`` or the
-    ``lmp`` beside this Python, e.g. under ``mpiexec``).
+    ``lmp`` beside this Python, e.g. under ``mpiexec``). ``ranks``: MPI ranks; by default
+    2 for wads of 10,000 beads or more where 2 cores are there (measured faster), else 1.
     """
     frames = run_compression(out, scene, backend=backend, lmp_command=lmp_command,
-                             quiet=quiet, warn=not analyse)
+                             ranks=ranks, quiet=quiet, warn=not analyse)
     if not analyse:
         return frames
     return analyze(out, threshold=threshold, floor_fraction=floor_fraction)

@@ -80,7 +80,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     given = args.scene or args.preset or args.set
     table = run(args.output, _scene_from_args(args) if given else None,
-                backend=args.backend, quiet=args.quiet)
+                backend=args.backend, ranks=args.ranks, quiet=args.quiet)
     _print_results(table)
     print(f"frames table written to {args.output}/frames.csv, results to "
           f"{args.output}/results.csv")
@@ -165,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--backend", choices=["python", "subprocess"],
                      help="LAMMPS through its Python module (default) or as an "
                           "lmp/WADSIM_LMP subprocess")
+    run.add_argument("--ranks", type=int,
+                     help="MPI ranks (mpiexec -n RANKS lmp); default: 2 for wads of "
+                          "10,000 beads or more where 2 cores are there, else 1")
     run.set_defaults(func=_cmd_run)
     analyze = sub.add_parser("analyze", parents=[common],
                              help="load-bearing contacts, segment lengths l_c and stress of "

@@ -19,7 +19,8 @@ import pandas as pd
 from .builder import build, resume_deck
 from .errors import FileFormatError, InputError, PhysicsWarning, RunInterrupted
 from .fileio import atomic_write_text
-from .lammps.runner import run_deck
+from .lammps.runner import ENV_LMP, default_ranks, mpi_command, run_deck
+from .validation import check_int
 from .protocol.frames import physics_warnings
 from .rundir import FRAMES_CSV, RunDir
 from .scene import Scene
@@ -29,9 +30,14 @@ log = logging.getLogger(__name__)
 
 def run_compression(out: str | os.PathLike, scene: Scene | None = None, *,
                     backend: str | None = None, lmp_command: str | None = None,
-                    quiet: bool = False, warn: bool = True) -> pd.DataFrame:
+                    ranks: int | None = None, quiet: bool = False,
+                    warn: bool = True) -> pd.DataFrame:
     """Build ``scene`` into ``out`` unless already built, run it unless complete, write the
     frames table ``out/frames.csv`` and return it.
+
+    ``ranks``: MPI ranks (``mpiexec -n ranks`` with the ``lmp`` beside this Python).
+    ``None`` chooses :func:`~wadsim.lammps.runner.default_ranks` where no backend,
+    ``lmp_command`` or ``WADSIM_LMP`` says how to run LAMMPS, and one rank otherwise.
 
     With ``warn``, frames that are not quasi-static and a reference state that bears no
     load are reported as :class:`~wadsim.errors.PhysicsWarning`.
@@ -39,11 +45,29 @@ def run_compression(out: str | os.PathLike, scene: Scene | None = None, *,
     run_dir = RunDir(out)
     with run_dir.lock("wadsim run"):
         return _run_locked(run_dir, scene, backend=backend, lmp_command=lmp_command,
-                           quiet=quiet, warn=warn)
+                           ranks=ranks, quiet=quiet, warn=warn)
 
 
-def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, quiet,
-                warn) -> pd.DataFrame:
+def _launch(backend, lmp_command, ranks: int | None, n_beads: int):
+    """The backend and command to run LAMMPS with, given the caller's choices."""
+    chosen = backend is not None or lmp_command is not None or os.environ.get(ENV_LMP)
+    if ranks is None:
+        ranks = 1 if chosen else default_ranks(n_beads)
+        if ranks > 1:
+            log.info("running on %d MPI ranks (faster from %s beads on this machine's "
+                     "cores; --ranks 1 runs on one)", ranks, f"{n_beads:,}")
+    ranks = check_int("ranks", ranks, 1, 1024)
+    if ranks == 1:
+        return backend, lmp_command
+    if backend == "python" or lmp_command is not None:
+        raise InputError("ranks > 1 runs the lmp beside this Python under its mpiexec; "
+                         "for another LAMMPS or launcher give lmp_command (or WADSIM_LMP) "
+                         "instead of ranks")
+    return "subprocess", mpi_command(ranks)
+
+
+def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, ranks,
+                quiet, warn) -> pd.DataFrame:
     out = run_dir.path
     if run_dir.is_built():
         run_dir.check_inputs()
@@ -69,6 +93,7 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, q
         # The bar counts to the expected steps (holds end once frames settle), not to the
         # upper bound every hold would take.
         expected = round(steps * record.expected_steps / max(record.total_steps, 1))
+        backend, lmp_command = _launch(backend, lmp_command, ranks, record.n_beads)
         try:
             run_deck(deck, run_dir.path, backend=backend, lmp_command=lmp_command,
                      quiet=quiet, total_steps=expected, append_thermo=after is not None)

@@ -356,6 +356,21 @@ class RunDir:
             self._frames = (key, table)
         return self._frames[1].copy()
 
+    @property
+    def check_frames_file(self) -> Path:
+        return self.path / compression.CHECK_FRAMES_FILE
+
+    def check_frames(self) -> pd.DataFrame | None:
+        """The protocol check's frames (``protocol_check``; the frames table's columns),
+        or None for a run without one."""
+        if not self.check_frames_file.is_file():
+            return None
+        try:
+            return frames_table(read_thermo(self.check_frames_file), self.record().side)
+        except KeyError as exc:
+            raise FileFormatError(f"frames table {self.check_frames_file}: {exc.args[0]}") \
+                from exc
+
     def is_complete(self) -> bool:
         """True if the run recorded every frame, with its snapshots: what is on disk, not
         whether the deck got as far as its final restart."""
@@ -442,7 +457,9 @@ class RunDir:
                  RESULTS_CSV, SEGMENTS_CSV, CROSSINGS_CSV, THRESHOLDS_CSV, THERMO_FILE,
                  compression.DATA_FILE, compression.FRAMES_FILE, compression.RELAX_DATA,
                  compression.REFERENCE_RESTART, compression.FINAL_RESTART, INTERRUPT_RESTART,
-                 STOP_FILE, LOG_FILE, SCREEN_FILE, RUNNER_DECK_FILE]
+                 STOP_FILE, LOG_FILE, SCREEN_FILE, RUNNER_DECK_FILE,
+                 compression.CHECK_FRAMES_FILE, compression.CHECK_THERMO_FILE,
+                 compression.PREHOLD_RESTART]
         for name in names:
             (self.path / name).unlink(missing_ok=True)
         patterns = [compression.CHECKPOINT.replace("{:04d}", "*"),
@@ -513,25 +530,44 @@ class RunDir:
                 UnicodeDecodeError) as exc:
             raise FileFormatError(f"cannot read {path}: {exc}") from exc
 
+    @staticmethod
+    def _trim_frames(path: Path, after: int) -> int:
+        """Keep the rows of frames 0..``after`` (and complete lines only); returns the
+        step of the last kept row."""
+        lines = path.read_text().splitlines(keepends=True)
+        kept = [ln for ln in lines if ln.startswith("#") or
+                (ln.strip() and ln.endswith("\n") and int(float(ln.split()[0])) <= after)]
+        steps = [int(float(ln.split()[2])) for ln in kept if not ln.startswith("#")]
+        atomic_write_text(path, "".join(kept))
+        return max(steps, default=0)
+
+    @staticmethod
+    def _trim_thermo(path: Path, step: int) -> None:
+        """Keep the rows up to ``step`` (comments only where they head a kept row)."""
+        rows = path.read_text().splitlines(keepends=True)
+        kept, comments = rows[:1], []
+        for ln in rows[1:]:
+            if ln.startswith("#"):
+                comments.append(ln)
+            elif ln.strip() and ln.endswith("\n") and int(float(ln.split()[0])) <= step:
+                kept += comments + [ln]
+                comments = []
+        atomic_write_text(path, "".join(kept))
+
     def roll_back(self, after: int) -> None:
         """Remove what a killed run wrote after frame ``after``'s checkpoint: later rows of
         the frames and thermo files and later snapshots (the resumed run writes them
         again); the killed run's log is kept as :data:`KILLED_LOG_FILE`."""
-        lines = self.frames_file.read_text().splitlines(keepends=True)
-        kept = [ln for ln in lines if ln.startswith("#") or
-                (ln.strip() and ln.endswith("\n") and int(float(ln.split()[0])) <= after)]
-        step = max(int(float(ln.split()[2])) for ln in kept if not ln.startswith("#"))
-        atomic_write_text(self.frames_file, "".join(kept))
+        step = self._trim_frames(self.frames_file, after)
         if self.thermo_file.is_file():
-            rows = self.thermo_file.read_text().splitlines(keepends=True)
-            kept, comments = rows[:1], []
-            for ln in rows[1:]:
-                if ln.startswith("#"):
-                    comments.append(ln)   # kept only if a row it heads is kept
-                elif ln.strip() and ln.endswith("\n") and int(float(ln.split()[0])) <= step:
-                    kept += comments + [ln]
-                    comments = []
-            atomic_write_text(self.thermo_file, "".join(kept))
+            self._trim_thermo(self.thermo_file, step)
+        # The protocol check's holds repeat steps of the run's own: trim them by their own
+        # frames table (a check hold longer than the run's own ends past its checkpoint).
+        check_thermo = self.path / compression.CHECK_THERMO_FILE
+        if self.check_frames_file.is_file():
+            check_step = self._trim_frames(self.check_frames_file, after)
+            if check_thermo.is_file():
+                self._trim_thermo(check_thermo, check_step)
         for path in self.frames_dir.glob("*.dump"):
             index = path.name.split(".")[1]
             if index.isdigit() and int(index) > after:

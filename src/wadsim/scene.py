@@ -43,10 +43,14 @@ PRESETS: dict[str, dict] = {
     # analyse in under 2 min. Holds of up to 60,000 steps let the frames from just past
     # load onset settle (measured: with 20,000 the two frames after onset still had punch
     # forces 16-50 % apart); before ρ0 the bottom punch feels nothing, so 10,000 suffice.
+    # Near the onset no relaxation settles a frame within its hold and the methods end
+    # at S up to 2x apart (docs/relaxation.md): the protocol check holds every frame from
+    # ρ0 on again with the other relaxation, so that each carries that uncertainty.
     "smoke": dict(persistence_length=10.0, box_side=20.0, total_length=800.0,
                   bead_spacing=1.0, reference_density=0.1, compaction_ratio=3.0,
                   n_frames=6, n_compaction_frames=2, punch_speed=0.003, relax_steps=60000,
-                  compaction_relax_steps=10000, relax_iterations=2, thermo_every=500),
+                  compaction_relax_steps=10000, relax_iterations=2, thermo_every=500,
+                  protocol_check=True),
     # small and paper follow the accuracy benchmark (README, docs/bench/): b = d/2, bpm, full
     # axial stiffness, Cundall damping 0.5, settle tolerance 2 %, dt = 0.2·b (mean S error
     # 2.8 % / 0.6 % on the small / large woodpile, floors 3.4 % / 2.0 %; 1.8x faster; 0.4·b

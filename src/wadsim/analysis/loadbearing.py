@@ -35,6 +35,7 @@ from ..lammps.dumps import read_atoms_dump, read_pairs_dump
 from ..model.beadpairs import near_pairs
 from ..model.calibration import FIBRE_DIAMETER
 from ..model.hertz import ContactLaw
+from ..protocol.compression import CHECK_PREFIX
 from ..protocol.frames import physics_warnings
 from ..rundir import CROSSINGS_CSV, RESULTS_CSV, SEGMENTS_CSV, THRESHOLDS_CSV, RunDir
 from ..validation import check_range
@@ -177,6 +178,8 @@ class LoadBearingContacts(AnalysisBase):
         self.total_length = float(np.sum(self.fibre_end - self.fibre_start))
         self._first_bead = np.searchsorted(self.fibre_id,
                                            np.arange(self.fibre_id[-1] + 2))
+        #: The run folder :func:`open_run` opened this from (None for other trajectories).
+        self.run_folder: Path | None = None
 
     # -- AnalysisBase hooks -------------------------------------------------------------
     def _prepare(self):
@@ -399,7 +402,35 @@ RESULT_COLUMNS = (
     # The mechanism (wadsim.analysis.mechanism), since the previous frame:
     "nonaffinity", "nonaffinity_load", "orientation_zz", "orientation_max",
     "orientation_zz_load", "orientation_max_load", "n_kept", "n_formed", "n_lost",
-    "formation_rate_d2", "net_rate_d2", "random_contact_rate_d2", "lc_regime_rate_d2")
+    "formation_rate_d2", "net_rate_d2", "random_contact_rate_d2", "lc_regime_rate_d2",
+    # The run's frames from rho0 on held again with another relaxation (protocol_check):
+    "force_residual", "hold_steps", "hold_end", "S_check_over_Ef", "lc_check_over_d",
+    "settled_check", "S_protocol_uncertainty_over_Ef", "lc_protocol_uncertainty_over_d")
+#: Columns of the protocol check (:func:`protocol_check`).
+CHECK_COLUMNS = ("frame", "S_check_over_Ef", "lc_check_over_d", "settled_check")
+
+
+def _universe(run_dir: RunDir, atom_dumps: list[Path]):
+    """The Universe of ``run_dir``'s data file with ``atom_dumps`` as its trajectory."""
+    import MDAnalysis as mda
+
+    record, wad = run_dir.record(), run_dir.wad()
+    universe = mda.Universe(str(run_dir.data), [str(p) for p in atom_dumps],
+                            format="LAMMPSDUMP", dt=float(record.timestep),
+                            atom_style=MDANALYSIS_ATOM_STYLE[record.coefficients.representation])
+    if len(universe.atoms) != wad.n_beads:
+        raise FileFormatError(f"{run_dir.data} has {len(universe.atoms)} atoms, the wad "
+                              f"{wad.n_beads}")
+    return universe
+
+
+def _snapshots(run_dir: RunDir, frames: pd.DataFrame, prefix: str = "") -> tuple[list, list]:
+    atoms = [run_dir.snapshot(prefix + "atoms", k) for k in frames["frame"]]
+    pairs = [run_dir.snapshot(prefix + "contacts", k) for k in frames["frame"]]
+    missing = [p for p in atoms + pairs if not p.is_file()]
+    if missing:
+        raise FileFormatError(f"snapshot {missing[0]} is missing ({len(missing)} in all)")
+    return atoms, pairs
 
 
 def open_run(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
@@ -409,43 +440,74 @@ def open_run(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
     same force floor (``floor_fraction`` × the reference frame's mean crossing force) and
     LAMMPS' contact dumps to check against. ``options`` go to :class:`LoadBearingContacts`.
     Returns ``(universe, frames, analysis)``; call ``analysis.run()``."""
-    import MDAnalysis as mda
-
     run_dir = RunDir(out)
     run_dir.require_complete()
     run_dir.check_inputs()
     record = run_dir.record()
     frames = run_dir.frames()
-    atoms = [run_dir.snapshot("atoms", k) for k in frames["frame"]]
-    pairs = [run_dir.snapshot("contacts", k) for k in frames["frame"]]
-    missing = [p for p in atoms + pairs if not p.is_file()]
-    if missing:
-        raise FileFormatError(f"snapshot {missing[0]} is missing ({len(missing)} in all)")
+    atoms, pairs = _snapshots(run_dir, frames)
     wad = run_dir.wad()
     coeffs = record.coefficients
-    universe = mda.Universe(str(run_dir.data), [str(p) for p in atoms],
-                            format="LAMMPSDUMP", dt=float(record.timestep),
-                            atom_style=MDANALYSIS_ATOM_STYLE[coeffs.representation])
-    if len(universe.atoms) != wad.n_beads:
-        raise FileFormatError(f"{run_dir.data} has {len(universe.atoms)} atoms, the wad "
-                              f"{wad.n_beads}")
+    universe = _universe(run_dir, atoms)
     reference = np.flatnonzero(frames["stage"].to_numpy() == "reference")
     analysis = LoadBearingContacts(
         universe.atoms, wad.contour, ContactLaw.from_coefficients(coeffs), wad.bead_spacing,
         threshold=threshold, floor_fraction=floor_fraction,
         reference_frame=int(reference[0]) if len(reference) else None, pair_dumps=pairs,
         punch_gaps=frames["h_over_d"].to_numpy(), **options)
+    analysis.run_folder = run_dir.path       # results_table finds the protocol check there
     return universe, frames, analysis
 
 
-def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts") -> pd.DataFrame:
+def protocol_check(out: str | os.PathLike, analysis: "LoadBearingContacts",
+                   threshold: float = DEFAULT_THRESHOLD) -> pd.DataFrame | None:
+    """The run's protocol check (scene key ``protocol_check``): for every frame held
+    again with the other relaxation method, its S (mean of the two punches), l_c and
+    whether it settled (:data:`CHECK_COLUMNS`); None for a run without one.
+
+    The check's snapshots are analysed exactly as the run's: the same threshold and the
+    same absolute force floor (``analysis``, already run, gives it), against LAMMPS' own
+    contact dumps."""
+    run_dir = RunDir(out)
+    check = run_dir.check_frames()
+    if check is None:
+        return None
+    atoms, pairs = _snapshots(run_dir, check, prefix=CHECK_PREFIX)
+    universe = _universe(run_dir, atoms)
+    wad = run_dir.wad()
+    again = LoadBearingContacts(
+        universe.atoms, wad.contour, ContactLaw.from_coefficients(run_dir.record().coefficients),
+        wad.bead_spacing, threshold=threshold, force_floor=analysis.results.force_floor,
+        pair_dumps=pairs, exponential_samples=0, thresholds=())
+    again.run()
+    structure = again.results.frames
+    if not np.array_equal(structure["step"].to_numpy(), check["step"].to_numpy()):
+        raise FileFormatError("the protocol check's snapshots do not match its frames table")
+    return pd.DataFrame({
+        "frame": check["frame"].to_numpy(),
+        "S_check_over_Ef": 0.5 * (check["S_top_over_Ef"] + check["S_bottom_over_Ef"]).to_numpy(),
+        "lc_check_over_d": structure["lc_over_d"].to_numpy(),
+        "settled_check": check["settled"].to_numpy()})
+
+
+def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts",
+                  check: pd.DataFrame | None = None) -> pd.DataFrame:
     """Join the run's frames table (punch forces, density) with the structure of each
     frame that ``analysis`` (run on every frame) found, matched by step: a snapshot of
     another run cannot slip in. The results table of :func:`analyze` (results.csv).
 
     Formation rates are per unit density increase [d²] since the previous frame: of the
     load-bearing crossings formed (``formation_rate_d2``), net (``net_rate_d2``), and the
-    two references of :func:`wadsim.analysis.mechanism.reference_rates`."""
+    two references of :func:`wadsim.analysis.mechanism.reference_rates`.
+
+    With the protocol check (:func:`protocol_check`), each checked frame's protocol
+    uncertainty is half the difference between the two holds, |S − S_check|/2 and
+    |l_c − l_c,check|/2: where the frictionless wad has no unique equilibrium within a
+    hold, the two relaxations end in different states, and this is how far apart.
+    ``check`` defaults to the protocol check of the run ``analysis`` was opened from
+    (:func:`open_run`), if it has one."""
+    if check is None and analysis.run_folder is not None:
+        check = protocol_check(analysis.run_folder, analysis, analysis.threshold)
     structure = analysis.results.frames
     force_floor, total_length = analysis.results.force_floor, analysis.total_length
     if len(frames) != len(structure) or not np.array_equal(frames["step"].to_numpy(),
@@ -479,7 +541,15 @@ def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts") -> pd.D
             "random_contact_rate_d2": random_rate,
             "lc_regime_rate_d2": [reference_rates(total_length, n, r)[1]
                                   for n, r in zip(n_load, rho)],
+            **{c: f[c] for c in ("force_residual", "hold_steps", "hold_end")},
         })
+    if check is None:
+        check = pd.DataFrame({c: pd.Series(dtype=float) for c in CHECK_COLUMNS})
+    table = table.merge(check, on="frame", how="left", validate="one_to_one")
+    table["S_protocol_uncertainty_over_Ef"] = 0.5 * (table["S_over_Ef"]
+                                                     - table["S_check_over_Ef"]).abs()
+    table["lc_protocol_uncertainty_over_d"] = 0.5 * (table["lc_over_d"]
+                                                     - table["lc_check_over_d"]).abs()
     return table[list(RESULT_COLUMNS)]
 
 

@@ -109,8 +109,9 @@ class Deck:
 
 
 def thermo_lines(every: int, columns: Mapping[str, str] | None = None, *,
-                 append: bool = False) -> list[str]:
-    """Commands that write ``THERMO_FILE`` every ``every`` steps with full precision.
+                 append: bool = False, file: str = THERMO_FILE) -> list[str]:
+    """Commands that write ``file`` (``THERMO_FILE``, which the runner reads, unless a
+    deck keeps a second one) every ``every`` steps with full precision.
 
     The columns are :data:`BASE_THERMO` (the guards need ``ke`` and ``fmax`` in the thermo
     style) followed by ``columns``, which maps column name to a thermo keyword or
@@ -132,8 +133,8 @@ def thermo_lines(every: int, columns: Mapping[str, str] | None = None, *,
         "thermo_modify norm no lost error lost/bond error flush yes",
         f"thermo {every}",
         f'fix wadsim_thermo all print {every} "{fields}" '
-        + (f"append {THERMO_FILE} screen no" if append else
-           f'file {THERMO_FILE} screen no title "{title}"'),
+        + (f"append {file} screen no" if append else
+           f'file {file} screen no title "{title}"'),
     ]
 
 
@@ -202,8 +203,12 @@ def run_lines(n_steps: int) -> list[str]:
     """A ``run`` followed by the check that turns a requested stop into a restart file."""
     if n_steps < 0:
         raise InputError(f"run length must be >= 0 steps, got {n_steps}")
+    return [f"run {n_steps}", *stop_check_lines()]
+
+
+def stop_check_lines() -> list[str]:
+    """After a run: if a stop was requested, write a restart and jump to the deck's end."""
     return [
-        f"run {n_steps}",
         f'if "$(is_file({STOP_FILE})) > 0" then &',
         f'  "write_restart {INTERRUPT_RESTART}" &',
         f'  "jump SELF {END_LABEL}"',

@@ -345,6 +345,31 @@ def default_lmp_command() -> list[str]:
         "e.g. WADSIM_LMP='mpiexec -n 4 /path/to/lmp'")
 
 
+#: Wads of at least this many beads run on 2 MPI ranks by default where 2 cores are there:
+#: measured 1.3x (10,000 beads) and 1.7x (50,000) the atom-steps/s of one rank on the
+#: project's 2-core machine (docs/benchmarks.md, scripts/bench_throughput.py); smaller wads
+#: spend the time on communication.
+MPI_MIN_BEADS = 10_000
+
+
+def default_ranks(n_beads: int, cores: int | None = None) -> int:
+    """MPI ranks for a wad of ``n_beads`` on a machine of ``cores`` (default: this one's):
+    2 from :data:`MPI_MIN_BEADS` on where there are 2 cores or more, else 1."""
+    cores = (os.cpu_count() or 1) if cores is None else cores
+    return 2 if n_beads >= MPI_MIN_BEADS and cores >= 2 else 1
+
+
+def mpi_command(ranks: int) -> list[str]:
+    """``mpiexec -n ranks lmp``, both beside this Python (the lammps[mpi] wheel's MPICH)."""
+    here = Path(sys.executable).parent
+    tools = [here / "mpiexec", here / "lmp"]
+    missing = [t for t in tools if not t.is_file()]
+    if missing:
+        raise DependencyError(f"{missing[0]} not found: install wadsim with its lammps[mpi] "
+                              "dependency, or give the command in WADSIM_LMP")
+    return [str(tools[0]), "-n", str(int(ranks)), str(tools[1])]
+
+
 class _ChildProcessRunner(LammpsRunner):
     """Runs LAMMPS as a child process whose working directory is the run folder, so the
     deck's relative paths land there and this process's own directory never changes.

@@ -7,6 +7,8 @@ any of those; loads are nodal forces (and moments).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -60,3 +62,18 @@ def solve_frame(nodes: np.ndarray, ea: float, ei: float, fixed: dict[int, tuple[
     u = np.zeros(3 * n)
     u[free] = np.linalg.solve(K[np.ix_(free, free)], f[free])
     return u.reshape(n, 3)
+
+
+def pinned_bending_frequency(span: float, bending_rigidity: float,
+                             mass_per_length: float) -> float:
+    """ω1 = (π/ℓ)²·√(E·I/μ) [1/time]: the slowest bending mode of a straight span ℓ
+    pinned at both ends (Euler–Bernoulli), the mode a quasi-static hold waits for."""
+    return (math.pi / span) ** 2 * math.sqrt(bending_rigidity / mass_per_length)
+
+
+def critical_damping_time(span: float, bending_rigidity: float,
+                          mass_per_length: float) -> float:
+    """Damping time m/γ of a viscous drag that damps the slowest bending mode of a pinned
+    span ℓ critically (γ = 2·m·ω1), i.e. 1/(2·ω1) [time]: every mode then decays at least
+    at the rate ω1, the fastest any drag can make the slowest one decay."""
+    return 0.5 / pinned_bending_frequency(span, bending_rigidity, mass_per_length)

@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 from ..errors import InputError
 from ..lammps import deck as deckmod
 from ..lammps.dumps import PAIR_COLUMNS
+from ..model.beamtheory import critical_damping_time
 from ..model.hertz import wall_stiffness
 from .parameters import Frame, ProtocolParameters
 
@@ -49,17 +50,41 @@ FINAL_RESTART = "final.restart"
 #: Names as in every wadsim table, units in the names: h the punch gap, S the nominal
 #: stress of each punch, t in τ = d·√(ρ_f/E_f), energies in E_f·d³; ``work_over_Efd3`` is
 #: the top punch's work since the previous frame's checkpoint, ``settled`` the hold's test.
+#: ``force_residual`` is the hold's residual (:func:`residual_lines`) when the frame is
+#: recorded, ``hold_steps`` how long the hold lasted and ``hold_end`` why it ended
+#: (:data:`HOLD_ENDS`).
 FRAME_COLUMNS = ("frame", "stage_code", "step", "t_over_tau", "h_over_d", "rho_d2",
                  "S_top_over_Ef", "S_bottom_over_Ef", "ke_over_Efd3", "work_over_Efd3",
-                 "settled")
+                 "settled", "force_residual", "hold_steps", "hold_end")
+#: Why a hold ended: the frame settled; its residual stopped falling (``stall_fraction``);
+#: it reached its longest hold.
+HOLD_ENDS = {"settled": 0, "stalled": 1, "cap": 2}
+#: A stalled hold's best residual has not fallen by this factor over the stall window.
+STALL_FACTOR = 0.9
+#: Residual checks per stall window.
+STALL_CHECKS = 4
 #: Thermo columns a compression adds to the deck's base columns (same names as above).
 THERMO_COLUMNS = {"h_over_d": "v_gap", "rho_d2": "v_rho_d2", "S_top_over_Ef": "v_s_top",
-                  "S_bottom_over_Ef": "v_s_bottom"}
+                  "S_bottom_over_Ef": "v_s_bottom", "force_residual": "v_wadsim_residual",
+                  "zcm_over_d": "c_wadsim_com[3]"}
+#: The fix that stores each bead's undamped net force (:func:`residual_lines`).
+NET_FORCE_FIX = "wadsim_net_force"
 #: Steps a hold lasts at least, so that the settle test does not fire on the transient
 #: pause of kinetic energy just after the punch stops.
 MIN_HOLD_STEPS = 200
 STAGE_CODES = {"compaction": 0, "reference": 1, "compression": 2, "relaxed": 3}
 RELAX_DATA = "relaxed.data"
+#: Every frame from ρ0 on is held from the state its ramp ended in, kept in
+#: PREHOLD_RESTART while the frame is made. With ``protocol_check`` it is held a second
+#: time, with the other relaxation method, from that state; that hold's rows
+#: (FRAME_COLUMNS), snapshots (``FRAMES_DIR/check_atoms.NNNN.dump`` ...) and thermo go to
+#: these files.
+CHECK_FRAMES_FILE = "frames_check.dat"
+CHECK_THERMO_FILE = "thermo_check.dat"
+CHECK_PREFIX = "check_"
+PREHOLD_RESTART = "prehold.restart"
+#: Stages whose frames the protocol check holds again: the relaxed frame carries no load.
+CHECKED_STAGES = ("reference", "compression")
 #: Checkpoint of frame k, written after the frame is recorded; a run resumes from the
 #: newest one (see :func:`checkpoint_lines`).
 CHECKPOINT = "checkpoint.{:04d}.restart"
@@ -81,18 +106,78 @@ def punch_lines(coeffs, side: float, top_start: float, total_length: float) -> l
                           area=float(side * side))
 
 
-def damping_lines(gamma: float, drag: float) -> list[str]:
-    """Cundall damping removes a fraction γ of each force component that accelerates a
-    bead, so it vanishes at equilibrium and adds no drag to the punch forces; a weak
-    viscous drag ``drag`` (force per velocity) stops beads that feel no force. Both come
-    after the wall fixes so that wall forces are damped too."""
-    lines = [f"fix wadsim_drag all viscous {drag:.17g}"] if drag > 0 else []
-    if gamma > 0:
-        lines.append(f"fix wadsim_damping all damping/cundall {gamma:.17g} {gamma:.17g}")
+def residual_lines() -> list[str]:
+    """The force residual of the current state, ``v_wadsim_residual``: the root mean
+    square of the net force on the beads over the mean contact force, the mean over the
+    bead pairs in contact and the beads touching a punch.
+
+    The net force is stored (``fix store/force``) after the walls and punches have added
+    theirs and before damping alters it, so it is the force the state itself leaves
+    unbalanced, whatever the relaxation method. ``cutoff radius`` keeps only pairs
+    closer than the sum of their radii, the pairs that press; their number is their
+    force sum over their mean (0 without pairs). Nothing in contact gives 0/tiny: 0 for
+    a wad at rest, huge for one that moves. Must come after every fix that adds a
+    physical force (the punches' contact counts are theirs) and before the damping fixes.
+    Also the wad's centre of mass (``c_wadsim_com``), which the thermo records.
+    """
+    return [
+        f"fix {NET_FORCE_FIX} all store/force",
+        f"variable wadsim_fsq atom f_{NET_FORCE_FIX}[1]^2+f_{NET_FORCE_FIX}[2]^2"
+        f"+f_{NET_FORCE_FIX}[3]^2",
+        "compute wadsim_fsq_sum all reduce sum v_wadsim_fsq",
+        # Its drift during a hold is the creep of a network that has no unique
+        # equilibrium within reach (docs/relaxation.md).
+        "compute wadsim_com all com",
+        "compute wadsim_contact_force all pair/local force cutoff radius",
+        "compute wadsim_contact_sum all reduce sum c_wadsim_contact_force inputs local",
+        "compute wadsim_contact_mean all reduce ave c_wadsim_contact_force inputs local",
+        'variable wadsim_n_pairs equal '
+        '"ternary(c_wadsim_contact_mean > 0, c_wadsim_contact_sum/c_wadsim_contact_mean, 0)"',
+        'variable wadsim_mean_contact equal '
+        '"(c_wadsim_contact_sum + abs(c_wadsim_top_fz) + abs(c_wadsim_bottom_fz))'
+        '/(v_wadsim_n_pairs + c_wadsim_top_n + c_wadsim_bottom_n + 1e-300)"',
+        'variable wadsim_residual equal '
+        '"sqrt(c_wadsim_fsq_sum/atoms)/(v_wadsim_mean_contact+1e-300)"',
+    ]
+
+
+def viscous_damping_time(protocol: ProtocolParameters, coeffs, side: float) -> float:
+    """The translational damping time of the ``viscous`` relaxation [time units]: the
+    scene's ``viscous_time``, or critical for the slowest bending mode of a span across
+    the box (:func:`wadsim.model.beamtheory.critical_damping_time`)."""
+    if protocol.viscous_time is not None:
+        return protocol.viscous_time
+    return critical_damping_time(side, coeffs.bending_rigidity, coeffs.mass_per_length)
+
+
+def relaxation_lines(protocol: ProtocolParameters, coeffs, side: float) -> list[str]:
+    """The force residual (:func:`residual_lines`), then the damping of the scene's
+    ``relaxation``; both after the wall fixes, so that wall forces count and are damped.
+
+    ``cundall``: Cundall damping removes a fraction γ of each force component that
+    accelerates a bead, so it vanishes at equilibrium and adds no drag to the punch
+    forces; a weak viscous drag (``drag_time``) optionally stops beads that feel no force.
+
+    ``viscous``: a drag −m·v/τ_t on every bead (``fix viscous``) and −I·ω/τ_r on its spin
+    (``fix viscous/sphere``; a solid sphere of diameter d has I = m·d²/10). It is
+    proportional to the velocity, so it damps slow modes as much as fast ones, where
+    Cundall damping, proportional to the force, barely touches a slow creep.
+    """
+    p = protocol
+    lines = residual_lines()
+    if p.relaxation == "viscous":
+        tau_t = viscous_damping_time(p, coeffs, side)
+        spin = 0.1 * coeffs.bead_mass / p.rotation_damping_time     # I/τ_r, d = 1
+        return lines + [f"fix wadsim_drag all viscous {coeffs.bead_mass / tau_t:.17g}",
+                        f"fix wadsim_spin all viscous/sphere {spin:.17g}"]
+    if p.drag_time > 0:
+        lines.append(f"fix wadsim_drag all viscous {coeffs.bead_mass / p.drag_time:.17g}")
+    if p.damping > 0:
+        lines.append(f"fix wadsim_damping all damping/cundall {p.damping:.17g} {p.damping:.17g}")
     return lines
 
 
-def snapshot_lines(header: bool = True) -> list[str]:
+def snapshot_lines(header: bool = True, check: bool = False) -> list[str]:
     """Computes for the per-contact dump: bead pairs within the pair cutoff, with their
     distance and force (``compute pair/local``) and atom IDs (``property/local``), and the
     header of the frames table. The ``FRAMES_DIR`` folder must exist (the build makes it)."""
@@ -100,6 +185,10 @@ def snapshot_lines(header: bool = True) -> list[str]:
              "compute wadsim_pair_ids all property/local patom1 patom2"]
     if header:
         lines.append(f'print "# {" ".join(FRAME_COLUMNS)}" file {FRAMES_FILE} screen no')
+        if check:
+            thermo = " ".join({**deckmod.BASE_THERMO, **THERMO_COLUMNS})
+            lines += [f'print "# {" ".join(FRAME_COLUMNS)}" file {CHECK_FRAMES_FILE} '
+                      "screen no", f'print "# {thermo}" file {CHECK_THERMO_FILE} screen no']
     return lines
 
 
@@ -116,18 +205,25 @@ def reset_lines() -> list[str]:
     ]
 
 
-def record_lines(k: int, code: int) -> list[str]:
-    """Append frame ``k`` to the frames table and write its atom and contact snapshots."""
+def record_lines(k: int, code: int, *, check: bool = False,
+                 work: str = "v_work") -> list[str]:
+    """Append frame ``k`` to the frames table and write its atom and contact snapshots;
+    with ``check``, to the protocol check's table and snapshots (:data:`CHECK_FRAMES_FILE`,
+    :data:`CHECK_PREFIX`). ``work``: the expression of the top punch's work since the
+    previous checkpoint."""
+    table, prefix = (CHECK_FRAMES_FILE, CHECK_PREFIX) if check else (FRAMES_FILE, "")
     row = " ".join([str(k), str(code), "$(step)", "$(time:%.17g)", "$(v_gap:%.17g)",
                     "$(v_rho_d2:%.17g)", "$(v_s_top:%.17g)", "$(v_s_bottom:%.17g)",
-                    "$(ke:%.17g)", "$(v_work:%.17g)", "$(v_settled)"])
+                    "$(ke:%.17g)", f"$({work}:%.17g)", "$(v_settled)",
+                    "$(v_wadsim_residual:%.17g)", "$(step-v_wadsim_hold_start:%.0f)",
+                    "${wadsim_hold_end}"])
     return [
-        f'print "{row}" append {FRAMES_FILE} screen no',
-        f"write_dump all custom {FRAMES_DIR}/atoms.{k:04d}.dump id mol type x y z radius "
-        "modify sort id format float %.17g",
-        f"write_dump all local {FRAMES_DIR}/contacts.{k:04d}.dump c_wadsim_pair_ids[1] "
-        "c_wadsim_pair_ids[2] c_wadsim_pairs[1] c_wadsim_pairs[2] c_wadsim_pairs[3] "
-        "c_wadsim_pairs[4] modify format float %.17g "
+        f'print "{row}" append {table} screen no',
+        f"write_dump all custom {FRAMES_DIR}/{prefix}atoms.{k:04d}.dump id mol type x y z "
+        "radius modify sort id format float %.17g",
+        f"write_dump all local {FRAMES_DIR}/{prefix}contacts.{k:04d}.dump "
+        "c_wadsim_pair_ids[1] c_wadsim_pair_ids[2] c_wadsim_pairs[1] c_wadsim_pairs[2] "
+        "c_wadsim_pairs[3] c_wadsim_pairs[4] modify format float %.17g "
         + " ".join(f"colname {n} {name}" for n, name in enumerate(PAIR_COLUMNS, start=1)),
     ]
 
@@ -143,28 +239,72 @@ def checkpoint_lines(k: int) -> list[str]:
     return lines
 
 
-def settle_lines(steps: int, force_tolerance: float, ke_tolerance: float) -> list[str]:
-    """Hold for at most ``steps``, ending early once settled: punch forces agree within
-    ``force_tolerance`` and kinetic energy ≤ ``ke_tolerance`` × F·h (punch force times
-    gap, which exceeds the stored energy ∫F dh by a factor of order n − 1 for S ∼ ρ^n)."""
+def settle_lines(label: str, steps: int, protocol: ProtocolParameters) -> list[str]:
+    """Hold for at most ``steps``, ending on evidence (``label`` names the hold, unique in
+    the deck). The hold ends
+
+    - settled, as soon as punch forces agree within ``force_tolerance``, kinetic energy
+      ≤ ``ke_tolerance`` × F·h (punch force times gap, which exceeds the stored energy
+      ∫F dh by a factor of order n − 1 for S ∼ ρ^n) and the force residual ≤
+      ``residual_tolerance`` (checked every 100 steps by ``fix halt``);
+    - stalled, when ``stall_fraction`` < 1 and the best residual of the checks made every
+      ``stall_fraction·steps/STALL_CHECKS`` steps has not fallen by :data:`STALL_FACTOR`
+      in :data:`STALL_CHECKS` checks;
+    - at ``steps``.
+
+    ``wadsim_hold_start`` and ``wadsim_hold_end`` (:data:`HOLD_ENDS`) tell the record
+    how long the hold lasted and why it ended.
+    """
+    p = protocol
     hold_min = min(MIN_HOLD_STEPS, steps)
-    return [
+    codes = HOLD_ENDS
+    lines = [
+        "variable wadsim_hold_start equal $(step)",
+        f"variable wadsim_hold_last equal $(step+{steps})",
         *deckmod.run_lines(hold_min),
         "variable settled equal "
-        f'"(abs(v_s_top - v_s_bottom) <= {force_tolerance:.17g}*abs(v_s_top) + 1e-12) && '
-        f'(ke <= {ke_tolerance:.17g}*abs(c_wadsim_top_fz)*v_gap)"',
+        f'"(abs(v_s_top - v_s_bottom) <= {p.force_tolerance:.17g}*abs(v_s_top) + 1e-12) && '
+        f'(ke <= {p.ke_tolerance:.17g}*abs(c_wadsim_top_fz)*v_gap) && '
+        f'(v_wadsim_residual <= {p.residual_tolerance:.17g})"',
         "fix wadsim_settle all halt 100 v_settled > 0 error continue message no",
-        *deckmod.run_lines(steps - hold_min),
+    ]
+    done = f"{label}_done"
+    if p.stall_fraction >= 1.0:
+        return lines + [
+            *deckmod.run_lines(steps - hold_min),
+            f'if "$(v_settled) > 0" then "variable wadsim_hold_end equal {codes["settled"]}" '
+            f'else "variable wadsim_hold_end equal {codes["cap"]}"',
+            "unfix wadsim_settle",
+        ]
+    every = max(100, int(round(p.stall_fraction * steps / STALL_CHECKS / 100.0)) * 100)
+    # A loop of runs between checks: the residual is evaluated where thermo has just
+    # printed (the last step of a run), so every compute it uses is current.
+    return lines + [
+        "variable wadsim_best equal 1e300",
+        "variable wadsim_since equal 0",
+        f"variable wadsim_hold_end equal {codes['cap']}",
+        f"label {label}",
+        f'if "$(step) >= ${{wadsim_hold_last}}" then "jump SELF {done}"',
+        f"run $(ternary(v_wadsim_hold_last-step > {every}, {every}, "
+        "v_wadsim_hold_last-step):%.0f)",
+        *deckmod.stop_check_lines(),
+        f'if "$(v_settled) > 0" then "variable wadsim_hold_end equal {codes["settled"]}" '
+        f'"jump SELF {done}"',
+        f'if "$(v_wadsim_residual) < $({STALL_FACTOR}*v_wadsim_best)" then '
+        '"variable wadsim_best equal $(v_wadsim_residual:%.17g)" '
+        '"variable wadsim_since equal 0" '
+        'else "variable wadsim_since equal $(v_wadsim_since+1:%.0f)"',
+        f'if "${{wadsim_since}} >= {STALL_CHECKS}" then '
+        f'"variable wadsim_hold_end equal {codes["stalled"]}" "jump SELF {done}"',
+        f"jump SELF {label}",
+        f"label {done}",
         "unfix wadsim_settle",
     ]
 
 
-def frame_lines(frame, speed: float, force_tolerance: float,
-                ke_tolerance: float) -> list[str]:
+def ramp_lines(frame, speed: float) -> list[str]:
     """Move the top punch down by ``frame.ramp_distance`` at ``speed`` (each frame's setup
-    defines the punch at the previous frame's gap); hold it until the frame settles
-    (punch forces agree within ``force_tolerance``, kinetic energy below ``ke_tolerance``
-    × F·h) or for ``frame.hold_steps``; then record the frame (row, atoms, contacts)."""
+    defines the punch at the previous frame's gap)."""
     distance = f"{frame.ramp_distance:.17g}"
     return [
         "variable ramp_t0 equal $(time)",
@@ -173,9 +313,25 @@ def frame_lines(frame, speed: float, force_tolerance: float,
         f'{distance})"',
         f'variable punch_speed equal "ternary(v_ramp_travel < {distance}, {speed:.17g}, 0)"',
         *deckmod.run_lines(frame.ramp_steps),
-        *settle_lines(frame.hold_steps, force_tolerance, ke_tolerance),
+    ]
+
+
+def frame_lines(frame, speed: float, protocol: ProtocolParameters) -> list[str]:
+    """Ramp the top punch to the frame's gap (:func:`ramp_lines`); hold it until the frame
+    settles, or for ``frame.hold_steps`` (:func:`settle_lines`); then record the frame
+    (row, atoms, contacts)."""
+    return [
+        *ramp_lines(frame, speed),
+        *settle_lines(f"wadsim_hold_{frame.index}", frame.hold_steps, protocol),
         *record_lines(frame.index, STAGE_CODES[frame.stage]),
     ]
+
+
+def check_protocol(protocol: ProtocolParameters) -> ProtocolParameters:
+    """The protocol of the check holds: the same, relaxed by the other method."""
+    other = protocol.other_relaxation
+    return replace(protocol, relaxation=other, protocol_check=False,
+                   drag_time=protocol.drag_time if other == "cundall" else 0.0)
 
 
 # -- energy guards ------------------------------------------------------------------------
@@ -217,8 +373,6 @@ def energy_guard_lines(wall_stiffness: float, energy_floor: float,
         f"variable wadsim_energy_excess equal \"ke > {budget}\"",
         f"fix {deckmod.ENERGY_FIX} all halt {every} v_wadsim_energy_excess > 0 "
         "error hard message yes",
-        "compute wadsim_top_n all reduce sum f_wadsim_top[1]",
-        "compute wadsim_bottom_n all reduce sum f_wadsim_bottom[1]",
         "variable wadsim_punch_excess equal "
         f"\"(abs(c_wadsim_top_fz) > c_wadsim_top_n^0.4*{factor}) || "
         f"(abs(c_wadsim_bottom_fz) > c_wadsim_bottom_n^0.4*{factor})\"",
@@ -232,26 +386,28 @@ def energy_guard_lines(wall_stiffness: float, energy_floor: float,
 
 def _setup_blocks(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
                   total_length: float, *, energy_floor: float, data_file: str | None = None,
-                  restart_file: str | None = None,
-                  first: bool = False) -> list[tuple[str, list[str], str]]:
+                  restart_file: str | None = None, first: bool = False,
+                  thermo_file: str = deckmod.THERMO_FILE) -> list[tuple[str, list[str], str]]:
     """Everything a run needs before its first step, from the data file (``first``: the
     run's start; otherwise a rest-shape reset, which keeps step and time) or from a
     checkpoint (``restart_file``, which holds step and time). Only the first setup starts
-    the thermo and frames files; the others append to them. ``energy_floor``: the energy
+    the thermo and frames files; the others append to them (``thermo_file``: the
+    protocol check's holds write :data:`CHECK_THERMO_FILE`). ``energy_floor``: the energy
     the wad starts with (:func:`initial_energy`) plus a small allowance."""
     p = protocol
+    check = p.protocol_check
     carry = ["reset_timestep ${reset_step} time ${reset_time}"] \
         if data_file is not None and not first else []
     return [
         ("model", deckmod.model_lines(coeffs, data_file, restart_file=restart_file) + carry,
          "fibres as calibrated bead chains (wadsim.model.calibration)"),
         ("walls and punches", punch_lines(coeffs, side, top_start, total_length), ""),
-        ("damping", damping_lines(
-            p.damping, coeffs.bead_mass / p.drag_time if p.drag_time else 0.0), ""),
+        ("relaxation", relaxation_lines(p, coeffs, side), ""),
         ("integrator", deckmod.integrator_lines(coeffs), ""),
-        ("snapshots", snapshot_lines(header=first), ""),
+        ("snapshots", snapshot_lines(header=first, check=check), ""),
         ("output", deckmod.thermo_lines(
-            p.thermo_every, THERMO_COLUMNS, append=not first), ""),
+            p.thermo_every, THERMO_COLUMNS,
+            append=not first or thermo_file != deckmod.THERMO_FILE, file=thermo_file), ""),
         ("guards", deckmod.guard_lines(min(p.thermo_every, 100)) + _overlap_guard(coeffs)
          + energy_guard_lines(wall_stiffness(coeffs), energy_floor), ""),
     ]
@@ -260,6 +416,44 @@ def _setup_blocks(protocol: ProtocolParameters, coeffs, side: float, top_start: 
 def _overlap_guard(coeffs) -> list[str]:
     limit = deckmod.max_overlap(coeffs.bead_spacing)
     return deckmod.overlap_guard_lines(limit, deckmod.overlap_force_limit(coeffs, limit))
+
+
+def _restart_blocks(protocol: ProtocolParameters, coeffs, side: float, total_length: float,
+                    frame: Frame, energy_floor: float) -> list[tuple[str, list[str], str]]:
+    """After the ramp of a frame from ρ0 on: keep its state in :data:`PREHOLD_RESTART`
+    and start over from it; with ``protocol_check``, hold it first with the check's
+    relaxation (:func:`check_protocol`) and record that hold in the check's table and
+    snapshots. The hold with the run's own relaxation comes next.
+
+    The start-over happens with or without the check, so the run's own frames are bit
+    for bit those of a run without it: a restart holds the state exactly, but not the
+    order of the atoms in memory, and in a wad whose quasi-static path is not unique a
+    change of summation order is a perturbation the path can amplify. Every setup begins
+    with the energy account the ramp left (the punch does no work while it holds)."""
+    k = frame.index
+    keep = ["variable wadsim_ramp_work equal $(v_work:%.17g)",
+            f"variable wadsim_work_prehold equal $(v_{WORK_BEFORE}+v_work:%.17g)",
+            f"write_restart {PREHOLD_RESTART}", "clear"]
+    reset_account = [f"variable {WORK_BEFORE} equal ${{wadsim_work_prehold}}"]
+
+    def setup(p, tag, thermo_file=deckmod.THERMO_FILE):
+        return [(f"{name} ({tag})", lines, why) for name, lines, why in _setup_blocks(
+            p, coeffs, side, frame.gap, total_length, energy_floor=energy_floor,
+            restart_file=PREHOLD_RESTART, thermo_file=thermo_file)]
+
+    blocks = [("keep the ramp's state", keep + reset_account,
+               "every hold starts from the state the ramp ended in")]
+    if protocol.protocol_check:
+        check = check_protocol(protocol)
+        blocks += [
+            *setup(check, "protocol check", CHECK_THERMO_FILE),
+            ("protocol check: hold", [
+                *settle_lines(f"wadsim_hold_{k}_check", frame.hold_steps, check),
+                *record_lines(k, STAGE_CODES[frame.stage], check=True,
+                              work="v_wadsim_ramp_work"),
+                *reset_account, "clear"],
+             f"frame {k} held with relaxation {check.relaxation!r}")]
+    return blocks + setup(protocol, "hold")
 
 
 @dataclass
@@ -298,13 +492,24 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
         frame = replace(frame, index=k)
         blocks = start(k, gap)
         # The top punch is defined at the previous frame's gap and moves from there.
-        blocks.append((f"{frame.stage}, rho_d2 {frame.density:.4g}", frame_lines(
-            frame, p.punch_speed, p.force_tolerance, p.ke_tolerance), ""))
+        name = f"{frame.stage}, rho_d2 {frame.density:.4g}"
+        steps = frame.ramp_steps + frame.hold_steps
+        if frame.stage in CHECKED_STAGES:
+            blocks.append((name + ": ramp", ramp_lines(frame, p.punch_speed), ""))
+            blocks += _restart_blocks(p, coeffs, side, total_length, frame, energy_floor)
+            blocks.append((name + ": hold", [
+                *settle_lines(f"wadsim_hold_{k}", frame.hold_steps, p),
+                *record_lines(k, STAGE_CODES[frame.stage], work="v_wadsim_ramp_work"),
+                f"shell rm {PREHOLD_RESTART}"], ""))
+            if p.protocol_check:
+                steps += frame.hold_steps
+        else:
+            blocks.append((name, frame_lines(frame, p.punch_speed, p), ""))
         if frame.stage == "reference":
             blocks.append(("reference restart",
                            [f"write_restart {REFERENCE_RESTART}"], ""))
         blocks.append(("checkpoint", checkpoint_lines(k), ""))
-        units.append(_Unit(k, blocks, frame.ramp_steps + frame.hold_steps))
+        units.append(_Unit(k, blocks, steps))
         gap = frame.gap
         if frame.stage != "reference" or p.reference != "relaxed":
             continue
@@ -316,7 +521,7 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
                        _setup_blocks(protocol, coeffs, side, gap, total_length,
                                      energy_floor=energy_floor, data_file=RELAX_DATA)]
             blocks.append((f"relax {it + 1}", settle_lines(
-                relax_hold, p.force_tolerance, p.ke_tolerance), ""))
+                f"wadsim_hold_{k}_relax{it + 1}", relax_hold, p), ""))
         blocks.append(("relaxed reference", record_lines(
             k, STAGE_CODES["relaxed"]), ""))
         blocks.append(("checkpoint", checkpoint_lines(k), ""))

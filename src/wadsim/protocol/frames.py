@@ -12,14 +12,18 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .compression import FRAME_COLUMNS, STAGE_CODES
+from .compression import FRAME_COLUMNS, HOLD_ENDS, STAGE_CODES
 
 _STAGES = {code: name for name, code in STAGE_CODES.items()}
+_HOLD_ENDS = {code: name for name, code in HOLD_ENDS.items()}
+#: Columns a run folder written before wadsim recorded them lacks; they read as unknown.
+_LATER_COLUMNS = ("force_residual", "hold_steps", "hold_end")
 
 #: Columns of the frames table, in order.
 FRAMES_TABLE_COLUMNS = ("frame", "stage", "step", "t_over_tau", "h_over_d", "rho_d2",
                         "S_top_over_Ef", "S_bottom_over_Ef", "ke_over_Efd3", "work_over_Efd3",
-                        "elastic_energy_over_Efd3", "settled", "force_mismatch")
+                        "elastic_energy_over_Efd3", "settled", "force_mismatch",
+                        "force_residual", "hold_steps", "hold_end")
 #: A frame is load-bearing when the bottom punch carries at least this fraction of the top
 #: punch's force: the wad then transmits the load rather than being pushed into as a pile.
 LOAD_BEARING_TRANSMISSION = 0.5
@@ -29,18 +33,24 @@ def frames_table(raw: pd.DataFrame, side: float) -> pd.DataFrame:
     """The recorded frames as a tidy table (one row per frame, :data:`FRAMES_TABLE_COLUMNS`)
     from the raw rows the deck wrote and the box side L [d].
 
-    Added: ``stage`` (name of the stage code); ``force_mismatch`` |S_top − S_bottom|/|S_top|;
+    Added: ``stage`` (name of the stage code); ``hold_end`` as a name (:data:`HOLD_ENDS`;
+    missing, with ``force_residual`` and ``hold_steps``, in folders written before they
+    were recorded); ``force_mismatch`` |S_top − S_bottom|/|S_top|;
     ``elastic_energy_over_Efd3``, the stored energy as the quasi-static punch work ∫F dh
     between frames (trapezoidal, from the first frame or, for a relaxed reference, from
     the relaxed frame; bpm bonds and Hertz contacts tally no energy in LAMMPS). ``work``
     includes what damping took, so it is not that energy.
     """
-    missing = set(FRAME_COLUMNS) - set(raw.columns)
+    missing = set(FRAME_COLUMNS) - set(raw.columns) - set(_LATER_COLUMNS)
     if missing:
         raise KeyError(f"frames rows lack columns {sorted(missing)}")
     table = raw.copy()
+    for name in _LATER_COLUMNS:
+        if name not in table:
+            table[name] = np.nan
     table["frame"] = table["frame"].astype(int)
     table["stage"] = table.pop("stage_code").map(_STAGES)
+    table["hold_end"] = table["hold_end"].map(_HOLD_ENDS)
     table["settled"] = table["settled"].astype(bool)
     top, bottom = table["S_top_over_Ef"], table["S_bottom_over_Ef"]
     with np.errstate(divide="ignore", invalid="ignore"):

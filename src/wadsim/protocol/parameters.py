@@ -23,6 +23,8 @@ from ..errors import InputError
 from ..validation import check_choice, check_int, check_range
 
 REFERENCES = ("unrelaxed", "relaxed")
+#: How a hold removes kinetic energy (see :class:`ProtocolParameters`, ``relaxation``).
+RELAXATIONS = ("cundall", "viscous")
 #: Gap between the highest bead surface and the top punch at the start [d].
 PUNCH_CLEARANCE = 0.1
 
@@ -63,9 +65,40 @@ class ProtocolParameters:
     ke_tolerance : float
         Settled when the kinetic energy ≤ this · F·h (top punch force times gap, a scale of
         the stored elastic energy). Range (0, 1].
+    residual_tolerance : float
+        Settled when the force residual (rms net force on the beads over their mean
+        contact force) is at most this. It tests every bead's balance, which neither the
+        punch balance (a few beads touch each punch) nor the kinetic energy (strong
+        damping stills a wad that is not balanced) does. Range (0, 1e3].
+    stall_fraction : float
+        A hold ends, unsettled, once its best force residual has not fallen by 10 % over
+        this fraction of its longest hold. Such a frame creeps rather than converges, and
+        more steps would not settle it; the frame records how its hold ended. 1 keeps
+        every hold to its cap. Range (0, 1].
+    relaxation : str
+        How holds remove kinetic energy: ``"cundall"`` or ``"viscous"``. Cundall damping
+        (``damping``) removes a fraction of each force component; ``viscous`` drags every
+        bead's velocity (damping time ``viscous_time``) and spin
+        (``rotation_damping_time``). Both vanish at rest; near the load-bearing onset they
+        reach different states (docs/relaxation.md).
     damping : float
         Cundall damping coefficient γ (force fraction removed against the motion).
         Range [0, 1).
+    viscous_time : float or None
+        ``viscous`` only: damping time m/γ of the drag on bead velocities [time units].
+        ``None`` damps critically the slowest bending mode of a fibre span across the
+        box, 1/(2·ω1) with ω1 = (π/L)²·√(E·I/(ρ_f·A)). Range [1, 1e9].
+    rotation_damping_time : float
+        ``viscous`` only: damping time I/γ_r of the drag on bead spin [time units].
+        The bpm/rotational chains need it: too weak, and a spin mode grows under load
+        until beads are driven through each other (measured on a smoke wad at ρ·d² = 0.3:
+        10 τ blew up within 2,700 steps of a hold, 1 τ settled). Range [0.1, 1e6].
+    protocol_check : bool
+        Hold every frame from ρ0 on a second time, with the other relaxation method
+        (viscous for cundall and the reverse). The second hold starts from the state the ramp ended in and is
+        recorded beside the run's own (``frames_check.dat``, ``frames/check_*``); the
+        difference of S and l_c between the two is each frame's protocol uncertainty in
+        results.csv. Costs one more hold per frame.
     drag_time : float
         Time constant m/γ of an optional viscous drag on every bead [time units]; 0 (the
         default) means none. Cundall damping acts only on beads that feel a force, so a
@@ -93,7 +126,13 @@ class ProtocolParameters:
     compaction_relax_time: float | None = None
     force_tolerance: float = 0.02
     ke_tolerance: float = 1e-3
+    residual_tolerance: float = 0.05
+    stall_fraction: float = 0.25
+    relaxation: str = "cundall"
     damping: float = 0.5
+    viscous_time: float | None = None
+    rotation_damping_time: float = 1.0
+    protocol_check: bool = False
     drag_time: float = 0.0
     relax_iterations: int = 5
     thermo_every: int = 500
@@ -117,17 +156,40 @@ class ProtocolParameters:
             "force_tolerance", self.force_tolerance, 0.0, 1.0, lo_open=True))
         object.__setattr__(self, "ke_tolerance", check_range(
             "ke_tolerance", self.ke_tolerance, 0.0, 1.0, lo_open=True))
+        object.__setattr__(self, "residual_tolerance", check_range(
+            "residual_tolerance", self.residual_tolerance, 0.0, 1e3, lo_open=True))
+        object.__setattr__(self, "stall_fraction", check_range(
+            "stall_fraction", self.stall_fraction, 0.0, 1.0, lo_open=True))
+        check_choice("relaxation", self.relaxation, RELAXATIONS)
         object.__setattr__(self, "damping", check_range("damping", self.damping, 0.0, 0.99))
+        if self.viscous_time is not None:
+            object.__setattr__(self, "viscous_time", check_range(
+                "viscous_time", self.viscous_time, 1.0, 1e9, unit=" time units"))
+        if not isinstance(self.protocol_check, bool):
+            raise InputError(f"protocol_check must be true or false, got "
+                             f"{self.protocol_check!r}")
+        object.__setattr__(self, "rotation_damping_time", check_range(
+            "rotation_damping_time", self.rotation_damping_time, 0.1, 1e6,
+            unit=" time units"))
         drag = check_range("drag_time", self.drag_time, 0.0, 1e9, unit=" time units")
         if 0.0 < drag < 1.0:
             raise InputError(f"drag_time must be 0 (no drag) or in [1, 1e9] time units, "
                              f"got {drag:g}")
         object.__setattr__(self, "drag_time", drag)
+        if self.relaxation == "viscous" and drag > 0:
+            raise InputError("drag_time is the extra drag of relaxation 'cundall'; with "
+                             "relaxation 'viscous' give viscous_time instead, got drag_time "
+                             f"{drag:g}")
         check_int("relax_iterations", self.relax_iterations, 1, 100)
         check_int("thermo_every", self.thermo_every, 1, 10**7)
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def other_relaxation(self) -> str:
+        """The relaxation method the protocol check holds with."""
+        return next(r for r in RELAXATIONS if r != self.relaxation)
 
     def hold_steps(self, stage: str, timestep: float) -> int:
         """Most steps of a hold at a frame of ``stage`` (a relaxation hold: "reference")."""

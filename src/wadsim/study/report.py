@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -118,6 +119,7 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
         combined = combine_realizations(tables, ["lc_over_d", "lc_geom_over_d", "S_over_Ef",
                                                  "transmission", "settled",
                                                  *MECHANISM_COLUMNS])
+        combined = with_protocol_uncertainty(combined, tables)
         keep = np.ones(len(combined), bool)
         if settled_only:
             keep &= combined["settled"].to_numpy() == 1.0
@@ -135,6 +137,44 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
                           [m[3] for m in members]))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
+
+
+#: Per-frame protocol uncertainties of results.csv (``protocol_check``) and the value each
+#: belongs to.
+PROTOCOL_UNCERTAINTIES = {"S_over_Ef": "S_protocol_uncertainty_over_Ef",
+                          "lc_over_d": "lc_protocol_uncertainty_over_d"}
+
+
+def with_protocol_uncertainty(combined: pd.DataFrame,
+                              tables: list[pd.DataFrame]) -> pd.DataFrame:
+    """Fold the runs' protocol uncertainty into the combined curves' error bars.
+
+    For S and l_c, where the realizations carry a protocol uncertainty u (half the
+    difference between two relaxation methods, :func:`wadsim.analysis.results_table`):
+    ``<value>_se`` keeps the standard error over realizations, ``<value>_err`` becomes
+    √(se² + ū²) with ū the realizations' mean u (a systematic error of the protocol,
+    which averaging over seeds does not reduce), and ``<value>_protocol_exceeds_scatter``
+    flags the frames where ū exceeds the realizations' standard deviation: there the
+    protocol, not the sample, limits what the frame says. Unchanged without a check."""
+    out = combined.copy()
+    for value, column in PROTOCOL_UNCERTAINTIES.items():
+        if not all(column in t for t in tables):
+            continue
+        u = np.column_stack([t[column].to_numpy(dtype=float) for t in tables])
+        if not np.isfinite(u).any():
+            continue
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)      # all-NaN frames
+            mean_u = np.nanmean(u, axis=1)
+        se = out[f"{value}_err"].to_numpy(dtype=float)
+        sd = se * np.sqrt(out[f"n_{value}"].to_numpy(dtype=float))
+        out[f"{value}_se"] = se
+        out[column] = mean_u
+        out[f"{value}_err"] = np.where(np.isfinite(mean_u),
+                                       np.sqrt(np.nan_to_num(se) ** 2 + mean_u ** 2), se)
+        out[f"{value}_protocol_exceeds_scatter"] = np.isfinite(mean_u) & \
+            ~(mean_u <= np.nan_to_num(sd, nan=0.0))
+    return out
 
 
 def _case_labels(scenes: list[dict]) -> list[str]:
@@ -274,6 +314,12 @@ def summary(cases: list[Case], fits: pd.DataFrame) -> str:
         lines.append(f"{case.label}: {len(case.runs)} realization(s), {done} of "
                      f"{len(case.table)} frames settled in every realization; paper: "
                      f"{PAPER_CLAIMS.get(case.reference, '')}")
+        for value, what in (("S_over_Ef", "S"), ("lc_over_d", "l_c")):
+            flag = case.table.get(f"{value}_protocol_exceeds_scatter")
+            if flag is not None:
+                lines.append(f"  protocol check: the {what} of {int(flag.sum())} of "
+                             f"{len(case.table)} frames differs between relaxation methods "
+                             "by more than between realizations")
         rho = load_bearing_from(case.table)
         lines.append(f"  load-bearing (bottom punch >= {LOAD_BEARING_TRANSMISSION:g} of "
                      "the top one's force) " + ("at no frame up to the last" if rho is None

@@ -1,0 +1,222 @@
+"""Relaxation methods, holds that end on evidence, and the protocol check.
+
+The deck-level tests read the generated commands; the LAMMPS tests run the tests' tiny wad
+(300 d of fibre in a 12 d box, seconds a run).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import wadsim
+from wadsim.builder import build
+from wadsim.errors import InputError, PhysicsWarning
+from wadsim.model.beamtheory import critical_damping_time, pinned_bending_frequency
+from wadsim.protocol import compression
+from wadsim.rundir import RunDir
+from wadsim.scene import Scene
+
+TINY = Scene.preset("smoke").with_settings([
+    "box_side=12.0", "total_length=300.0", "punch_speed=0.02", "relax_steps=3000",
+    "compaction_relax_steps=3000", "n_frames=3", "n_compaction_frames=1",
+    "compaction_ratio=2.0", "protocol_check=false"])
+
+
+def _deck(tmp_path, *settings) -> list[str]:
+    build(TINY.with_settings(list(settings)), tmp_path)
+    return (tmp_path / "in.wad").read_text().splitlines()
+
+
+def _first_setup(lines: list[str]) -> list[str]:
+    """The commands of frame 0's setup (every later setup repeats them)."""
+    end = next(i for i, ln in enumerate(lines) if ln.startswith("# --- compaction"))
+    return lines[:end]
+
+
+def test_cundall_is_the_default_and_adds_no_viscous_fix(tmp_path):
+    setup = _first_setup(_deck(tmp_path))
+    assert any(ln.startswith("fix wadsim_damping all damping/cundall 0.5 0.5") for ln in setup)
+    assert not any("viscous" in ln for ln in setup)
+
+
+def test_viscous_relaxation_drags_velocity_and_spin_with_its_damping_times(tmp_path):
+    setup = _first_setup(_deck(tmp_path, 'relaxation="viscous"', "viscous_time=400.0",
+                               "rotation_damping_time=20.0"))
+    coeffs = RunDir(tmp_path).record().coefficients
+    drag = next(ln for ln in setup if ln.startswith("fix wadsim_drag"))
+    spin = next(ln for ln in setup if ln.startswith("fix wadsim_spin"))
+    # γ = m/τ for translation; for spin γ_r = I/τ_r with I = m·d²/10 (a solid sphere, d = 1).
+    assert drag.split()[3] == "viscous" and spin.split()[3] == "viscous/sphere"
+    assert float(drag.split()[4]) == pytest.approx(coeffs.bead_mass / 400.0, rel=1e-15)
+    assert float(spin.split()[4]) == pytest.approx(0.1 * coeffs.bead_mass / 20.0, rel=1e-15)
+    assert not any("damping/cundall" in ln for ln in setup)
+
+
+def test_viscous_default_is_critical_for_a_span_across_the_box(tmp_path):
+    setup = _first_setup(_deck(tmp_path, 'relaxation="viscous"'))
+    coeffs = RunDir(tmp_path).record().coefficients
+    gamma = float(next(ln for ln in setup if ln.startswith("fix wadsim_drag")).split()[-1])
+    # Independent: ω1 = (π/L)²·√(EI/μ) with EI = E·πd⁴/64 and μ = ρ·πd²/4 (d = E = ρ = 1),
+    # so √(EI/μ) = 1/4; critical damping γ = 2·m·ω1.
+    omega1 = (math.pi / 12.0) ** 2 / 4
+    assert gamma == pytest.approx(2 * coeffs.bead_mass * omega1, rel=1e-12)
+    assert critical_damping_time(12.0, coeffs.bending_rigidity, coeffs.mass_per_length) \
+        == pytest.approx(0.5 / omega1, rel=1e-12)
+    assert pinned_bending_frequency(12.0, math.pi / 64, math.pi / 4) == \
+        pytest.approx(omega1, rel=1e-12)
+
+
+def test_the_residual_sees_the_wall_forces_and_not_the_damping(tmp_path):
+    """store/force must come after every wall fix (their forces are physical) and before
+    the damping (which is not), in every setup of the deck."""
+    for relaxation in ("cundall", "viscous"):
+        lines = _deck(tmp_path / relaxation, f'relaxation="{relaxation}"')
+        starts = [i for i, ln in enumerate(lines) if ln.startswith(
+            f"fix {compression.NET_FORCE_FIX} ")]
+        # One per setup: each frame starts over from its predecessor's checkpoint, and
+        # each from ρ0 on once more from the state its ramp ended in.
+        n_records = RunDir(tmp_path / relaxation).record().n_records
+        assert len(starts) == 2 * n_records - TINY.protocol.n_compaction_frames
+        for i in starts:
+            before = [ln for ln in lines[max(0, i - 40):i] if ln.startswith("fix ")]
+            assert [ln for ln in before if "wall/gran" in ln][-4:], "walls come first"
+            following = next(ln for ln in lines[i + 1:] if ln.startswith("fix "))
+            assert "damping/cundall" in following or "viscous" in following
+
+
+@pytest.mark.parametrize("settings, key", [
+    (['protocol_check="viscous"'], "protocol_check"),
+    (['relaxation="viscous"', "drag_time=100.0"], "drag_time"),
+    (['relaxation="fire"'], "relaxation"),
+    (["viscous_time=0.5"], "viscous_time"),
+    (["rotation_damping_time=0.0"], "rotation_damping_time"),
+    (["stall_fraction=0.0"], "stall_fraction"),
+    (["residual_tolerance=-1.0"], "residual_tolerance"),
+])
+def test_bad_relaxation_settings_are_refused_by_name(settings, key):
+    with pytest.raises(InputError, match=key):
+        TINY.with_settings(settings)
+
+
+def test_the_protocol_check_holds_only_the_frames_from_rho0_on(tmp_path):
+    lines = _deck(tmp_path, "protocol_check=true")
+    record = RunDir(tmp_path).record()
+    checked = [ln for ln in lines if ln.startswith("# --- protocol check: hold")]
+    assert all("'viscous'" in ln for ln in checked)     # the other method than cundall
+    n_loaded = record.n_records - TINY.protocol.n_compaction_frames
+    assert len(checked) == n_loaded
+    # The run's own holds come after the check, from the same kept state; without the
+    # check they start over from it too, so that both runs make the same frames.
+    def restarts(lines):
+        return sum(ln.startswith(f"read_restart {compression.PREHOLD_RESTART}")
+                   for ln in lines)
+    assert restarts(lines) == 2 * n_loaded
+    assert restarts(_deck(tmp_path / "plain")) == n_loaded
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_the_protocol_check_leaves_the_run_unchanged_and_measures_the_spread(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PhysicsWarning)
+        plain = wadsim.run(tmp_path / "plain", TINY, quiet=True)
+        checked = wadsim.run(tmp_path / "checked",
+                             TINY.with_settings(["protocol_check=true"]), quiet=True)
+    # A restart repeats a state exactly, so the run's own frames are bit for bit those
+    # of the run without the check.
+    for column in ("step", "S_top_over_Ef", "S_bottom_over_Ef", "lc_over_d",
+                   "force_residual", "hold_steps"):
+        np.testing.assert_array_equal(plain[column].to_numpy(), checked[column].to_numpy())
+    loaded = checked["stage"] != "compaction"
+    assert checked.loc[loaded, "S_check_over_Ef"].notna().all()
+    assert checked.loc[~loaded, "S_check_over_Ef"].isna().all()
+    # The uncertainty is half the difference of the two holds, from independent columns.
+    check = RunDir(tmp_path / "checked").check_frames()
+    s_check = 0.5 * (check["S_top_over_Ef"] + check["S_bottom_over_Ef"]).to_numpy()
+    np.testing.assert_allclose(checked.loc[loaded, "S_check_over_Ef"], s_check, rtol=0)
+    np.testing.assert_allclose(checked.loc[loaded, "S_protocol_uncertainty_over_Ef"],
+                               0.5 * np.abs(checked.loc[loaded, "S_over_Ef"] - s_check),
+                               rtol=1e-12)
+    # The check's hold is another relaxation: it ends somewhere else.
+    assert not np.array_equal(checked.loc[loaded, "S_over_Ef"].to_numpy(), s_check)
+    assert checked.loc[loaded, "lc_check_over_d"].notna().any()
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_holds_end_when_settled_stalled_or_capped(tmp_path):
+    scene = TINY.with_settings(["stall_fraction=0.25"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PhysicsWarning)
+        table = wadsim.run(tmp_path, scene, quiet=True, analyse=False)
+    cap = scene.protocol.relax_steps
+    window = 0.25 * cap
+    assert set(table["hold_end"]) <= {"settled", "stalled", "cap"}
+    stalled = table[table["hold_end"] == "stalled"]
+    capped = table[table["hold_end"] == "cap"]
+    # A stalled hold ends after at least one stall window and before its cap; a capped
+    # one lasts its cap; a settled one is flagged settled and meets every criterion.
+    assert np.all((stalled["hold_steps"] >= window - 100) & (stalled["hold_steps"] < cap))
+    assert np.all(capped["hold_steps"] == cap)
+    assert (table["hold_end"] == "settled").equals(table["settled"].astype(bool))
+    settled = table[table["settled"].astype(bool)]
+    assert np.all(settled["force_residual"] <= scene.protocol.residual_tolerance)
+    assert not stalled.empty, "the tiny wad's compaction frames cannot settle: they stall"
+
+
+def test_folders_written_before_the_hold_columns_still_read(tmp_path):
+    """frames.dat without force_residual, hold_steps, hold_end: read as unknown."""
+    from wadsim.protocol.frames import frames_table
+
+    raw = pd.DataFrame([[0, 1, 100, 10.0, 20.0, 0.1, 1e-6, 1e-6, 0.0, 0.0, 1]],
+                       columns=compression.FRAME_COLUMNS[:11])
+    table = frames_table(raw, side=12.0)
+    assert table["force_residual"].isna().all() and table["hold_end"].isna().all()
+
+
+def test_the_report_adds_the_protocol_uncertainty_to_the_standard_error():
+    """Three realizations, two frames: S = 1, 2, 3 (sd 1) and 1, 1.1, 0.9 (sd 0.1), each
+    with a protocol uncertainty of 0.5. The error bar is √(se² + 0.5²); the protocol
+    exceeds the scatter in the second frame only."""
+    from wadsim.analysis.scaling import combine_realizations
+    from wadsim.study.report import with_protocol_uncertainty
+
+    def table(s):
+        return pd.DataFrame({"frame": [0, 1], "stage": ["reference", "compression"],
+                             "rho_d2": [0.1, 0.2], "S_over_Ef": s,
+                             "S_protocol_uncertainty_over_Ef": [0.5, 0.5]})
+    tables = [table([1.0, 1.0]), table([2.0, 1.1]), table([3.0, 0.9])]
+    out = with_protocol_uncertainty(combine_realizations(tables, ["S_over_Ef"]), tables)
+    se = np.array([1.0, 0.1]) / np.sqrt(3)
+    np.testing.assert_allclose(out["S_over_Ef_se"], se, rtol=1e-12)
+    np.testing.assert_allclose(out["S_over_Ef_err"], np.sqrt(se**2 + 0.25), rtol=1e-12)
+    assert out["S_over_Ef_protocol_exceeds_scatter"].tolist() == [False, True]
+    assert "lc_over_d_se" not in out        # no l_c uncertainty given: left alone
+
+
+def test_two_ranks_only_for_wads_large_enough_to_gain_and_where_there_are_cores():
+    from wadsim.lammps.runner import MPI_MIN_BEADS, default_ranks
+
+    assert default_ranks(MPI_MIN_BEADS, cores=2) == 2
+    assert default_ranks(MPI_MIN_BEADS - 1, cores=16) == 1
+    assert default_ranks(10**6, cores=1) == 1
+
+
+def test_ranks_are_refused_with_another_launcher(tmp_path):
+    from wadsim.pipeline import _launch
+
+    with pytest.raises(InputError, match="ranks"):
+        _launch("python", None, 2, 100)
+    with pytest.raises(InputError, match="ranks"):
+        _launch(None, "mpiexec -n 4 lmp", 2, 100)
+    with pytest.raises(InputError, match="ranks"):
+        _launch(None, None, 0, 100)
+    backend, command = _launch(None, None, 2, 100)
+    assert backend == "subprocess" and command[1:3] == ["-n", "2"]
+    # A small wad, nothing chosen: one rank, the default backend.
+    assert _launch(None, None, None, 100) == (None, None)
