@@ -44,7 +44,7 @@ PRESETS: dict[str, dict] = {
     # load onset settle (measured: with 20,000 the two frames after onset still had punch
     # forces 16-50 % apart); before ρ0 the bottom punch feels nothing, so 10,000 suffice.
     # Near the onset no relaxation settles a frame within its hold and the methods end
-    # at S up to 2x apart (docs/relaxation.md): the protocol check holds every frame from
+    # at S many times apart (docs/relaxation.md): the protocol check holds every frame from
     # ρ0 on again with the other relaxation, so that each carries that uncertainty.
     "smoke": dict(persistence_length=10.0, box_side=20.0, total_length=800.0,
                   bead_spacing=1.0, reference_density=0.1, compaction_ratio=3.0,

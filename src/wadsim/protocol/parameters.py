@@ -95,10 +95,10 @@ class ProtocolParameters:
         10 τ blew up within 2,700 steps of a hold, 1 τ settled). Range [0.1, 1e6].
     protocol_check : bool
         Hold every frame from ρ0 on a second time, with the other relaxation method
-        (viscous for cundall and the reverse). The second hold starts from the state the ramp ended in and is
-        recorded beside the run's own (``frames_check.dat``, ``frames/check_*``); the
-        difference of S and l_c between the two is each frame's protocol uncertainty in
-        results.csv. Costs one more hold per frame.
+        (viscous for cundall and the reverse). The second hold starts from the state the
+        ramp ended in and is recorded beside the run's own (``frames_check.dat``,
+        ``frames/check_*``); the difference of S and l_c between the two is each frame's
+        protocol uncertainty in results.csv. Costs one more hold per frame.
     drag_time : float
         Time constant m/γ of an optional viscous drag on every bead [time units]; 0 (the
         default) means none. Cundall damping acts only on beads that feel a force, so a
