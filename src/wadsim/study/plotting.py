@@ -163,8 +163,9 @@ _MARKERS = ("o", "^", "*", "s", "D", "v")
 def plot_study_lc(cases, ax=None, guides: bool = True):
     """The paper's Fig. 2: l_c/d (load-bearing contacts) against ρ·d², log–log, one
     curve per case (:class:`wadsim.study.report.Case`), error bars = standard error over
-    realizations, hollow where a frame did not settle in every realization; guide lines
-    of slope −1 and −1/2."""
+    realizations (with the protocol uncertainty in quadrature where the runs carry one),
+    hollow where a frame did not settle in every realization; guide lines of slope −1
+    and −1/2."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -186,8 +187,8 @@ def plot_study_lc(cases, ax=None, guides: bool = True):
 
 def plot_study_stress(cases, ax=None):
     """The paper's Fig. 4: S/E_f against ρ·d², log–log, one curve per case, error bars
-    = standard error over realizations, hollow where a frame did not settle in every
-    realization."""
+    = standard error over realizations (with the protocol uncertainty in quadrature where
+    the runs carry one), hollow where a frame did not settle in every realization."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -202,14 +203,15 @@ def plot_study_stress(cases, ax=None):
     return _log_log(ax, "$S/E_f$", fontsize=7)
 
 
-def _unsettled_hollow(ax, table, column: str, marker: str, bars) -> None:
+def _unsettled_hollow(ax, table, column: str, marker: str, bars,
+                      markersize: float | None = None) -> None:
     """Draw hollow the frames that did not settle in every realization (``settled`` is
     the fraction that did), as the single-run plots do."""
     if "settled" not in table:
         return
     open_ = table[table["settled"].to_numpy(dtype=float) < 1.0]
     ax.plot(open_["rho_d2"], open_[column], marker, linestyle="none", mfc="white",
-            color=bars.lines[0].get_color(), zorder=3)
+            color=bars.lines[0].get_color(), zorder=3, markersize=markersize)
 
 
 def plot_experiment(data, cases=(), ax=None):
@@ -236,7 +238,8 @@ def plot_study_mechanism(cases, axes=None):
     eigenvalue (dashed; 1/3 for isotropic fibre); and the rate of formation of
     load-bearing crossings per unit density increase with its two references, random
     contacts (dotted, grey: a rate set by d) and the paper's l_c-controlled regime
-    (dash-dotted). Returns the three axes."""
+    (dash-dotted). Hollow where a frame did not settle in every realization. Returns the
+    three axes."""
     import matplotlib.pyplot as plt
 
     if axes is None:
@@ -246,9 +249,11 @@ def plot_study_mechanism(cases, axes=None):
     def draw(ax, t, column, style, label, colour=None):
         err = t[f"{column}_err"].where(np.isfinite(t[f"{column}_err"]), 0)
         shown = t[column] > 0
-        return ax.errorbar(t["rho_d2"][shown], t[column][shown], yerr=err[shown],
+        bars = ax.errorbar(t["rho_d2"][shown], t[column][shown], yerr=err[shown],
                            linestyle=style, marker="o", markersize=3, capsize=2,
                            color=colour, label=label)
+        _unsettled_hollow(ax, t[shown], column, "o", bars, markersize=3)
+        return bars
 
     for k, case in enumerate(cases):
         t = case.table
