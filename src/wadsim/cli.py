@@ -88,9 +88,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _print_results(table) -> None:
-    shown = table[["frame", "stage", "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef",
-                   "settled", "n_load_contacts", "lc_over_d", "n_geom_contacts",
-                   "lc_geom_over_d"]]
+    columns = ["frame", "stage", "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef", "settled",
+               "hold_end", "n_load_contacts", "lc_over_d", "n_geom_contacts",
+               "lc_geom_over_d"]
+    # With a protocol check, its uncertainty beside the values it belongs to.
+    for column, after in (("S_protocol_uncertainty_over_Ef", "S_bottom_over_Ef"),
+                          ("lc_protocol_uncertainty_over_d", "lc_over_d")):
+        if column in table and table[column].notna().any():
+            columns.insert(columns.index(after) + 1, column)
+    shown = table[[c for c in columns if c in table]]
     print(shown.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
 
 
