@@ -45,3 +45,38 @@ def test_study_figures_draw_unsettled_frames_hollow():
     assert hollow_points(plot_study_stress([case])) == [(0.2,)]
     for ax in plot_study_mechanism([case]):
         assert (0.2,) in hollow_points(ax) and (0.1,) not in hollow_points(ax)
+
+
+def test_study_figures_draw_the_fitted_laws_over_their_regimes():
+    """Given a fits table, Fig. 2 draws C·ρ^m and Fig. 4 S(ρ0) + K·(ρ^n − ρ0^n) over each
+    regime's density range (not over "all"), from the table's parameters."""
+    import pandas as pd
+
+    from wadsim.study.plotting import plot_study_lc, plot_study_stress
+    from wadsim.study.report import Case
+
+    rho = np.array([0.1, 0.15, 0.2, 0.3])
+    table = pd.DataFrame({"rho_d2": rho, "settled": 1.0, "lc_over_d": 2.0 * rho ** -0.5,
+                          "lc_over_d_err": 0.0, "S_over_Ef": 1e-6 + 3e-3 * (rho**3 - 0.1**3),
+                          "S_over_Ef_err": 0.0})
+    case = Case("c", "unrelaxed", 0.1, [], table)
+    fits = pd.DataFrame([
+        {"case": "c", "quantity": "lc", "model": "power law", "regime": "1",
+         "rho_lo": 0.1, "rho_hi": 0.3, "prefactor": 2.0, "slope": -0.5},
+        {"case": "c", "quantity": "lc", "model": "power law", "regime": "all",
+         "rho_lo": 0.1, "rho_hi": 0.3, "prefactor": 9.0, "slope": -3.0},
+        {"case": "c", "quantity": "S", "model": "n free", "regime": "1",
+         "rho_lo": 0.15, "rho_hi": 0.3, "K": 3e-3, "n": 3.0}])
+
+    def fitted(ax):
+        return [line for line in ax.lines if str(line.get_label()).startswith("fit")]
+
+    (lc_line,) = fitted(plot_study_lc([case], guides=False, fits=fits))
+    x = np.asarray(lc_line.get_xdata())
+    assert x.min() == pytest.approx(0.1) and x.max() == pytest.approx(0.3)
+    np.testing.assert_allclose(lc_line.get_ydata(), 2.0 * x ** -0.5, rtol=1e-12)
+    (s_line,) = fitted(plot_study_stress([case], fits=fits))
+    x = np.asarray(s_line.get_xdata())
+    assert x.min() == pytest.approx(0.15)
+    np.testing.assert_allclose(s_line.get_ydata(), 1e-6 + 3e-3 * (x**3 - 0.1**3), rtol=1e-12)
+    assert fitted(plot_study_stress([case])) == []          # no table, no fit drawn

@@ -160,12 +160,13 @@ def plot_network(positions, fibre_id, crossings, ax=None, projection: str = "xz"
 _MARKERS = ("o", "^", "*", "s", "D", "v")
 
 
-def plot_study_lc(cases, ax=None, guides: bool = True):
+def plot_study_lc(cases, ax=None, guides: bool = True, fits=None):
     """The paper's Fig. 2: l_c/d (load-bearing contacts) against ρ·d², log–log, one
     curve per case (:class:`wadsim.study.report.Case`), error bars = standard error over
     realizations (with the protocol uncertainty in quadrature where the runs carry one),
     hollow where a frame did not settle in every realization; guide lines of slope −1
-    and −1/2."""
+    and −1/2; with ``fits`` (the report's fits table), each case's fitted power law
+    l_c = C·ρ^m over each of its regimes (thin, the case's colour)."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -178,6 +179,11 @@ def plot_study_lc(cases, ax=None, guides: bool = True):
                            linestyle="-", capsize=2,
                            label=f"{case.label} ({len(case.runs)} runs)")
         _unsettled_hollow(ax, t, "lc_over_d", _MARKERS[k % 6], bars)
+        for fit in _regime_fits(fits, case.label, "lc", "power law"):
+            rho = np.geomspace(fit["rho_lo"], fit["rho_hi"], 20)
+            ax.plot(rho, fit["prefactor"] * rho ** fit["slope"], linewidth=2.5, alpha=0.35,
+                    color=bars.lines[0].get_color(),
+                    label=f"fit, regime {fit['regime']}: slope {fit['slope']:.2f}")
         if anchor is None and len(t):
             anchor = (t["rho_d2"].iloc[0], t["lc_over_d"].iloc[0], t["rho_d2"].max())
     if guides and anchor is not None:
@@ -185,10 +191,11 @@ def plot_study_lc(cases, ax=None, guides: bool = True):
     return _log_log(ax, "$l_c/d$", fontsize=7)
 
 
-def plot_study_stress(cases, ax=None):
+def plot_study_stress(cases, ax=None, fits=None):
     """The paper's Fig. 4: S/E_f against ρ·d², log–log, one curve per case, error bars
     = standard error over realizations (with the protocol uncertainty in quadrature where
-    the runs carry one), hollow where a frame did not settle in every realization."""
+    the runs carry one), hollow where a frame did not settle in every realization; with
+    ``fits``, each case's fit S = S(ρ0) + K·(ρ^n − ρ0^n), n free, over each regime."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -200,7 +207,27 @@ def plot_study_stress(cases, ax=None):
                            linestyle="-", capsize=2,
                            label=f"{case.label} ({len(case.runs)} runs)")
         _unsettled_hollow(ax, t, "S_over_Ef", _MARKERS[k % 6], bars)
+        rho0, s0 = (float(case.table[c].iloc[0]) for c in ("rho_d2", "S_over_Ef"))
+        for fit in _regime_fits(fits, case.label, "S", "n free"):
+            rho = np.geomspace(fit["rho_lo"], fit["rho_hi"], 20)
+            stress = s0 + fit["K"] * (rho ** fit["n"] - rho0 ** fit["n"])
+            keep = stress > 0
+            ax.plot(rho[keep], stress[keep], linewidth=2.5, alpha=0.35,
+                    color=bars.lines[0].get_color(),
+                    label=f"fit, regime {fit['regime']}: n = {fit['n']:.2f}")
     return _log_log(ax, "$S/E_f$", fontsize=7)
+
+
+def _regime_fits(fits, case: str, quantity: str, model: str) -> list[dict]:
+    """The rows of the report's fits table for one case's regimes (not "all"), quantity
+    and model, with finite parameters; none without a table."""
+    if fits is None:
+        return []
+    rows = fits[(fits["case"] == case) & (fits["quantity"] == quantity)
+                & (fits["model"] == model) & (fits["regime"] != "all")]
+    needed = ["prefactor", "slope"] if quantity == "lc" else ["K", "n"]
+    rows = rows[np.isfinite(rows[needed].to_numpy(dtype=float)).all(axis=1)]
+    return rows.to_dict("records")
 
 
 def _unsettled_hollow(ax, table, column: str, marker: str, bars,

@@ -39,7 +39,8 @@ MECHANISM_COLUMNS = ("nonaffinity", "nonaffinity_load", "orientation_zz", "orien
 RUNS_CSV = "runs.csv"
 SUMMARY_TXT = "summary.txt"
 FIT_COLUMNS = ("case", "quantity", "regime", "model", "rho_lo", "rho_hi", "n_points",
-               "slope", "slope_lo", "slope_hi", "n", "n_lo", "n_hi", "K", "K_err", "chi2_red")
+               "slope", "slope_lo", "slope_hi", "prefactor", "n", "n_lo", "n_hi", "K",
+               "K_err", "chi2_red")
 #: What the paper claims, for the summary: l_c slope by regime and the matching n.
 PAPER_CLAIMS = {"unrelaxed": "slope −1/2 (n = 2) at all strains",
                 "relaxed": "slope −1 (n = 3), then −1/2 (n = 2)"}
@@ -262,7 +263,8 @@ def case_fits(case: Case) -> pd.DataFrame:
                 "rho_hi": float(rho[idx].max())}
         fit = fitted(idx)
         rows.append({**base, "quantity": "lc", "model": "power law",
-                     **{k: fit[k] for k in ("n_points", "slope", "slope_lo", "slope_hi")}})
+                     **{k: fit[k] for k in ("n_points", "slope", "slope_lo", "slope_hi",
+                                            "prefactor")}})
         # The stress fit needs ρ0 itself (ΔS = 0 there) and the regime's frames.
         sel = np.union1d([0], idx)
         for model, n in (("n free", None), ("n = 2", 2.0), ("n = 3 (van Wyk)", 3.0)):
@@ -359,8 +361,8 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     # Everything that can fail on input first: the runs, the experiment and its ranges.
     cases = load_cases(outs, settled_only=settled_only, load_bearing_only=load_bearing_only)
     fits = pd.concat([case_fits(c) for c in cases], ignore_index=True)
-    figures = [("fig2_lc", lambda: plot_study_lc(cases)),
-               ("fig4_stress", lambda: plot_study_stress(cases)),
+    figures = [("fig2_lc", lambda: plot_study_lc(cases, fits=fits)),
+               ("fig4_stress", lambda: plot_study_stress(cases, fits=fits)),
                ("figm_mechanism", lambda: plot_study_mechanism(cases)[0])]
     if experiment is not None:
         data, rows = experiment_fits(experiment, experiment_ranges or [])
