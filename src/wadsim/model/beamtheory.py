@@ -65,10 +65,11 @@ def solve_frame(nodes: np.ndarray, ea: float, ei: float, fixed: dict[int, tuple[
 
 
 def pinned_bending_frequency(span: float, bending_rigidity: float,
-                             mass_per_length: float) -> float:
-    """ω1 = (π/ℓ)²·√(E·I/μ) [1/time]: the slowest bending mode of a straight span ℓ
-    pinned at both ends (Euler–Bernoulli), the mode a quasi-static hold waits for."""
-    return (math.pi / span) ** 2 * math.sqrt(bending_rigidity / mass_per_length)
+                             mass_per_length: float, factor: float = math.pi) -> float:
+    """ω1 = (β1ℓ/ℓ)²·√(E·I/μ) [1/time]: the slowest bending mode of a straight span ℓ
+    (Euler–Bernoulli), with ``factor`` β1ℓ = π pinned at both ends (the default, the mode
+    a quasi-static hold waits for) or 1.875 clamped–free."""
+    return (factor / span) ** 2 * math.sqrt(bending_rigidity / mass_per_length)
 
 
 def critical_damping_time(span: float, bending_rigidity: float,

@@ -164,7 +164,7 @@ def with_protocol_uncertainty(combined: pd.DataFrame,
         u = np.column_stack([t[column].to_numpy(dtype=float) for t in tables])
         if not np.isfinite(u).any():
             continue
-        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)      # all-NaN frames
             mean_u = np.nanmean(u, axis=1)
         se = out[f"{value}_err"].to_numpy(dtype=float)

@@ -24,7 +24,7 @@ import pandas as pd
 from scipy.optimize import brentq
 
 from ..lammps import deck as deckmod
-from ..model.beamtheory import solve_frame
+from ..model.beamtheory import pinned_bending_frequency, solve_frame
 from ..lammps.datafile import write_data
 from ..errors import LammpsRunError
 from ..fibres.geometry import sine_crimp
@@ -124,8 +124,9 @@ def _static_note(series: pd.Series) -> str:
 
 
 def _beam_omega(coeffs: Coefficients, length: float, factor: float) -> float:
-    """ω1 = factor²·√(EI/(μ L⁴)): factor 1.875 clamped–free, π pinned–pinned."""
-    return factor**2 * math.sqrt(coeffs.bending_rigidity / (coeffs.mass_per_length * length**4))
+    """ω1 of the model's fibre over ``length``: factor 1.875 clamped–free, π pinned–pinned."""
+    return pinned_bending_frequency(length, coeffs.bending_rigidity, coeffs.mass_per_length,
+                                    factor)
 
 
 def _crimp_frames(coeffs: Coefficients, chain: np.ndarray, load_bead: int,
