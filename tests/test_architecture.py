@@ -19,7 +19,8 @@ ROOT = Path(wadsim.__file__).parent
 #: Stages that share a rank (verify, protocol) are independent: neither imports the other.
 STAGES = {
     "base": 0, "model": 1, "fibres": 2, "lammps": 3, "verify": 4, "protocol": 4,
-    "scene": 5, "rundir": 6, "builder": 7, "pipeline": 8, "analysis": 9, "study": 10,
+    "scene": 5, "rundir": 6, "builder": 7, "pipeline": 8, "analysis": 9, "onset": 9,
+    "study": 10,
     "api": 11, "cli": 12,
 }
 BASE = {"wadsim", "wadsim.errors", "wadsim.validation", "wadsim.fileio"}
@@ -123,7 +124,7 @@ def test_the_checks_see_a_backward_import_and_a_cycle():
 
 def test_the_flat_api_is_the_stages_own_objects():
     from wadsim.analysis import analyze, open_run
-    from wadsim.builder import build
+    from wadsim.pipeline import build_scene as build    # builder.build, onset measured first
     from wadsim.scene import Scene
     from wadsim.study.report import report
 

@@ -190,7 +190,8 @@ def test_cases_that_differ_in_any_key_get_labels_that_say_so():
     b = TINY.with_settings(["damping=0.7"]).to_flat()
     labels = _case_labels([a, b])
     assert labels[0] != labels[1] and "damping = 0.7" in labels[1]
-    assert _case_labels([a]) == ["unrelaxed, rho0·d² = 0.1"]
+    rho0 = TINY.generation.reference_density
+    assert _case_labels([a]) == [f"unrelaxed, rho0·d² = {rho0:.3g}"]
 
 
 # -- 6. completion is what is on disk --------------------------------------------------------

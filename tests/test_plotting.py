@@ -80,3 +80,35 @@ def test_study_figures_draw_the_fitted_laws_over_their_regimes():
     assert x.min() == pytest.approx(0.15)
     np.testing.assert_allclose(s_line.get_ydata(), 1e-6 + 3e-3 * (x**3 - 0.1**3), rtol=1e-12)
     assert fitted(plot_study_stress([case])) == []          # no table, no fit drawn
+
+
+def test_delta_stress_figure_draws_what_the_law_fits():
+    """Fig. 4's ΔS variant: S − S(ρ0) from the frame after ρ0, error bars with the
+    reference frame's error in quadrature, the fit drawn as K·(ρ^n − ρ0^n); ρ0 and the
+    onset it was set from are marked at their densities."""
+    import pandas as pd
+
+    from wadsim.study.plotting import plot_study_stress
+    from wadsim.study.report import Case
+
+    rho = np.array([0.1, 0.15, 0.2, 0.3])
+    s = 1e-6 + 3e-3 * (rho**3 - 0.1**3)
+    table = pd.DataFrame({"rho_d2": rho, "settled": 1.0, "S_over_Ef": s,
+                          "S_over_Ef_err": [3e-7, 4e-7, 4e-7, 4e-7]})
+    case = Case("c", "unrelaxed", 0.1, [], table, onset=0.07)
+    fits = pd.DataFrame([{"case": "c", "quantity": "S", "model": "n free", "regime": "1",
+                          "rho_lo": 0.15, "rho_hi": 0.3, "K": 3e-3, "n": 3.0}])
+    ax = plot_study_stress([case], fits=fits, delta=True)
+    data = ax.lines[0]
+    np.testing.assert_allclose(np.asarray(data.get_xdata(), float), rho[1:])
+    np.testing.assert_allclose(np.asarray(data.get_ydata(), float), s[1:] - s[0], rtol=1e-12)
+    (fit,) = [ln for ln in ax.lines if str(ln.get_label()).startswith("fit")]
+    x = np.asarray(fit.get_xdata())
+    np.testing.assert_allclose(fit.get_ydata(), 3e-3 * (x**3 - 0.1**3), rtol=1e-12)
+    # The error bar of the second frame: hypot(4e-7, 3e-7) = 5e-7 around ΔS.
+    (bar,) = ax.containers[0].lines[2]
+    segment = bar.get_segments()[0]
+    assert segment[1][1] - segment[0][1] == pytest.approx(2 * 5e-7, rel=1e-9)
+    marks = {ln.get_label(): ln.get_xdata()[0] for ln in ax.lines
+             if str(ln.get_label()).startswith(("$\\rho_0$", "load-bearing onset"))}
+    assert sorted(marks.values()) == [0.07, 0.1]

@@ -111,7 +111,8 @@ def test_relaxation_holds_of_a_relaxed_build_follow_relax_time(tmp_path):
                                                  "compaction_relax_time=100"])
     built = build(scene, tmp_path)            # smoke: b = d, dt = 0.1
     holds = [f.hold_steps for f in built.frames]
-    assert holds == [1000] * 2 + [10000] * 6
+    n_before = scene.protocol.n_compaction_frames
+    assert holds == [1000] * n_before + [10000] * scene.protocol.n_frames
     ramps = sum(f.ramp_steps for f in built.frames)
     # Each of the relax_iterations rest-shape resets is followed by one full hold; the
     # preset's protocol check holds every frame from ρ0 on twice.
@@ -169,10 +170,15 @@ def test_frames_table_of_a_run_that_recorded_nothing_yet(tmp_path):
 
 def test_a_compression_past_solid_packing_is_refused():
     # ρ_max·πd²/4 = 0.1·6·π/4 = 0.47 is allowed, 0.1·7·π/4 = 0.55 is past the limit 0.5.
-    Scene.preset("smoke").with_settings(["compaction_ratio=6"])
+    smoke = Scene.preset("smoke").with_settings(["reference_density=0.1"])
+    smoke.with_settings(["compaction_ratio=6"])
     with pytest.raises(InputError, match="compaction_ratio 7 takes the wad to a fibre "
                                          "volume fraction of 0.55"):
-        Scene.preset("smoke").with_settings(["compaction_ratio=7"])
+        smoke.with_settings(["compaction_ratio=7"])
+    # The same limit once ρ0 follows a measured onset: 1.5·0.1 = 0.15 allows 0.5·4/π/0.15.
+    onset = Scene.preset("smoke").with_settings(["onset_density=0.1"])
+    with pytest.raises(InputError, match="at most 4.244"):
+        onset.with_settings(["compaction_ratio=5"])
 
 
 def test_a_scene_too_big_for_the_machine_is_refused_before_any_output(tmp_path, monkeypatch):
@@ -191,7 +197,10 @@ def test_explicit_values_survive_a_later_change_of_what_defaults_derive_from():
     # (800 d) to the defaults 5 L_p and 1500 L_p; only derived values may follow.
     g = Scene.preset("smoke").with_settings(["reference_density=0.2"]).generation
     assert (g.box_side, g.total_length) == (20.0, 800.0)
-    assert g.generation_density == pytest.approx(0.1)     # derived: 0.5 ρ0, follows
+    assert g.generation_density == 0.05                    # the preset's own value
+    g = Scene.preset("small").with_settings(["reference_density=0.01"]).generation
+    assert g.total_length == 6000.0
+    assert g.generation_density == pytest.approx(0.005)    # derived: 0.5 ρ0, follows
     g = Scene().with_settings(["persistence_length=20"]).generation
     assert (g.box_side, g.total_length) == (100.0, 30000.0)
 

@@ -11,7 +11,7 @@ Reduced units throughout: fibre diameter d = 1 (length), fibre Young's modulus E
 
 The package is laid out by stage, each importing only from the ones before it:
 ``fibres`` and ``model`` → ``lammps`` → ``protocol`` → ``scene`` → ``rundir`` →
-``builder`` → ``pipeline`` → ``analysis`` → ``study`` → ``api`` → ``cli``. The API's
+``builder`` → ``pipeline`` → ``analysis`` and ``onset`` → ``study`` → ``api`` → ``cli``. The API's
 names are imported on first use, so ``import wadsim`` (and ``python -m wadsim info``)
 stays light.
 """
@@ -28,7 +28,7 @@ from .errors import (ConsistencyError, DependencyError, FileFormatError,  # noqa
                      InputError, LammpsRunError, PhysicsWarning, PlacementError,
                      RunInterrupted, WadsimError)
 
-_API = {"Scene": "wadsim.scene", "build": "wadsim.builder", "run": "wadsim.api",
+_API = {"Scene": "wadsim.scene", "build": "wadsim.api", "run": "wadsim.api",
         "analyze": "wadsim.analysis", "open_run": "wadsim.analysis",
         "report": "wadsim.study.report"}
 

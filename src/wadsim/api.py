@@ -14,7 +14,7 @@ import os
 import pandas as pd
 
 from .analysis import DEFAULT_FLOOR_FRACTION, DEFAULT_THRESHOLD, analyze, open_run
-from .builder import build
+from .pipeline import build_scene as build
 from .pipeline import run_compression
 from .scene import Scene
 from .study.report import report

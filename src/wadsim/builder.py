@@ -99,12 +99,23 @@ def _check_memory(n_beads: float) -> None:
                          "machine)")
 
 
+def check_folder(run_dir: RunDir, force: bool) -> None:
+    """Refuse to build into a folder that holds a run, unless ``force``."""
+    if run_dir.has_run() and not force:
+        raise InputError(f"{run_dir.path} holds the frames of a run: build into another "
+                         "folder, or give --force (force=True) to remove that run and build "
+                         "anew")
+
+
 def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
-          force: bool = False) -> BuildRecord:
+          force: bool = False, onset: dict | None = None) -> BuildRecord:
     """Generate the wad (or take ``wad``, e.g. hand-made fibres) and write every input of
     the run into ``out``; returns the build record (also ``out/build.json``). A given wad
     must fit the scene's box side and bead spacing. A folder that holds a run's frames is
     refused unless ``force``, which removes that run first (and nothing else in the folder).
+    A scene whose ρ0 follows an onset still to be measured is built by
+    :func:`wadsim.pipeline.build_scene`, which measures it and passes its record as
+    ``onset``.
 
     Raises
     ------
@@ -113,9 +124,11 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
         written.
     """
     run_dir = RunDir(out)
-    if run_dir.has_run() and not force:
-        raise InputError(f"{out} holds the frames of a run: build into another folder, or "
-                         "give --force (force=True) to remove that run and build anew")
+    check_folder(run_dir, force)
+    if not scene.resolved:
+        raise InputError("reference_over_onset without onset_density: the onset must be "
+                         "measured first (`python -m wadsim build` and wadsim.pipeline."
+                         "build_scene do, `python -m wadsim onset` measures it alone)")
     g = scene.generation
     if scene.protocol.reference == "relaxed" and scene.model.representation != "bpm":
         raise InputError("reference = 'relaxed' needs representation = 'bpm': only bpm bonds "
@@ -153,7 +166,8 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
         max_wall_s=deck.total_steps * wad.n_beads / rate,
         estimated_memory_mib=wad.n_beads * BYTES_PER_BEAD / 2**20 + 50,
         shape=wad_shape(wad, g.persistence_length), provenance=Provenance.collect(),
-        inputs_digest={})
+        inputs_digest={}, onset=onset if onset is not None else
+        {"density": g.onset_density, "source": "given"} if g.onset_density else None)
     written = [run_dir.path, run_dir.frames_dir, run_dir.wad_file, run_dir.data,
                run_dir.deck, run_dir.scene_file, run_dir.record_file]
     existed = {path: path.exists() for path in written}

@@ -67,9 +67,10 @@ def _scene_from_args(args: argparse.Namespace):
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from .builder import build
+    from .pipeline import build_scene
 
-    record = build(_scene_from_args(args), args.output, force=args.force)
+    record = build_scene(_scene_from_args(args), args.output, force=args.force,
+                         quiet=args.quiet)
     print(record.summary())
     print(f"wrote {args.output}/in.wad; run it with: cd {args.output} && lmp -in in.wad")
     return EXIT_OK
@@ -114,6 +115,18 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_onset(args: argparse.Namespace) -> int:
+    from .onset import ONSET_CSV, measure_onset, onset_summary
+
+    table = measure_onset(_scene_from_args(args), args.output, seeds=args.seeds,
+                          ranks=args.ranks, quiet=args.quiet)
+    print(table.drop(columns=["run"]).to_string(index=False,
+                                                 float_format=lambda v: f"{v:.4g}"))
+    print(onset_summary(table))
+    print(f"onset table written to {args.output}/{ONSET_CSV}, the scans beside it")
+    return EXIT_OK
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from .study.report import SUMMARY_TXT, report
 
@@ -127,7 +140,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _add_scene_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", nargs="?", help="scene file (TOML)")
-    parser.add_argument("--preset", help="smoke, small or paper")
+    parser.add_argument("--preset", help="smoke, small, paper or paper_loaded")
     parser.add_argument("--set", action="append", metavar="KEY=VALUE",
                         help="override a scene key (repeatable), e.g. --set persistence_length=20")
     parser.add_argument("-o", "--output", required=True, help="output folder")
@@ -175,6 +188,14 @@ def build_parser() -> argparse.ArgumentParser:
                      help="MPI ranks (mpiexec -n RANKS lmp); default: 2 for wads of "
                           "10,000 beads or more where 2 cores are there, else 1")
     run.set_defaults(func=_cmd_run)
+    onset = sub.add_parser("onset", parents=[common],
+                           help="measure the density from which the scene's wad carries "
+                                "load from punch to punch (a compaction of the wad)")
+    _add_scene_arguments(onset)
+    onset.add_argument("--seeds", type=int, nargs="+",
+                       help="realizations to measure (default: the scene's seed)")
+    onset.add_argument("--ranks", type=int, help="MPI ranks, as for run")
+    onset.set_defaults(func=_cmd_onset)
     analyze = sub.add_parser("analyze", parents=[common],
                              help="load-bearing contacts, segment lengths l_c and stress of "
                                   "every frame of a complete run")

@@ -16,7 +16,11 @@ import warnings
 
 import pandas as pd
 
-from .builder import build, resume_deck
+from .builder import build, check_folder, resume_deck
+from .fibres.generate import generate_wad
+from .fibres.wad import Wad
+from .protocol.onset import Onset, onset_from_frames
+from .rundir import BuildRecord
 from .errors import FileFormatError, InputError, PhysicsWarning, RunInterrupted
 from .fileio import atomic_write_text
 from .lammps.runner import ENV_LMP, default_ranks, mpi_command, run_deck
@@ -71,14 +75,17 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, r
     out = run_dir.path
     if run_dir.is_built():
         run_dir.check_inputs()
-        if scene is not None and run_dir.scene() != scene:
+        # A scene whose onset build measured is the one it was given with that onset.
+        if scene is not None and run_dir.scene() != scene and \
+                (scene.resolved or run_dir.scene().without_onset() != scene):
             raise InputError(f"{out} already holds a different scene; choose another output "
                              "folder, or start over with `python -m wadsim build ... --force`")
     elif scene is None:
         raise InputError(f"{out} holds no build: give a scene file or --preset (e.g. "
                          f"`python -m wadsim run --preset smoke -o {out}`)")
     else:
-        build(scene, out)
+        build_scene(scene, out, backend=backend, lmp_command=lmp_command, ranks=ranks,
+                    quiet=quiet)
     record = run_dir.record()
     if not run_dir.is_complete():
         log.info(record.summary())
@@ -110,3 +117,47 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, r
         for message in physics_warnings(table):
             warnings.warn(message, PhysicsWarning, stacklevel=3)
     return table
+
+
+def scan_onset(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
+               backend: str | None = None, lmp_command: str | None = None,
+               ranks: int | None = None, quiet: bool = True) -> Onset | None:
+    """Run ``scene``'s onset scan (:meth:`~wadsim.scene.Scene.onset_scan`) in the run
+    folder ``out``, on ``wad`` if given (else on the wad the scene generates; a complete
+    scan there is read, not run again), and return its onset, or None when the wad is
+    not load-bearing at the scan's densest frame."""
+    scan = scene.onset_scan()
+    run_dir = RunDir(out)
+    if not run_dir.is_built():
+        build(scan, out, wad=wad)
+    frames = run_compression(out, scan, backend=backend, lmp_command=lmp_command,
+                             ranks=ranks, quiet=quiet, warn=False)
+    record = run_dir.record()
+    return onset_from_frames(frames, record.total_length / record.n_fibres)
+
+
+def build_scene(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
+                force: bool = False, **run_options) -> BuildRecord:
+    """:func:`wadsim.build`, first measuring the onset a scene's ρ0 follows where the scene
+    does not give it (``reference_over_onset`` without ``onset_density``): a scan of the
+    very wad the run will compress, in ``out/onset`` (LAMMPS runs: minutes), whose
+    onset build.json records. ``run_options`` go to :func:`scan_onset`."""
+    if scene.resolved:
+        return build(scene, out, wad, force=force)
+    run_dir = RunDir(out)
+    check_folder(run_dir, force)
+    if force:
+        run_dir.clear()
+    wad = wad if wad is not None else generate_wad(scene.generation)
+    log.info("rho0 is %g x the load-bearing onset, which the scene does not give: "
+             "measuring it by a compaction of this wad in %s",
+             scene.generation.reference_over_onset, run_dir.onset_dir)
+    onset = scan_onset(scene, run_dir.onset_dir, wad, **run_options)
+    if onset is None:
+        raise InputError(f"the wad carries no load up to the onset scan's densest frame "
+                         f"(see {run_dir.onset_dir}/frames.csv), so reference_over_onset "
+                         "has no onset to multiply: give reference_density, or a wad with "
+                         "more contacts per fibre (longer fibres, a denser start)")
+    return build(scene.with_onset(onset.density), out, wad,
+                 onset={**onset.to_dict(), "source": "scan of this wad",
+                        "scan": run_dir.onset_dir.name})

@@ -39,7 +39,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import MISSING, asdict, dataclass, fields, replace
 from pathlib import Path
 
 import pandas as pd
@@ -70,6 +70,8 @@ CROSSINGS_CSV = "crossings.csv"
 THRESHOLDS_CSV = "thresholds.csv"
 #: The log of the n-th killed run of a folder (n = 1, 2, ...), kept for a post-mortem.
 KILLED_LOG_FILE = "log.killed.{}.lammps"
+#: The onset scan's run folder, inside a run folder whose ρ0 it set (reference_over_onset).
+ONSET_DIR = "onset"
 #: Held by the process that runs or analyses the folder (pid, host, command, since).
 LOCK_FILE = "wadsim.lock"
 #: The inputs whose digests the build record keeps: a run's results are theirs alone.
@@ -168,6 +170,10 @@ class BuildRecord:
     shape: WadShape               # the wad's sharpest bend, closest pair, fitted L_p
     provenance: Provenance
     inputs_digest: dict[str, str]  # SHA-256 of scene.toml, wad.data and in.wad as built
+    # The load-bearing onset ρ0 was set from (reference_over_onset): the scan's onset
+    # (wadsim.protocol.onset.Onset fields, with "source": "scan of this wad" and "scan",
+    # its folder) or {"density": ..., "source": "given"}; None for a ρ0 given directly.
+    onset: dict | None = None
 
     @property
     def timestep(self) -> float:
@@ -192,7 +198,21 @@ class BuildRecord:
                 f"ends early), ~{self.estimated_memory_mib:.0f} MiB; fibres: sharpest bend "
                 f"{self.shape.max_bend_deg:.3g} deg, closest pair that may touch "
                 f"{self.shape.closest_pair_over_d:.4g} d, fitted L_p "
-                f"{self.shape.persistence_length_fit:.3g} d")
+                f"{self.shape.persistence_length_fit:.3g} d\nreference: "
+                f"{self._reference_summary()}")
+
+    def _reference_summary(self) -> str:
+        from .protocol.onset import load_bearing_outlook
+
+        text = load_bearing_outlook(self.reference_density,
+                                    self.total_length / self.n_fibres)
+        if not self.onset:
+            return text
+        onset = self.onset
+        bracket = f" (in ({onset['lower']:.4g}, {onset['density']:.4g}])" \
+            if "lower" in onset else ""
+        return (f"rho0 = {self.reference_density / onset['density']:.3g} x the load-bearing "
+                f"onset {onset['density']:.4g}{bracket}, {onset['source']}; {text}")
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=1)
@@ -201,14 +221,14 @@ class BuildRecord:
     def from_json(cls, text: str, where: str = "build.json") -> "BuildRecord":
         try:
             data = json.loads(text)
-            missing = {f.name for f in fields(cls)} - set(data)
+            missing = {f.name for f in fields(cls) if f.default is MISSING} - set(data)
             if missing:
                 raise KeyError(", ".join(sorted(missing)))
             data["frames"] = tuple(Frame(**f) for f in data["frames"])
             data["coefficients"] = Coefficients.from_dict(data["coefficients"])
             data["provenance"] = Provenance(**data["provenance"])
             data["shape"] = WadShape(**data["shape"])
-            return cls(**{f.name: data[f.name] for f in fields(cls)})
+            return cls(**{f.name: data[f.name] for f in fields(cls) if f.name in data})
         except json.JSONDecodeError as exc:
             raise FileFormatError(f"{where} is not valid JSON: {exc}") from exc
         except (KeyError, TypeError) as exc:
@@ -293,6 +313,10 @@ class RunDir:
     @property
     def frames_dir(self) -> Path:
         return self.path / compression.FRAMES_DIR
+
+    @property
+    def onset_dir(self) -> Path:
+        return self.path / ONSET_DIR
 
     @property
     def final_restart(self) -> Path:
@@ -472,6 +496,11 @@ class RunDir:
                 path.unlink()
             if not any(self.frames_dir.iterdir()):
                 self.frames_dir.rmdir()
+        if self.onset_dir.is_dir():
+            RunDir(self.onset_dir).clear()
+            (self.onset_dir / LOCK_FILE).unlink(missing_ok=True)
+            if not any(self.onset_dir.iterdir()):
+                self.onset_dir.rmdir()
         self._record, self._frames = None, None
 
     @contextmanager

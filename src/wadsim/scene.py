@@ -9,13 +9,14 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 from .errors import FileFormatError, InputError
 from .fibres.parameters import GenerationParameters, derived_defaults
 from .model.calibration import ModelParameters
+from .protocol.onset import ONSET_STALL_FRACTION, scan_densities
 from .protocol.parameters import ProtocolParameters
 from .validation import reject_unknown
 
@@ -38,17 +39,22 @@ ALIASES = {"rho0_d2": "reference_density"}
 #: long enough for 1500 L_p of fibre to be representative, small enough (150,000 beads at
 #: b = d/2) to run on a workstation.
 PRESETS: dict[str, dict] = {
-    # A mat rather than a wad: at 34x the paper's density (contacts every ~6 d) a box of
+    # A mat rather than a wad: at 67x the paper's density (contacts every ~3 d) a box of
     # 2 L_p side with 800 d of fibre is a connected network, small enough to build, run and
-    # analyse in under 2 min. Holds of up to 60,000 steps let the frames from just past
-    # load onset settle (measured: with 20,000 the two frames after onset still had punch
-    # forces 16-50 % apart); before ρ0 the bottom punch feels nothing, so 10,000 suffice.
-    # Near the onset no relaxation settles a frame within its hold and the methods end
-    # at S many times apart (docs/relaxation.md): the protocol check holds every frame from
-    # ρ0 on again with the other relaxation, so that each carries that uncertainty.
+    # analyse in minutes. rho0 is 1.5x the load-bearing onset measured on this wad
+    # (`python -m wadsim onset --preset smoke --seeds 0 1 2 3 4`, docs/onset.md: onsets
+    # 0.078-0.131, mean 0.104; 0.131 is where every seed carries load), so that the
+    # reference is a loaded network; three compaction frames below it, held as long as the
+    # scan holds its frames, show the onset in the run's own transmission curve. Holds of
+    # up to 60,000 steps let the frames after onset settle; before rho0 the bottom punch
+    # feels little, so 10,000 suffice. Near the onset no relaxation settles a frame within
+    # its hold and the methods end at S many times apart (docs/relaxation.md): the
+    # protocol check holds every frame from rho0 on again with the other relaxation, so
+    # that each carries that uncertainty.
     "smoke": dict(persistence_length=10.0, box_side=20.0, total_length=800.0,
-                  bead_spacing=1.0, reference_density=0.1, compaction_ratio=3.0,
-                  n_frames=6, n_compaction_frames=2, punch_speed=0.003, relax_steps=60000,
+                  bead_spacing=1.0, generation_density=0.05, reference_over_onset=1.5,
+                  onset_density=0.1308, compaction_ratio=2.0, n_frames=6,
+                  n_compaction_frames=3, punch_speed=0.003, relax_steps=60000,
                   compaction_relax_steps=10000, relax_iterations=2, thermo_every=500,
                   protocol_check=True),
     # small and paper follow the accuracy benchmark (README, docs/bench/): b = d/2, bpm, full
@@ -65,8 +71,19 @@ PRESETS: dict[str, dict] = {
     "small": dict(persistence_length=20.0, total_length=6000.0, bead_spacing=0.5,
                   compaction_ratio=10.0, n_frames=16, punch_speed=0.01, relax_time=6000.0,
                   timestep_fraction=0.2),
+    # The paper's stated numbers: its build says that at its rho0 the fibres of this L_p
+    # have ~1 contact each, too few to carry load (docs/onset.md).
     "paper": dict(persistence_length=50.0, bead_spacing=0.5, compaction_ratio=10.0,
                   n_frames=24, punch_speed=0.01, relax_time=6000.0, timestep_fraction=0.2),
+    # The smallest change that gives the paper's wad a loaded reference: rho0 at 1.5x its
+    # measured onset (expected near 0.011, 3.7x the paper's rho0, from the onsets measured
+    # in contacts per fibre), generated at about a third of it. Measure the onset first
+    # (`python -m wadsim onset --preset paper_loaded --seeds 1 2 3`: hours here) and give
+    # it as onset_density, or build measures it on each wad.
+    "paper_loaded": dict(persistence_length=50.0, bead_spacing=0.5, compaction_ratio=8.0,
+                         generation_density=0.004, reference_over_onset=1.5, n_frames=24,
+                         punch_speed=0.01, relax_time=6000.0, timestep_fraction=0.2,
+                         protocol_check=True),
 }
 
 
@@ -90,6 +107,8 @@ class Scene:
     protocol: ProtocolParameters = ProtocolParameters()
 
     def __post_init__(self) -> None:
+        if not self.generation.resolved:      # checked once build has measured the onset
+            return
         rho_max = self.protocol.compaction_ratio * self.generation.reference_density
         phi_max = rho_max * math.pi / 4
         if phi_max > MAX_VOLUME_FRACTION:
@@ -119,6 +138,7 @@ class Scene:
             raise InputError("compaction_ratio and rho_max_d2 both set the final density: "
                              "give one of them")
         base = base or cls()
+        _reconcile_reference(flat, base.generation)
         groups = {"generation": (GenerationParameters, base.generation),
                   "model": (ModelParameters, base.model),
                   "protocol": (ProtocolParameters, base.protocol)}
@@ -131,6 +151,9 @@ class Scene:
                 flat[time_key] = None
         if "rho_max_d2" in flat:
             rho0 = flat.get("reference_density", base.generation.reference_density)
+            if flat.get("reference_over_onset", base.generation.reference_over_onset):
+                raise InputError("rho_max_d2 needs a known rho0; with reference_over_onset "
+                                 "give compaction_ratio instead")
             flat["compaction_ratio"] = float(flat.pop("rho_max_d2")) / float(rho0)
         built = {}
         for group, (klass, current) in groups.items():
@@ -147,6 +170,44 @@ class Scene:
         if name not in PRESETS:
             raise InputError(f"preset must be one of {', '.join(PRESETS)}, got {name!r}")
         return cls.from_mapping(PRESETS[name])
+
+    @property
+    def resolved(self) -> bool:
+        """False while ρ0 waits for the load-bearing onset to be measured (``build`` does)."""
+        return self.generation.resolved
+
+    def with_onset(self, onset_density: float) -> "Scene":
+        """This scene with ρ0 = ``reference_over_onset`` × ``onset_density``."""
+        return Scene(self.generation.with_onset(onset_density), self.model, self.protocol)
+
+    def without_onset(self) -> "Scene":
+        """This scene as it was before ``build`` measured the onset it sets ρ0 from (the
+        scene itself if it gives ρ0 another way)."""
+        if self.generation.reference_over_onset is None:
+            return self
+        return Scene(
+            GenerationParameters(**{**self.generation.to_dict(), "onset_density": None,
+                                    "reference_density": None}), self.model, self.protocol)
+
+    def onset_scan(self) -> "Scene":
+        """The scene of this scene's onset scan (:mod:`wadsim.protocol.onset`): the same
+        generation (seed included; the generation density explicit, so that the wad is
+        the same), then frames at :func:`~wadsim.protocol.onset.scan_densities`, each held
+        as this scene holds its frames from ρ0 on (holds ending once stalled over
+        :data:`~wadsim.protocol.onset.ONSET_STALL_FRACTION` of the cap, or sooner), with
+        no protocol check."""
+        g = self.generation
+        densities = scan_densities(g.generation_density, MAX_VOLUME_FRACTION * 4 / math.pi)
+        generation = replace(g, reference_over_onset=None, onset_density=None,
+                             reference_density=float(densities[0]),
+                             generation_density=g.generation_density)
+        protocol = replace(self.protocol, reference="unrelaxed", n_compaction_frames=0,
+                           n_frames=len(densities),
+                           compaction_ratio=float(densities[-1] / densities[0]),
+                           protocol_check=False,
+                           stall_fraction=min(ONSET_STALL_FRACTION,
+                                              self.protocol.stall_fraction))
+        return Scene(generation, self.model, protocol)
 
     def with_settings(self, settings: list[str]) -> "Scene":
         """Apply ``key=value`` strings (values parsed as TOML, else taken as text)."""
@@ -196,6 +257,28 @@ class Scene:
         return cls.from_mapping(data)
 
 
+def _reconcile_reference(flat: dict, base: GenerationParameters) -> None:
+    """One source of ρ0 in ``flat`` (edited in place): a ``reference_density`` given on
+    its own replaces a base's onset-relative ρ0; given with ``reference_over_onset`` (as
+    a resolved scene.toml has it) it must be the value that one implies."""
+    if "reference_density" not in flat:
+        return
+    ratio = flat.get("reference_over_onset", None)
+    if ratio is None and "reference_over_onset" not in flat:
+        if base.reference_over_onset is not None:
+            flat["reference_over_onset"] = flat["onset_density"] = None
+        return
+    onset = flat.get("onset_density", base.onset_density)
+    rho0 = flat.pop("reference_density")
+    implied = None if ratio is None or onset is None else float(ratio) * float(onset)
+    if ratio is None:
+        flat["reference_density"] = rho0
+    elif rho0 is not None and (implied is None or
+                               not math.isclose(float(rho0), implied, rel_tol=1e-9)):
+        raise InputError(f"reference_density {rho0} and reference_over_onset {ratio} both "
+                         "set rho0: give one of them")
+
+
 def _unresolved_generation(current: GenerationParameters, flat: dict) -> dict:
     """Generation values for a rebuilt scene: a value that was derived from L_p, b or ρ0
     (box_side = 5 L_p, ...) follows a change of them; one that was set explicitly (it
@@ -204,9 +287,13 @@ def _unresolved_generation(current: GenerationParameters, flat: dict) -> dict:
     values = current.to_dict()
     derived = derived_defaults(current.persistence_length, current.bead_spacing,
                                current.reference_density)
-    if any(k in flat for k in ("persistence_length", "bead_spacing", "reference_density")):
+    if any(k in flat for k in ("persistence_length", "bead_spacing", "reference_density",
+                               "reference_over_onset", "onset_density")):
+        # An onset-relative ρ0 keeps the generation density: the wad must not follow ρ0.
         for key, value in derived.items():
-            if math.isclose(values[key], value, rel_tol=1e-12):
+            if key == "generation_density" and current.reference_over_onset is not None:
+                continue
+            if values[key] is not None and math.isclose(values[key], value, rel_tol=1e-12):
                 values[key] = None
     values.update({k: v for k, v in flat.items() if k in values})
     return values

@@ -392,7 +392,8 @@ def _fibres(atoms, contour: np.ndarray):
 
 #: Columns of results.csv, in order (units in the names: d = 1, E_f = 1, τ = d·√(ρ_f/E_f)).
 RESULT_COLUMNS = (
-    "frame", "stage", "step", "t_over_tau", "h_over_d", "rho_d2", "phi", "S_over_Ef",
+    "frame", "stage", "step", "t_over_tau", "h_over_d", "rho_d2", "rho_over_onset", "phi",
+    "S_over_Ef",
     "S_top_over_Ef", "S_bottom_over_Ef", "force_mismatch", "settled", "ke_over_elastic",
     "elastic_energy_over_Efd3", "n_bead_contacts", "n_load_contacts", "lc_over_d",
     "n_geom_contacts", "lc_geom_over_d", "lc_count_over_d", "lc_geom_count_over_d",
@@ -491,7 +492,8 @@ def protocol_check(out: str | os.PathLike, analysis: "LoadBearingContacts",
 
 
 def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts",
-                  check: pd.DataFrame | None = None) -> pd.DataFrame:
+                  check: pd.DataFrame | None = None,
+                  onset_density: float | None = None) -> pd.DataFrame:
     """Join the run's frames table (punch forces, density) with the structure of each
     frame that ``analysis`` (run on every frame) found, matched by step: a snapshot of
     another run cannot slip in. The results table of :func:`analyze` (results.csv).
@@ -505,7 +507,10 @@ def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts",
     |l_c − l_c,check|/2: where the frictionless wad has no unique equilibrium within a
     hold, the two relaxations end in different states, and this is how far apart.
     ``check`` defaults to the protocol check of the run ``analysis`` was opened from
-    (:func:`open_run`), if it has one."""
+    (:func:`open_run`), if it has one.
+
+    ``rho_over_onset`` is ρ over the load-bearing onset the run's ρ0 was set from
+    (``onset_density``; by default its build record's, NaN for a ρ0 given directly)."""
     if check is None and analysis.run_folder is not None:
         check = protocol_check(analysis.run_folder, analysis, analysis.threshold)
     structure = analysis.results.frames
@@ -545,6 +550,9 @@ def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts",
         })
     if check is None:
         check = pd.DataFrame({c: pd.Series(dtype=float) for c in CHECK_COLUMNS})
+    if onset_density is None and analysis.run_folder is not None:
+        onset_density = (RunDir(analysis.run_folder).record().onset or {}).get("density")
+    table["rho_over_onset"] = rho / onset_density if onset_density else np.nan
     table = table.merge(check, on="frame", how="left", validate="one_to_one")
     table["S_protocol_uncertainty_over_Ef"] = 0.5 * (table["S_over_Ef"]
                                                      - table["S_check_over_Ef"]).abs()

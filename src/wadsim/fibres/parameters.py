@@ -23,13 +23,16 @@ GENERATION_FRACTION = 0.5
 
 
 def derived_defaults(persistence_length: float, bead_spacing: float,
-                     reference_density: float) -> dict[str, float]:
+                     reference_density: float | None) -> dict[str, float]:
     """The generation values that default to functions of L_p, b and ρ0 (the paper's
-    proportions: L = 5 L_p, 1500 L_p of fibre)."""
-    return {"box_side": 5.0 * persistence_length,
-            "total_length": 1500.0 * persistence_length, "step_length": bead_spacing,
-            "generation_density": GENERATION_FRACTION * reference_density,
-            "self_exclusion_length": 3.0 * bead_spacing}
+    proportions: L = 5 L_p, 1500 L_p of fibre). ρ0 ``None`` (set from an onset still to
+    be measured) derives no generation density."""
+    derived = {"box_side": 5.0 * persistence_length,
+               "total_length": 1500.0 * persistence_length, "step_length": bead_spacing,
+               "generation_density": None if reference_density is None
+               else GENERATION_FRACTION * reference_density,
+               "self_exclusion_length": 3.0 * bead_spacing}
+    return {k: v for k, v in derived.items() if v is not None}
 
 
 @dataclass(frozen=True)
@@ -54,8 +57,21 @@ class GenerationParameters:
     step_length : float or None
         l_s [d], step of the random walk of the centreline; ``None`` means equal to
         ``bead_spacing`` (beads then sit on the walk's vertices). Range [0.05, L_p/2].
-    reference_density : float
+    reference_density : float or None
         ρ0 [d⁻²], fibre length per volume the first compression reaches. Range (0, 0.5].
+        With ``reference_over_onset`` it is that times the onset (and ``None`` until the
+        onset is measured).
+    reference_over_onset : float or None
+        ρ0 as a multiple of the load-bearing onset, the density from which the wad
+        carries load from punch to punch (docs/onset.md), in place of
+        ``reference_density``. Needs ``generation_density``, so that the wad the onset
+        is measured on and the run's are generated alike. Range [1, 100].
+    onset_density : float or None
+        The onset [d⁻²] that ``reference_over_onset`` multiplies. Measure it beforehand
+        (``python -m wadsim onset``, over several seeds for a study, so that its
+        realizations share ρ0), or leave it unset for ``build`` to measure it on the
+        wad it builds (a compaction of that wad: minutes for the smoke wad, hours for
+        the paper's). Range (0, 0.5].
     generation_density : float or None
         Fibre length per volume [d⁻²] of the generated wad, setting its height H;
         ``None`` means ``GENERATION_FRACTION``·ρ0. Must be below ρ0.
@@ -78,7 +94,9 @@ class GenerationParameters:
     total_length: float | None = None
     bead_spacing: float = 0.5
     step_length: float | None = None
-    reference_density: float = PAPER_REFERENCE_DENSITY
+    reference_density: float | None = PAPER_REFERENCE_DENSITY
+    reference_over_onset: float | None = None
+    onset_density: float | None = None
     generation_density: float | None = None
     max_fibre_length: float | None = None
     self_exclusion_length: float | None = None
@@ -88,8 +106,7 @@ class GenerationParameters:
     def __post_init__(self) -> None:
         lp = _check_range("persistence_length", self.persistence_length, 1.0, 1e5, unit=" d")
         b = check_bead_spacing(self.bead_spacing)
-        rho0 = _check_range("reference_density", self.reference_density, 0.0, 0.5,
-                            lo_open=True, unit=" d^-2")
+        rho0, ratio, onset = self._reference(self.reference_density)
         default = derived_defaults(lp, b, rho0)
         side = default["box_side"] if self.box_side is None else _check_range(
             "box_side", self.box_side, 4.0, 1e6, unit=" d")
@@ -98,9 +115,9 @@ class GenerationParameters:
         step = default["step_length"] if self.step_length is None else _check_range(
             "step_length", self.step_length, 0.05, lp / 2, unit=" d (0.05 d to L_p/2)")
         rho_gen = default["generation_density"] if self.generation_density is None else \
-            _check_range("generation_density", self.generation_density, 0.0, rho0,
-                         lo_open=True, unit=f" d^-2 (below reference_density {rho0:g})")
-        if rho_gen >= rho0:
+            _check_range("generation_density", self.generation_density, 0.0, rho0 or 0.5,
+                         lo_open=True, unit=f" d^-2 (below reference_density {rho0 or 0.5:g})")
+        if rho0 is not None and rho_gen >= rho0:
             raise InputError(f"generation_density must be below reference_density {rho0:g},"
                              f" got {rho_gen:g}")
         max_len = None if self.max_fibre_length is None else _check_range(
@@ -118,9 +135,47 @@ class GenerationParameters:
                              f"{height:.3g} d high; lower it or raise total_length")
         for name, value in [("persistence_length", lp), ("bead_spacing", b), ("box_side", side),
                             ("total_length", total), ("step_length", step),
-                            ("reference_density", rho0), ("generation_density", rho_gen),
+                            ("reference_density", rho0), ("reference_over_onset", ratio),
+                            ("onset_density", onset), ("generation_density", rho_gen),
                             ("max_fibre_length", max_len), ("self_exclusion_length", excl)]:
             object.__setattr__(self, name, value)
+
+    def _reference(self, given: float | None) -> tuple[float | None, float | None,
+                                                        float | None]:
+        """(ρ0, reference_over_onset, onset_density), checked; ρ0 is None while the onset
+        it follows is unmeasured."""
+        ratio, onset = self.reference_over_onset, self.onset_density
+        if ratio is None:
+            if onset is not None:
+                raise InputError("onset_density is used only with reference_over_onset "
+                                 "(rho0 as a multiple of it): give both, or neither")
+            return _check_range("reference_density", given, 0.0, 0.5, lo_open=True,
+                                unit=" d^-2"), None, None
+        ratio = _check_range("reference_over_onset", ratio, 1.0, 100.0)
+        if self.generation_density is None:
+            raise InputError("reference_over_onset needs generation_density (the density "
+                             "the wad is generated at, below the onset), so that the wad "
+                             "the onset is measured on and the run's are generated alike")
+        if onset is None:
+            return None, ratio, None
+        onset = _check_range("onset_density", onset, 0.0, 0.5, lo_open=True, unit=" d^-2")
+        if ratio * onset > 0.5:
+            raise InputError(f"reference_over_onset {ratio:g} times onset_density "
+                             f"{onset:g} puts rho0 at {ratio * onset:.4g} d^-2; it must be "
+                             f"at most 0.5 (reference_over_onset at most {0.5 / onset:.4g})")
+        return ratio * onset, ratio, onset
+
+    @property
+    def resolved(self) -> bool:
+        """True once ρ0 is known (False while it waits for an onset to be measured)."""
+        return self.reference_density is not None
+
+    def with_onset(self, onset_density: float) -> "GenerationParameters":
+        """These parameters with ρ0 = ``reference_over_onset`` × ``onset_density``."""
+        if self.reference_over_onset is None:
+            raise InputError("with_onset needs reference_over_onset set")
+        return GenerationParameters(**{**self.to_dict(), "onset_density": onset_density,
+                                       "reference_density": None})
 
     @property
     def height(self) -> float:

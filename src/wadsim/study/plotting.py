@@ -184,6 +184,7 @@ def plot_study_lc(cases, ax=None, guides: bool = True, fits=None):
             ax.plot(rho, fit["prefactor"] * rho ** fit["slope"], linewidth=2.5, alpha=0.35,
                     color=bars.lines[0].get_color(),
                     label=f"fit, regime {fit['regime']}: slope {fit['slope']:.2f}")
+        _mark_reference(ax, case, bars.lines[0].get_color())
         if anchor is None and len(t):
             anchor = (t["rho_d2"].iloc[0], t["lc_over_d"].iloc[0], t["rho_d2"].max())
     if guides and anchor is not None:
@@ -191,31 +192,51 @@ def plot_study_lc(cases, ax=None, guides: bool = True, fits=None):
     return _log_log(ax, "$l_c/d$", fontsize=7)
 
 
-def plot_study_stress(cases, ax=None, fits=None):
+def plot_study_stress(cases, ax=None, fits=None, delta: bool = False):
     """The paper's Fig. 4: S/E_f against ρ·d², log–log, one curve per case, error bars
     = standard error over realizations (with the protocol uncertainty in quadrature where
     the runs carry one), hollow where a frame did not settle in every realization; with
-    ``fits``, each case's fit S = S(ρ0) + K·(ρ^n − ρ0^n), n free, over each regime."""
+    ``fits``, each case's fit S = S(ρ0) + K·(ρ^n − ρ0^n), n free, over each regime.
+    ``delta`` draws ΔS = S − S(ρ0), the quantity the law fits (its error bars add the
+    reference frame's in quadrature), from the first frame past ρ0. Each case's ρ0 and,
+    where ρ0 was set from it, its load-bearing onset are marked."""
     import matplotlib.pyplot as plt
 
     if ax is None:
         _, ax = plt.subplots(figsize=(5.5, 4.5))
     for k, case in enumerate(cases):
-        t = case.table[case.table["S_over_Ef"] > 0]
-        err = t["S_over_Ef_err"].where(np.isfinite(t["S_over_Ef_err"]), 0)
-        bars = ax.errorbar(t["rho_d2"], t["S_over_Ef"], yerr=err, marker=_MARKERS[k % 6],
-                           linestyle="-", capsize=2,
+        rho0, s0 = (float(case.table[c].iloc[0]) for c in ("rho_d2", "S_over_Ef"))
+        t = case.table.assign(S_over_Ef_err=case.table["S_over_Ef_err"].where(
+            np.isfinite(case.table["S_over_Ef_err"]), 0))
+        if delta:
+            err0 = float(t["S_over_Ef_err"].iloc[0])
+            t = t.iloc[1:].assign(S_over_Ef=t["S_over_Ef"].iloc[1:] - s0,
+                                  S_over_Ef_err=np.hypot(t["S_over_Ef_err"].iloc[1:], err0))
+        t = t[t["S_over_Ef"] > 0]
+        bars = ax.errorbar(t["rho_d2"], t["S_over_Ef"], yerr=t["S_over_Ef_err"],
+                           marker=_MARKERS[k % 6], linestyle="-", capsize=2,
                            label=f"{case.label} ({len(case.runs)} runs)")
         _unsettled_hollow(ax, t, "S_over_Ef", _MARKERS[k % 6], bars)
-        rho0, s0 = (float(case.table[c].iloc[0]) for c in ("rho_d2", "S_over_Ef"))
+        _mark_reference(ax, case, bars.lines[0].get_color())
         for fit in _regime_fits(fits, case.label, "S", "n free"):
             rho = np.geomspace(fit["rho_lo"], fit["rho_hi"], 20)
-            stress = s0 + fit["K"] * (rho ** fit["n"] - rho0 ** fit["n"])
+            stress = (0.0 if delta else s0) + fit["K"] * (rho ** fit["n"] - rho0 ** fit["n"])
             keep = stress > 0
             ax.plot(rho[keep], stress[keep], linewidth=2.5, alpha=0.35,
                     color=bars.lines[0].get_color(),
                     label=f"fit, regime {fit['regime']}: n = {fit['n']:.2f}")
-    return _log_log(ax, "$S/E_f$", fontsize=7)
+    return _log_log(ax, r"$(S - S(\rho_0))/E_f$" if delta else "$S/E_f$", fontsize=7)
+
+
+def _mark_reference(ax, case, colour) -> None:
+    """Vertical lines at the case's ρ0 (dotted) and at the load-bearing onset it was set
+    from (dash-dotted), if it was, in the case's colour."""
+    ax.axvline(case.rho0, color=colour, linewidth=0.8, linestyle=":",
+               label=rf"$\rho_0$ = {case.rho0:.3g}")
+    onset = getattr(case, "onset", None)
+    if onset is not None:
+        ax.axvline(onset, color=colour, linewidth=0.8, linestyle="-.",
+                   label=f"load-bearing onset {onset:.3g}")
 
 
 def _regime_fits(fits, case: str, quantity: str, model: str) -> list[dict]:

@@ -56,6 +56,7 @@ class Case:
     runs: list[Path]
     table: pd.DataFrame
     provenance: list[dict] = field(default_factory=list)   # one per run, in order
+    onset: float | None = None    # the load-bearing onset ρ0 was set from, if it was
 
 
 #: Columns of results.csv the report reads.
@@ -64,7 +65,8 @@ _NEEDED_COLUMNS = ("stage", "rho_d2", "S_over_Ef", "S_top_over_Ef", "S_bottom_ov
 
 
 def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
-    """A run's flat scene, results table and provenance (from its build record)."""
+    """A run's flat scene, results table and provenance (from its build record, with the
+    onset its ρ0 was set from as ``onset_density``, or None)."""
     run_dir = RunDir(out)
     run_dir.check_inputs()
     table = run_dir.read_table(RESULTS_CSV)
@@ -72,7 +74,10 @@ def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
     if missing:
         raise FileFormatError(f"{run_dir.table(RESULTS_CSV)} lacks columns {sorted(missing)}: "
                               f"analyse the run again (`python -m wadsim analyze {out}`)")
-    return run_dir.scene().to_flat(), table, asdict(run_dir.record().provenance)
+    record = run_dir.record()
+    onset = (record.onset or {}).get("density")
+    return run_dir.scene().to_flat(), table, {**asdict(record.provenance),
+                                              "onset_density": onset}
 
 
 def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
@@ -135,8 +140,10 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
                 combined.loc[0, lc] = np.nan
         keep[0] = True
         combined = combined[keep].reset_index(drop=True)
+        onsets = [m[3]["onset_density"] for m in members]
+        onset = None if None in onsets else float(np.mean(onsets))
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
-                          [m[3] for m in members]))
+                          [m[3] for m in members], onset))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
 
 
@@ -322,6 +329,9 @@ def summary(cases: list[Case], fits: pd.DataFrame) -> str:
                 lines.append(f"  protocol check: the {what} of {int(flag.sum())} of "
                              f"{len(case.table)} frames differs between relaxation methods "
                              "by more than between realizations")
+        if case.onset is not None:
+            lines.append(f"  rho0·d² {case.rho0:.4g} = {case.rho0 / case.onset:.3g} x the "
+                         f"measured load-bearing onset {case.onset:.4g}")
         rho = load_bearing_from(case.table)
         lines.append(f"  load-bearing (bottom punch >= {LOAD_BEARING_TRANSMISSION:g} of "
                      "the top one's force) " + ("at no frame up to the last" if rho is None
@@ -342,7 +352,8 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
            settled_only: bool = False, load_bearing_only: bool = False) -> pd.DataFrame:
     """Fits, figures and summary of the runs ``outs``; writes ``figdir/fits.csv``,
     ``curves.csv``, ``runs.csv`` (the runs used and their provenance), ``summary.txt``,
-    ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}``, ``figm_mechanism.{png,pdf}``
+    ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}``, ``fig4_delta_stress.{png,pdf}``
+    (ΔS = S − S(ρ0), what the stress law fits), ``figm_mechanism.{png,pdf}``
     (nonaffinity, orientation and contact formation against ρ) and, with
     ``experiment``, ``fig5_experiment``; returns the fits table. ``settled_only``,
     ``load_bearing_only``: fit and draw only the frames that settled in every
@@ -363,6 +374,8 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     fits = pd.concat([case_fits(c) for c in cases], ignore_index=True)
     figures = [("fig2_lc", lambda: plot_study_lc(cases, fits=fits)),
                ("fig4_stress", lambda: plot_study_stress(cases, fits=fits)),
+               ("fig4_delta_stress", lambda: plot_study_stress(cases, fits=fits,
+                                                               delta=True)),
                ("figm_mechanism", lambda: plot_study_mechanism(cases)[0])]
     if experiment is not None:
         data, rows = experiment_fits(experiment, experiment_ranges or [])

@@ -1,0 +1,215 @@
+"""The load-bearing onset (issue 17, item 1): its definition on frames tables, the scan's
+scene, the scene keys that put ρ0 relative to it, and, on LAMMPS runs, that build
+resolves them and that a scan of the smoke wad agrees with the transmission curve of the
+smoke preset's own full run."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import wadsim
+from wadsim.errors import InputError
+from wadsim.onset import measure_onset
+from wadsim.protocol.frames import load_bearing_from, transmission
+from wadsim.protocol.onset import (ONSET_SPACING, ONSET_STALL_FRACTION, combined_onset,
+                                   contacts_per_fibre, onset_from_frames, scan_densities)
+from wadsim.rundir import BuildRecord, RunDir
+from wadsim.scene import Scene
+
+
+def _frames(rho, share, top=1e-6):
+    rho = np.asarray(rho, float)
+    top = np.full(len(rho), top) if np.isscalar(top) else np.asarray(top, float)
+    return pd.DataFrame({"rho_d2": rho, "S_top_over_Ef": top,
+                         "S_bottom_over_Ef": top * np.asarray(share, float)})
+
+
+def test_random_contact_law():
+    # Toll's law: L·ρ·d·π/2 contacts for a fibre of length L; 16 d at 0.1 d⁻² gives 0.8π.
+    assert contacts_per_fibre(0.1, 16.0) == pytest.approx(0.8 * math.pi, rel=1e-15)
+
+
+def test_onset_is_where_every_denser_frame_carries_load():
+    # The transmission swings across the threshold near the onset (as measured on the
+    # smoke wad): the first frame above it (0.6) is not the onset, the one after the
+    # last frame below it is.
+    rho = 0.05 * ONSET_SPACING ** np.arange(7)
+    onset = onset_from_frames(_frames(rho, [0, 0.1, 0.6, 0.3, 0.55, 0.9, 1.0]), 16.0)
+    assert onset.density == pytest.approx(rho[4], rel=1e-15)
+    assert onset.lower == pytest.approx(rho[3], rel=1e-15)
+    assert onset.transmission == pytest.approx(0.55)
+    assert onset.contacts_per_fibre == pytest.approx(contacts_per_fibre(rho[4], 16.0))
+    assert onset.n_frames == 7
+
+
+def test_onset_edges():
+    rho = [0.1, 0.12, 0.14]
+    # Load-bearing throughout: the onset is at or below the first frame.
+    onset = onset_from_frames(_frames(rho, [0.7, 0.8, 0.9]), 10.0)
+    assert (onset.density, onset.lower) == (0.1, 0.1)
+    # Not at the densest frame: no onset in the scan.
+    assert onset_from_frames(_frames(rho, [0.7, 0.8, 0.2]), 10.0) is None
+    # A frame where the top punch feels nothing transmits nothing (not NaN = unknown).
+    onset = onset_from_frames(_frames(rho, [1.0, 1.0, 1.0], top=[0.0, 1e-6, 1e-6]), 10.0)
+    assert onset.density == 0.12
+    # The same definition as the report's, which it shares its threshold with.
+    t = _frames(rho, [0.2, 0.8, 0.9]).assign(stage="compression")
+    assert load_bearing_from(t.assign(transmission=transmission(t))) == \
+        onset_from_frames(t, 10.0).density
+
+
+def test_scan_densities():
+    rho = scan_densities(0.05, 0.6)
+    assert rho[0] == pytest.approx(0.055, rel=1e-12)
+    np.testing.assert_allclose(rho[1:] / rho[:-1], ONSET_SPACING, rtol=1e-12)
+    # It ends within one spacing below 8x the generation density.
+    assert 0.4 / ONSET_SPACING < rho[-1] <= 0.4
+    assert scan_densities(0.05, 0.2)[-1] <= 0.2          # capped by the densest allowed
+    with pytest.raises(InputError, match="generation_density"):
+        scan_densities(0.3, 0.35)
+
+
+def test_combined_onset():
+    table = pd.DataFrame({"onset_density": [0.1, 0.12, 0.14],
+                          "onset_lower": [0.08, 0.1, 0.12]})
+    c = combined_onset(table)
+    assert c["mean"] == pytest.approx(0.12)
+    assert c["se"] == pytest.approx(0.02 / math.sqrt(3))     # sd of 0.1, 0.12, 0.14 is 0.02
+    assert (c["max"], c["lower"]) == (0.14, 0.12)
+    assert math.isnan(combined_onset(table.iloc[:1])["se"])
+
+
+# -- the scene keys ------------------------------------------------------------------------
+
+BASE = Scene.preset("smoke").with_settings(["generation_density=0.05",
+                                           "reference_density=0.12"])
+
+
+def test_reference_over_onset_resolves_rho0():
+    unresolved = BASE.with_settings(["reference_over_onset=1.5"])
+    assert not unresolved.resolved and unresolved.generation.reference_density is None
+    resolved = unresolved.with_onset(0.12)
+    assert resolved.resolved
+    assert resolved.generation.reference_density == pytest.approx(0.18, rel=1e-12)
+    assert resolved.without_onset() == unresolved
+    # scene.toml of a resolved scene reads back as the same scene (ρ0 written and implied).
+    assert Scene.from_mapping(tomllib.loads(resolved.to_toml())) == resolved
+    given = BASE.with_settings(["reference_over_onset=2", "onset_density=0.1"])
+    assert given.generation.reference_density == pytest.approx(0.2)
+    # A reference_density given later replaces the onset-relative ρ0.
+    plain = given.with_settings(["reference_density=0.15"])
+    assert plain.generation.reference_density == 0.15
+    assert plain.generation.reference_over_onset is None
+
+
+@pytest.mark.parametrize("settings, message", [
+    (["reference_over_onset=0.5"], r"reference_over_onset must be in \[1, 100\]"),
+    (["onset_density=0.1"], "onset_density is used only with reference_over_onset"),
+    (["reference_over_onset=10", "onset_density=0.1"], "at most 0.5"),
+    (["reference_over_onset=1.5", "onset_density=0.1", "reference_density=0.2"],
+     "both set rho0"),
+    (["reference_over_onset=1.5", "rho_max_d2=0.3"], "rho_max_d2 needs a known rho0"),
+])
+def test_reference_over_onset_errors(settings, message):
+    with pytest.raises(InputError, match=message):
+        BASE.with_settings(settings)
+
+
+def test_reference_over_onset_needs_the_generation_density():
+    with pytest.raises(InputError, match="needs generation_density"):
+        Scene().with_settings(["reference_over_onset=1.5"])
+
+
+def test_the_scan_compacts_the_same_wad():
+    scene = BASE.with_settings(["reference_over_onset=1.5", "seed=4"])
+    scan = scene.onset_scan()
+    g, s = scene.generation, scan.generation
+    assert {k: v for k, v in s.to_dict().items() if "reference" not in k
+            and k != "onset_density"} == \
+        {k: v for k, v in g.to_dict().items() if "reference" not in k
+         and k != "onset_density"}
+    assert s.reference_density == pytest.approx(scan_densities(0.05, 1.0)[0])
+    p = scan.protocol
+    assert (p.n_compaction_frames, p.protocol_check, p.reference) == (0, False, "unrelaxed")
+    assert p.compaction_ratio == pytest.approx(ONSET_SPACING ** (p.n_frames - 1), rel=1e-12)
+    assert p.stall_fraction == ONSET_STALL_FRACTION
+    assert p.relax_steps == scene.protocol.relax_steps
+
+
+def test_an_older_build_record_reads_without_onset(tmp_path):
+    record = wadsim.build(BASE.with_settings(["n_frames=2", "n_compaction_frames=0"]),
+                          tmp_path / "a")
+    data = json.loads(record.to_json())
+    assert data.pop("onset") is None
+    assert BuildRecord.from_json(json.dumps(data)).onset is None
+
+
+def test_the_smoke_preset_starts_at_a_multiple_of_its_onset():
+    g = Scene.preset("smoke").generation
+    assert g.reference_over_onset == 1.5
+    assert g.reference_density == pytest.approx(1.5 * g.onset_density, rel=1e-12)
+
+
+# -- on LAMMPS runs ------------------------------------------------------------------------
+
+#: A small wad (300 d of fibre in a 12 d box): a scan of a few seconds.
+TINY = Scene.preset("smoke").with_settings([
+    "box_side=12.0", "total_length=300.0", "persistence_length=5.0", "punch_speed=0.02",
+    "relax_steps=4000", "compaction_relax_steps=2000", "n_frames=2",
+    "n_compaction_frames=0", "compaction_ratio=1.5", "generation_density=0.05",
+    "reference_over_onset=1.2",
+    "onset_density=0.1", "protocol_check=false"])
+
+
+@pytest.mark.slow
+def test_build_measures_the_onset_it_needs(tmp_path):
+    unresolved = TINY.without_onset()
+    assert not unresolved.resolved
+    out = tmp_path / "run"
+    record = wadsim.build(unresolved, out)
+    scan = RunDir(out / "onset")
+    assert scan.is_complete()
+    onset = onset_from_frames(scan.frames(), scan.record().total_length /
+                              scan.record().n_fibres)
+    assert record.onset["source"] == "scan of this wad"
+    assert record.onset["density"] == pytest.approx(onset.density, rel=1e-12)
+    assert record.reference_density == pytest.approx(1.2 * onset.density, rel=1e-12)
+    built = RunDir(out).scene()
+    assert built.generation.onset_density == pytest.approx(onset.density, rel=1e-12)
+    # The scan compacted this very wad.
+    np.testing.assert_array_equal(RunDir(out).wad().positions, scan.wad().positions)
+    # Running the folder with the scene it was built from is running the same scene.
+    wadsim.pipeline.run_compression(out, unresolved, quiet=True, warn=False)
+    # --force removes the scan with the run.
+    wadsim.build(TINY, out, force=True)
+    assert not (out / "onset").exists()
+    assert RunDir(out).record().onset == {"density": 0.1, "source": "given"}
+
+
+@pytest.mark.slow
+def test_the_onset_scan_agrees_with_the_full_run(smoke_run, tmp_path):
+    """The scan of the smoke wad against the transmission curve of the smoke preset's own
+    run (its compaction frames, held for 10,000 steps, then its frames from ρ0): they are
+    different protocols (frames, holds, punch travel), so they agree to within one frame
+    spacing of the coarser of the two, the full run's, or the onset is not a property of
+    the wad."""
+    scene = RunDir(smoke_run).scene()
+    table = measure_onset(scene, tmp_path / "scan")
+    scan = float(table["onset_density"].iloc[0])
+    frames = RunDir(smoke_run).frames()
+    frames = frames.assign(transmission=transmission(frames))
+    full = load_bearing_from(frames)
+    rho = frames["rho_d2"].to_numpy()
+    spacing = float(np.max(rho[1:] / rho[:-1]))
+    assert full is not None and np.isfinite(scan)
+    assert abs(math.log(scan / full)) <= math.log(spacing) + 1e-12, (scan, full, spacing)
+    # The preset's reference, 1.5 x the onset measured over five seeds, bears load.
+    ref = frames[frames["stage"] == "reference"]
+    assert float(ref["transmission"].iloc[0]) >= 0.5
+    assert (tmp_path / "scan" / "onset.csv").is_file()

@@ -1,0 +1,57 @@
+"""The study planner (issue 17, item 2): its cost is the build's own estimate, its l_c the
+measured ratio to the random-contact spacing, its choice the longest segments in budget."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import wadsim
+from wadsim.errors import InputError
+from wadsim.protocol.onset import MEASURED_ONSET_CONTACTS
+from wadsim.scene import Scene
+from wadsim.study.plan import LC_RANDOM_CONTACT_RATIO, best, plan, run_steps
+
+BASE = Scene.preset("smoke").with_settings(["protocol_check=false", "n_frames=4",
+                                           "relax_steps=2000", "compaction_relax_steps=500"])
+
+
+def test_run_steps_is_the_build_estimate(tmp_path):
+    """Without a wad, from the generation height: the build, with its wad, starts the
+    top punch at the highest bead instead, a few d lower, which only shortens the first
+    ramp (at 0.003 d per 0.1 time unit, ~3,000 steps per d of ~170,000 in all)."""
+    scene = BASE.with_settings(["total_length=300", "box_side=12"])
+    record = wadsim.build(scene, tmp_path / "run")
+    gap = scene.generation.height + 0.6 - record.top_start
+    per_d = 1 / (scene.protocol.punch_speed * record.timestep)
+    assert run_steps(scene) == pytest.approx(record.expected_steps, abs=gap * per_d + 2)
+
+
+def test_plan_rows_follow_the_dimensionless_groups():
+    table = plan(1e9, BASE, [5, 8], fibre_per_lp=60, reference_over_onset=2.0)
+    n_hi = MEASURED_ONSET_CONTACTS[1]
+    for _, row in table.iterrows():
+        assert row["box_side"] == 5 * row["persistence_length"]
+        # ρ_on = n_on/(π/2·L_f); ρ0 = r·ρ_on; l_c = 1/(π/2·ρ0) within the measured ratio.
+        assert row["onset_density"] == pytest.approx(
+            n_hi / (math.pi / 2 * row["mean_fibre_length"]), rel=1e-12)
+        assert row["reference_density"] == pytest.approx(2 * row["onset_density"])
+        assert row["contacts_at_rho0"] == pytest.approx(2 * n_hi)
+        assert row["lc_rho0_over_d"] == pytest.approx(
+            2 / (math.pi * row["reference_density"]), rel=1e-12)
+        assert row["lc_rho0_lo"] == pytest.approx(LC_RANDOM_CONTACT_RATIO[0] *
+                                                  row["lc_rho0_over_d"])
+    assert table["fits_budget"].all()
+
+
+def test_best_is_the_longest_segments_within_budget():
+    table = plan(1e9, BASE, [5, 8], fibre_per_lp=60)
+    assert table["study_core_hours"].iloc[1] > table["study_core_hours"].iloc[0]
+    between = float(table["study_core_hours"].mean())
+    tight = plan(between, BASE, [5, 8], fibre_per_lp=60)
+    assert tight["fits_budget"].tolist() == [True, False]
+    assert best(tight)["persistence_length"] == 5
+    assert best(plan(1e-9, BASE, [5], fibre_per_lp=60)) is None
+    with pytest.raises(InputError, match="budget_core_hours"):
+        plan(0, BASE, [5])
