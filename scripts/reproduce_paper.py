@@ -3,6 +3,14 @@
 Cases (paper, Figs. 2 and 4): unrelaxed at ρ0, relaxed at ρ0, relaxed at 2·ρ0, with ρ0 the
 preset's reference density (2.93e-3 d⁻² for ``paper``). Realization k uses seed k.
 
+A scene that puts ρ0 at a multiple of the load-bearing onset (``reference_over_onset``,
+the ``smoke`` and ``paper_loaded`` presets) keeps it so: where it does not give
+``onset_density``, the onset is first measured on every realization (``study/onset``,
+``wadsim onset``) and the largest, from which every realization carries load, is the
+one all runs share, so that their frames lie at the same densities.
+
+    python scripts/reproduce_paper.py -o study --preset paper_loaded --onset-only
+
     python scripts/reproduce_paper.py -o study --preset paper             # everything, here
     python scripts/reproduce_paper.py -o study --preset paper --task 4    # one run (0..8)
     python scripts/reproduce_paper.py -o study --preset paper --report-only
@@ -20,8 +28,10 @@ import sys
 import time
 from pathlib import Path
 
-from wadsim.errors import WadsimError
 from wadsim import run
+from wadsim.errors import WadsimError
+from wadsim.onset import measure_onset, onset_summary
+from wadsim.protocol.onset import combined_onset
 from wadsim.study.report import SUMMARY_TXT, report
 from wadsim.scene import Scene
 
@@ -30,17 +40,43 @@ CASES = (("unrelaxed_rho0", "unrelaxed", 1.0), ("relaxed_rho0", "relaxed", 1.0),
          ("relaxed_2rho0", "relaxed", 2.0))
 
 
-def tasks(preset: str, settings: list[str], realizations: int, study: Path,
-          same_final_density: bool = False):
-    """(run folder, scene) of every run. With ``same_final_density`` every case ends at the
-    first case's ρ_max (the 2·ρ0 case then has half the compaction ratio)."""
+def seeds(realizations: int) -> list[int]:
+    return list(range(1, realizations + 1))
+
+
+def base_scene(preset: str, settings: list[str], realizations: int, study: Path,
+               quiet: bool = False) -> Scene:
+    """The preset with the settings; an onset it sets ρ0 from but does not give is
+    measured on every realization first (the largest is used)."""
     base = Scene.preset(preset).with_settings(settings)
+    if base.resolved:
+        return base
+    table = measure_onset(base, study / "onset", seeds=seeds(realizations), quiet=quiet)
+    if not quiet:
+        print(onset_summary(table), flush=True)
+    found = table.dropna(subset=["onset_density"])
+    if len(found) < len(table):
+        raise WadsimError("some realizations carry no load by the onset scan's end "
+                          f"(see {study / 'onset' / 'onset.csv'}): no common rho0")
+    return base.with_onset(combined_onset(found)["max"])
+
+
+def tasks(base: Scene, realizations: int, study: Path, same_final_density: bool = False,
+          cases: list[str] | None = None):
+    """(run folder, scene) of every run of ``cases`` (folder names of :data:`CASES`; all by
+    default). With ``same_final_density`` every case ends at the first case's ρ_max (the
+    2·ρ0 case then has half the compaction ratio)."""
     rho0 = base.generation.reference_density
+    onset_ratio = base.generation.reference_over_onset
     ratio = base.protocol.compaction_ratio
     for name, reference, factor in CASES:
-        for seed in range(1, realizations + 1):
-            scene = base.with_settings([f'reference="{reference}"',
-                                        f"reference_density={rho0 * factor!r}",
+        if cases is not None and name not in cases:
+            continue
+        # ρ0 stays a multiple of the onset where it was one (build.json records it).
+        reference_key = f"reference_density={rho0 * factor!r}" if onset_ratio is None \
+            else f"reference_over_onset={onset_ratio * factor!r}"
+        for seed in seeds(realizations):
+            scene = base.with_settings([f'reference="{reference}"', reference_key,
                                         f"seed={seed}"]
                                        + ([f"compaction_ratio={ratio / factor!r}"]
                                           if same_final_density else []))
@@ -50,17 +86,22 @@ def tasks(preset: str, settings: list[str], realizations: int, study: Path,
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("-o", "--output", type=Path, required=True, help="study folder")
-    parser.add_argument("--preset", default="paper", help="smoke, small or paper")
+    parser.add_argument("--preset", default="paper",
+                        help="smoke, small, paper or paper_loaded")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="scene override for every run (repeatable)")
     parser.add_argument("--realizations", type=int, default=3)
     parser.add_argument("--same-final-density", action="store_true",
                         help="end every case at the first case's rho_max (the 2 rho0 case "
                              "then compresses by half the ratio)")
+    parser.add_argument("--cases", nargs="+", choices=[c[0] for c in CASES],
+                        help="run only these cases (default: all three)")
     parser.add_argument("--task", type=int, help="run only this run (0-based index)")
     parser.add_argument("--lmp", help="LAMMPS command, e.g. 'mpiexec -n 8 lmp' (default: "
                                       "LAMMPS in-process)")
     parser.add_argument("--report-only", action="store_true")
+    parser.add_argument("--onset-only", action="store_true",
+                        help="only measure the onset the runs share (before --task jobs)")
     parser.add_argument("--settled-only", action="store_true",
                         help="report only frames that settled in every realization")
     parser.add_argument("--load-bearing-only", action="store_true",
@@ -68,8 +109,12 @@ def main() -> int:
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args()
     try:
-        todo = list(tasks(args.preset, args.set, args.realizations, args.output,
-                          args.same_final_density))
+        base = base_scene(args.preset, args.set, args.realizations, args.output,
+                          quiet=args.quiet)
+        if args.onset_only:
+            return 0
+        todo = list(tasks(base, args.realizations, args.output, args.same_final_density,
+                          args.cases))
         if args.task is not None:
             if not 0 <= args.task < len(todo):
                 raise WadsimError(f"--task must be in [0, {len(todo) - 1}], got {args.task}")

@@ -52,7 +52,7 @@ def test_onset_edges():
     rho = [0.1, 0.12, 0.14]
     # Load-bearing throughout: the onset is at or below the first frame.
     onset = onset_from_frames(_frames(rho, [0.7, 0.8, 0.9]), 10.0)
-    assert (onset.density, onset.lower) == (0.1, 0.1)
+    assert onset.density == 0.1 and math.isnan(onset.lower)
     # Not at the densest frame: no onset in the scan.
     assert onset_from_frames(_frames(rho, [0.7, 0.8, 0.2]), 10.0) is None
     # A frame where the top punch feels nothing transmits nothing (not NaN = unknown).
@@ -83,6 +83,10 @@ def test_combined_onset():
     assert c["se"] == pytest.approx(0.02 / math.sqrt(3))     # sd of 0.1, 0.12, 0.14 is 0.02
     assert (c["max"], c["lower"]) == (0.14, 0.12)
     assert math.isnan(combined_onset(table.iloc[:1])["se"])
+    # A scan load-bearing from its first frame brackets nothing: its lower end is NaN.
+    table.loc[2, "onset_lower"] = math.nan
+    assert combined_onset(table)["lower"] == 0.1
+    assert math.isnan(combined_onset(table.iloc[2:])["lower"])
 
 
 # -- the scene keys ------------------------------------------------------------------------

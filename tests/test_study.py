@@ -18,12 +18,17 @@ SCRIPT = Path(__file__).parent.parent / "scripts" / "reproduce_paper.py"
 #: The smoke preset made small enough for nine runs in about a minute.
 TINY = ["box_side=12.0", "total_length=300.0", "punch_speed=0.02", "relax_steps=3000",
         "compaction_relax_steps=3000", "n_frames=4", "n_compaction_frames=1",
-        "compaction_ratio=2.0"]
+        "compaction_ratio=2.0", "reference_density=0.1"]
+#: The paper_loaded preset (ρ0 = 1.5 x an onset it does not give) made as small.
+TINY_LOADED = ["persistence_length=5.0", "box_side=12.0", "total_length=300.0",
+               "bead_spacing=1.0", "generation_density=0.05", "punch_speed=0.02",
+               "relax_steps=3000", "timestep_fraction=0.1", "n_frames=3",
+               "n_compaction_frames=0", "compaction_ratio=1.5", "protocol_check=false"]
 
 
-def _study(out, *extra):
-    args = [sys.executable, str(SCRIPT), "-o", str(out), "--preset", "smoke", "--quiet"]
-    for setting in TINY:
+def _study(out, *extra, preset="smoke", settings=TINY):
+    args = [sys.executable, str(SCRIPT), "-o", str(out), "--preset", preset, "--quiet"]
+    for setting in settings:
         args += ["--set", setting]
     return subprocess.run(args + list(extra), capture_output=True, text=True, timeout=900)
 
@@ -50,3 +55,25 @@ def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
     again = _study(tmp_path, "--task", "4")
     assert again.returncode == 0, again.stderr
     assert log.stat().st_mtime == stamp
+
+
+def test_a_study_from_the_onset_shares_the_largest_onset(tmp_path):
+    """The onset the scene does not give is measured on every realization first; every
+    run then starts at the same multiple of the largest, and says so in build.json."""
+    import json
+
+    onset = _study(tmp_path, "--onset-only", "--realizations", "2", preset="paper_loaded",
+                   settings=TINY_LOADED)
+    assert onset.returncode == 0, onset.stderr
+    table = pd.read_csv(tmp_path / "onset" / "onset.csv")
+    assert table["seed"].tolist() == [1, 2] and table["onset_density"].notna().all()
+    # Run 1 is unrelaxed, seed 2: it reads the scans rather than repeating them.
+    stamp = (tmp_path / "onset" / "seed_2" / "log.lammps").stat().st_mtime
+    run = _study(tmp_path, "--task", "1", "--realizations", "2", "--cases", "unrelaxed_rho0",
+                 preset="paper_loaded", settings=TINY_LOADED)
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "onset" / "seed_2" / "log.lammps").stat().st_mtime == stamp
+    record = json.loads((tmp_path / "unrelaxed_rho0" / "seed2" / "build.json").read_text())
+    top = float(table["onset_density"].max())
+    assert record["onset"] == {"density": top, "source": "given"}
+    assert record["reference_density"] == pytest.approx(1.5 * top, rel=1e-12)

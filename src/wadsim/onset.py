@@ -68,12 +68,17 @@ def onset_summary(table: pd.DataFrame) -> str:
     if found.empty:
         return "\n".join(lines + ["no onset found: the wads carry no load in the scan's "
                                   "range (raise total_length or the fibre length)"])
+    unbracketed = found[found["onset_lower"].isna()]["seed"].tolist()
+    if unbracketed:
+        lines.append(f"seeds {unbracketed}: load-bearing from the scan's first frame, so "
+                     "their onset lies at or below it (generate the wad looser, a lower "
+                     "generation_density, to bracket it)")
     c = combined_onset(found)
     spread = f" ± {c['se']:.2g} (standard error over {len(found)} seeds)" \
         if len(found) > 1 else " (one seed: its bracket is the uncertainty)"
     lines.append(f"load-bearing onset rho·d²: mean {c['mean']:.4g}{spread}; every seed "
-                 f"load-bearing from {c['max']:.4g} on (the onset lies above its bracket's "
-                 f"lower end, up to {c['lower']:.4g}); contacts per fibre there "
+                 f"load-bearing from {c['max']:.4g} on (each onset lies above the frame "
+                 f"before it, at most {c['lower']:.4g}); contacts per fibre there "
                  f"{found['contacts_per_fibre'].min():.3g}-"
                  f"{found['contacts_per_fibre'].max():.3g} (random-contact law)")
     lines.append(f"for realizations that share rho0: --set onset_density={c['max']:.4g} "

@@ -11,6 +11,7 @@ chains both.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import warnings
 
@@ -158,6 +159,12 @@ def build_scene(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
                          f"(see {run_dir.onset_dir}/frames.csv), so reference_over_onset "
                          "has no onset to multiply: give reference_density, or a wad with "
                          "more contacts per fibre (longer fibres, a denser start)")
+    if math.isnan(onset.lower):
+        warnings.warn(f"the wad carries load from the onset scan's first frame, rho·d² "
+                      f"{onset.density:.4g}: its onset lies at or below it, and rho0 is set "
+                      "from that bound (generate the wad looser, a lower "
+                      "generation_density, to measure it)", PhysicsWarning, stacklevel=2)
     return build(scene.with_onset(onset.density), out, wad,
                  onset={**onset.to_dict(), "source": "scan of this wad",
-                        "scan": run_dir.onset_dir.name})
+                        "scan": run_dir.onset_dir.name,
+                        "lower": None if math.isnan(onset.lower) else onset.lower})

@@ -209,8 +209,9 @@ class BuildRecord:
         if not self.onset:
             return text
         onset = self.onset
-        bracket = f" (in ({onset['lower']:.4g}, {onset['density']:.4g}])" \
-            if "lower" in onset else ""
+        bracket = "" if "lower" not in onset else " (at or below it: the scan carried load " \
+            "from its first frame)" if onset["lower"] is None else \
+            f" (in ({onset['lower']:.4g}, {onset['density']:.4g}])"
         return (f"rho0 = {self.reference_density / onset['density']:.3g} x the load-bearing "
                 f"onset {onset['density']:.4g}{bracket}, {onset['source']}; {text}")
 

@@ -94,9 +94,11 @@ class Onset:
     """A measured load-bearing onset [d⁻²]: it lies in (``lower``, ``density``].
 
     ``density`` is the first frame from which on every frame of the scan was
-    load-bearing, ``lower`` the frame before it (the last that was not; the scan's first
-    density if it was load-bearing throughout). ``transmission`` is S_bottom/S_top at
-    ``density``; ``contacts_per_fibre`` there by the random-contact law."""
+    load-bearing, ``lower`` the frame before it (the last that was not; NaN if the scan
+    was load-bearing from its first frame, when the onset lies at or below ``density``:
+    a looser wad, a lower generation density, brackets it). ``transmission`` is
+    S_bottom/S_top at ``density``; ``contacts_per_fibre`` there by the random-contact
+    law."""
 
     density: float
     lower: float
@@ -120,7 +122,7 @@ def onset_from_frames(frames: pd.DataFrame, mean_fibre_length: float,
     if not len(ok) or not ok[-1]:
         return None
     first = 0 if ok.all() else len(ok) - int(np.argmin(ok[::-1]))
-    lower = rho[first - 1] if first else rho[0]
+    lower = rho[first - 1] if first else math.nan
     return Onset(density=float(rho[first]), lower=float(lower),
                  transmission=float(share[first]),
                  contacts_per_fibre=contacts_per_fibre(float(rho[first]), mean_fibre_length),
@@ -135,8 +137,10 @@ ONSET_COLUMNS = ("seed", "onset_density", "onset_lower", "transmission",
 def combined_onset(table: pd.DataFrame) -> dict[str, float]:
     """The onset of a set of realizations (rows of :data:`ONSET_COLUMNS`): ``mean``,
     ``se`` (standard error over seeds; NaN for one), ``max`` (every realization is
-    load-bearing from there on) and ``lower`` (the largest lower bracket)."""
+    load-bearing from there on) and ``lower`` (the largest lower bracket; NaN if no scan
+    bracketed its onset)."""
     rho = table["onset_density"].to_numpy(dtype=float)
     se = float(np.std(rho, ddof=1) / np.sqrt(len(rho))) if len(rho) > 1 else float("nan")
+    lower = table["onset_lower"].to_numpy(dtype=float)
     return {"mean": float(np.mean(rho)), "se": se, "max": float(np.max(rho)),
-            "lower": float(table["onset_lower"].max())}
+            "lower": float(np.nanmax(lower)) if np.isfinite(lower).any() else math.nan}
