@@ -7,7 +7,8 @@ import pandas as pd
 import pytest
 
 from wadsim.analysis.mechanism import (affine_displacement, bond_tangents, bonds_in_segments,
-                                       match_crossings, material_points, nonaffinity,
+                                       match_crossings, material_points,
+                                       nonaffine_displacements, nonaffinity,
                                        orientation_summary, orientation_tensor,
                                        reference_rates)
 from wadsim.fibres.geometry import woodpile
@@ -40,6 +41,10 @@ def test_a_known_added_displacement_gives_its_known_nonaffinity():
         0.05**2 / imposed_low, rel=1e-12)
     # No compression, nothing to normalise by.
     assert np.isnan(nonaffinity(before, after, 30.0, 30.0))
+    # Per bead: every bead carries the same shift, so each has the frame's value.
+    per_bead = nonaffine_displacements(before, after, 30.0, 27.0)
+    np.testing.assert_allclose(per_bead, 0.05**2 / imposed, rtol=1e-12)
+    assert np.isnan(nonaffine_displacements(before, after, 30.0, 30.0)).all()
 
 
 def test_isotropic_bonds_have_an_orientation_tensor_of_a_third():

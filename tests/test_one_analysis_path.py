@@ -87,3 +87,23 @@ def test_analyze_from_python_writes_what_the_cli_wrote(analysed, tmp_path):
     # The physics caveats reach a Python user as warnings, as the CLI prints them.
     assert any(issubclass(w.category, PhysicsWarning) and "did not settle" in str(w.message)
                for w in caught)
+
+
+def test_distributions_on_request_are_the_per_bead_nonaffinity(analysed):
+    """``analyze --distributions`` writes each bead's nonaffinity per frame, whose mean is
+    the frame's results.csv value; an analysis without it removes the file, so it never
+    stands beside results of another analysis."""
+    _, out = analysed
+    proc = subprocess.run([sys.executable, "-m", "wadsim", "analyze", str(out), "--quiet",
+                           "--floor-fraction", str(FLOOR_FRACTION), "--distributions"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    results = pd.read_csv(out / "results.csv").set_index("frame")
+    dist = pd.read_csv(out / "nonaffinity.csv")
+    n_beads = wadsim.open_run(out)[0].atoms.n_atoms
+    assert (dist.groupby("frame").size() == n_beads).all()
+    means = dist.groupby("frame")["nonaffinity"].mean()
+    np.testing.assert_allclose(means.to_numpy(), results.loc[means.index, "nonaffinity"],
+                               rtol=1e-9)
+    wadsim.analyze(out, floor_fraction=FLOOR_FRACTION, warn=False)
+    assert not (out / "nonaffinity.csv").exists()

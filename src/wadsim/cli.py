@@ -108,10 +108,12 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
                     threshold=DEFAULT_THRESHOLD if args.threshold is None else args.threshold,
                     floor_fraction=DEFAULT_FLOOR_FRACTION if args.floor_fraction is None
                     else args.floor_fraction,
-                    verbose=not args.quiet and sys.stderr.isatty())
+                    verbose=not args.quiet and sys.stderr.isatty(),
+                    distributions=args.distributions)
     _print_results(table)
     print(f"results written to {args.output}/results.csv (segments.csv, crossings.csv, "
-          "thresholds.csv beside it)")
+          "thresholds.csv" + (", nonaffinity.csv" if args.distributions else "")
+          + " beside it)")
     return EXIT_OK
 
 
@@ -206,6 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument("--floor-fraction", type=float,
                          help="and above this fraction of the mean crossing force of the "
                               "reference frame (default 0.01)")
+    analyze.add_argument("--distributions", action="store_true",
+                         help="also write nonaffinity.csv: each bead's nonaffinity in each "
+                              "frame (a row per bead and frame)")
     analyze.set_defaults(func=_cmd_analyze)
     rep = sub.add_parser("report", parents=[common],
                          help="combine runs into cases, fit l_c(rho) and S(rho) regimes, "

@@ -68,6 +68,7 @@ RESULTS_CSV = "results.csv"
 SEGMENTS_CSV = "segments.csv"
 CROSSINGS_CSV = "crossings.csv"
 THRESHOLDS_CSV = "thresholds.csv"
+NONAFFINITY_CSV = "nonaffinity.csv"
 #: The log of the n-th killed run of a folder (n = 1, 2, ...), kept for a post-mortem.
 KILLED_LOG_FILE = "log.killed.{}.lammps"
 #: The onset scan's run folder, inside a run folder whose ρ0 it set (reference_over_onset).
@@ -479,7 +480,8 @@ class RunDir:
     def clear(self) -> None:
         """Remove every file a build or run of wadsim writes here (and nothing else)."""
         names = [DECK_FILE, RESUME_DECK_FILE, WAD_FILE, SCENE_FILE, BUILD_FILE, FRAMES_CSV,
-                 RESULTS_CSV, SEGMENTS_CSV, CROSSINGS_CSV, THRESHOLDS_CSV, THERMO_FILE,
+                 RESULTS_CSV, SEGMENTS_CSV, CROSSINGS_CSV, THRESHOLDS_CSV, NONAFFINITY_CSV,
+                 THERMO_FILE,
                  compression.DATA_FILE, compression.FRAMES_FILE, compression.RELAX_DATA,
                  compression.REFERENCE_RESTART, compression.FINAL_RESTART, INTERRUPT_RESTART,
                  STOP_FILE, LOG_FILE, SCREEN_FILE, RUNNER_DECK_FILE,

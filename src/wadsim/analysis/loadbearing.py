@@ -37,11 +37,13 @@ from ..model.calibration import FIBRE_DIAMETER
 from ..model.hertz import ContactLaw
 from ..protocol.compression import CHECK_PREFIX
 from ..protocol.frames import physics_warnings
-from ..rundir import CROSSINGS_CSV, RESULTS_CSV, SEGMENTS_CSV, THRESHOLDS_CSV, RunDir
+from ..rundir import (CROSSINGS_CSV, NONAFFINITY_CSV, RESULTS_CSV, SEGMENTS_CSV,
+                      THRESHOLDS_CSV, RunDir)
 from ..validation import check_range
 from .contacts import crossing_labels, load_bearing, merge_crossings
 from .mechanism import (bond_tangents, bonds_in_segments, match_crossings, material_points,
-                        nonaffinity, orientation_summary, orientation_tensor,
+                        nonaffine_displacements, nonaffinity, orientation_summary,
+                        orientation_tensor,
                         reference_rates)
 from .segments import (SEGMENT_COLUMNS, contact_points, count_length, exponential_test,
                        mean_length, segments)
@@ -107,6 +109,9 @@ class LoadBearingContacts(AnalysisBase):
         scales z about the bottom punch by the gap ratio); None: no nonaffinity.
     match_tolerance : float
         Crossings of consecutive frames are one contact within this [d] on each fibre.
+    distributions : bool
+        Also keep each frame's per-bead nonaffinity (``results.nonaffinity``; needs
+        ``punch_gaps``): a row per bead and frame, so for large wads only on request.
 
     Attributes
     ----------
@@ -132,6 +137,11 @@ class LoadBearingContacts(AnalysisBase):
         ``load_bearing``.
     results.thresholds : pandas.DataFrame
         ``frame, threshold, n_load_contacts, lc_over_d, lc_count_over_d``.
+    results.nonaffinity : pandas.DataFrame or None
+        With ``distributions``: ``frame, bead`` (index in the wad), ``fibre`` and
+        ``nonaffinity`` = |u − u_aff|²/⟨|u_aff|²⟩ since the previous frame
+        (:func:`~wadsim.analysis.mechanism.nonaffine_displacements`; its mean over a
+        frame is that frame's ``nonaffinity``).
     """
 
     def __init__(self, atoms, contour, law: ContactLaw, bead_spacing: float, *,
@@ -140,7 +150,7 @@ class LoadBearingContacts(AnalysisBase):
                  force_floor: float | None = None, thresholds=SENSITIVITY_THRESHOLDS,
                  full_precision: bool = True, pair_dumps=None, exponential_samples: int = 199,
                  punch_gaps=None, match_tolerance: float = DEFAULT_MATCH_TOLERANCE,
-                 verbose: bool = False):
+                 distributions: bool = False, verbose: bool = False):
         super().__init__(atoms.universe.trajectory, verbose=verbose)
         self.atoms = atoms
         self.law = law
@@ -171,6 +181,7 @@ class LoadBearingContacts(AnalysisBase):
                              f"of {len(self._trajectory)} frames")
         self.match_tolerance = check_range("match_tolerance", match_tolerance, 0.0, 1e3,
                                            unit=" d")
+        self.distributions = bool(distributions)
         self.contour = np.asarray(contour, dtype=float)
         if len(self.contour) != len(atoms):
             raise InputError(f"contour has {len(self.contour)} values for {len(atoms)} atoms")
@@ -185,6 +196,7 @@ class LoadBearingContacts(AnalysisBase):
     def _prepare(self):
         self._rows, self._segments, self._crossings, self._thresholds = [], [], [], []
         self._previous = None          # (positions, load-bearing crossings, gap)
+        self._nonaffine = []
         self.results.force_floor = self._floor()
 
     def _floor(self) -> float:
@@ -277,6 +289,11 @@ class LoadBearingContacts(AnalysisBase):
             if np.isfinite(gap) and np.isfinite(gap_before):
                 fibre, s = contact_points(load)
                 row["nonaffinity"] = nonaffinity(before, positions, gap_before, gap)
+                if self.distributions:
+                    self._nonaffine.append(pd.DataFrame({
+                        "frame": frame, "bead": np.arange(len(positions)),
+                        "fibre": self.fibre_id, "nonaffinity": nonaffine_displacements(
+                            before, positions, gap_before, gap)}))
                 row["nonaffinity_load"] = nonaffinity(
                     material_points(before, self._first_bead, self.bead_spacing, fibre, s),
                     material_points(positions, self._first_bead, self.bead_spacing, fibre,
@@ -295,6 +312,9 @@ class LoadBearingContacts(AnalysisBase):
             cols = ["frame"] + [c for c in self.results.crossings.columns if c != "frame"]
             self.results.crossings = self.results.crossings[cols]
         self.results.thresholds = pd.DataFrame(self._thresholds)
+        self.results.nonaffinity = None if not self.distributions else \
+            pd.concat(self._nonaffine, ignore_index=True) if self._nonaffine else \
+            pd.DataFrame(columns=["frame", "bead", "fibre", "nonaffinity"])
 
     # -- helpers ------------------------------------------------------------------------
     def _positions(self, step: int) -> np.ndarray:
@@ -563,10 +583,12 @@ def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts",
 
 def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
             floor_fraction: float = DEFAULT_FLOOR_FRACTION, verbose: bool = False,
-            warn: bool = True) -> pd.DataFrame:
+            warn: bool = True, distributions: bool = False) -> pd.DataFrame:
     """Analyse every frame of the complete run in ``out`` (:func:`open_run`'s analysis)
     and write, atomically, ``results.csv`` (one row per frame, :data:`RESULT_COLUMNS`),
-    ``segments.csv``, ``crossings.csv`` and ``thresholds.csv``. Returns the results table.
+    ``segments.csv``, ``crossings.csv`` and ``thresholds.csv``, and with
+    ``distributions`` ``nonaffinity.csv`` (each bead's nonaffinity in each frame; an
+    analysis without it removes an older one). Returns the results table.
 
     S_over_Ef is the mean of the two punch stresses (their mismatch is a column). With
     ``warn``, frames that are not quasi-static and a reference state that bears no load
@@ -575,18 +597,24 @@ def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
     run_dir = RunDir(out)
     with run_dir.lock("wadsim analyze"):
         _, frames, analysis = open_run(out, threshold=threshold,
-                                       floor_fraction=floor_fraction)
+                                       floor_fraction=floor_fraction,
+                                       distributions=distributions)
         analysis.run(verbose=verbose)
         res = analysis.results
         table = results_table(frames, analysis)
         # Trajectory index → the run's frame number (they coincide for a whole run).
         record = dict(zip(res.frames["frame"], frames["frame"]))
         # One set: results.csv never stands beside detail tables of another analysis.
+        details = [(SEGMENTS_CSV, res.segments), (CROSSINGS_CSV, res.crossings),
+                   (THRESHOLDS_CSV, res.thresholds)]
+        if distributions:
+            details.append((NONAFFINITY_CSV, res.nonaffinity))
+        else:                      # a distribution of another analysis must not stay
+            run_dir.table(NONAFFINITY_CSV).unlink(missing_ok=True)
         run_dir.write_tables({
             RESULTS_CSV: table,
-            **{name: detail.assign(frame=detail["frame"].map(record)) for name, detail in
-               ((SEGMENTS_CSV, res.segments), (CROSSINGS_CSV, res.crossings),
-                (THRESHOLDS_CSV, res.thresholds))}})
+            **{name: detail.assign(frame=detail["frame"].map(record))
+               for name, detail in details}})
     if warn:
         for message in physics_warnings(table):
             warnings.warn(message, PhysicsWarning, stacklevel=2)

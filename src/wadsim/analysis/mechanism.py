@@ -39,6 +39,21 @@ def affine_displacement(z_before: np.ndarray, gap_before: float, gap_after: floa
     return out
 
 
+def nonaffine_displacements(before: np.ndarray, after: np.ndarray, gap_before: float,
+                            gap_after: float) -> np.ndarray:
+    """Per bead, |u − u_aff|² / ⟨|u_aff|²⟩ between two frames' positions (N, 3) [d]: the
+    distribution whose mean is :func:`nonaffinity`; NaN throughout where the punches did
+    not move."""
+    before, after = np.asarray(before, dtype=float), np.asarray(after, dtype=float)
+    if len(before) == 0 or gap_after == gap_before:
+        return np.full(len(before), np.nan)
+    aff = affine_displacement(before[:, 2], gap_before, gap_after)
+    imposed = float(np.mean(np.sum(aff**2, axis=1)))
+    if imposed == 0.0:
+        return np.full(len(before), np.nan)
+    return np.sum((after - before - aff) ** 2, axis=1) / imposed
+
+
 def nonaffinity(before: np.ndarray, after: np.ndarray, gap_before: float, gap_after: float,
                 mask: np.ndarray | None = None) -> float:
     """⟨|u − u_aff|²⟩ / ⟨|u_aff|²⟩ over the beads of ``mask`` (all by default) between two
@@ -46,13 +61,9 @@ def nonaffinity(before: np.ndarray, after: np.ndarray, gap_before: float, gap_af
     before, after = np.asarray(before, dtype=float), np.asarray(after, dtype=float)
     if mask is not None:
         before, after = before[mask], after[mask]
-    if len(before) == 0 or gap_after == gap_before:
+    if len(before) == 0:
         return float("nan")
-    aff = affine_displacement(before[:, 2], gap_before, gap_after)
-    imposed = float(np.mean(np.sum(aff**2, axis=1)))
-    if imposed == 0.0:
-        return float("nan")
-    return float(np.mean(np.sum((after - before - aff) ** 2, axis=1)) / imposed)
+    return float(np.mean(nonaffine_displacements(before, after, gap_before, gap_after)))
 
 
 def material_points(positions: np.ndarray, first_bead: np.ndarray, bead_spacing: float,
