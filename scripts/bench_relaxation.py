@@ -27,8 +27,10 @@ benchmark measures N (steps until the residual stays below tol) for each method 
     (the noise floor of a path that amplifies rounding).
 ``preset``
     The smoke preset as shipped (its relaxation, holds and protocol check), seeds 1..5:
-    per seed, the frames from ρ0 on that settled, whether every frame at twice the
-    load-bearing onset or above settled, the protocol uncertainty of S, and the wall time
+    per seed, the frames from ρ0 on that settled, the load-bearing onset of the run's own
+    transmission curve, whether every frame at twice the preset's onset (measured by
+    onset scans, docs/onset.md) or above settled, the protocol uncertainty of S, and the
+    wall time
     against ``wadsim build``'s estimate (``OUT/preset_smoke.csv``).
 
 Writes ``OUT/relaxation_<scene>.csv`` (one row per scene case, method and tolerance) and
@@ -335,7 +337,7 @@ def _preset_run(out: Path, seed: int) -> dict:
 
     from wadsim import run
     from wadsim.errors import PhysicsWarning
-    from wadsim.protocol.frames import LOAD_BEARING_TRANSMISSION
+    from wadsim.protocol.frames import load_bearing_from, transmission
     from wadsim.rundir import RunDir
     from wadsim.scene import Scene
 
@@ -354,15 +356,20 @@ def _preset_run(out: Path, seed: int) -> dict:
         table = analyze(folder, warn=False)
     record = RunDir(folder).record()
     loaded = table[table["stage"] != "compaction"]
-    top, bottom = table["S_top_over_Ef"], table["S_bottom_over_Ef"]
-    bearing = table.loc[(top > 0) & (bottom >= LOAD_BEARING_TRANSMISSION * top), "rho_d2"]
-    onset = float(bearing.iloc[0]) if len(bearing) else math.nan
-    far = loaded[loaded["rho_d2"] >= 2 * onset]
+    # The onset of the run's own transmission curve (every denser frame load-bearing),
+    # and the preset's, measured by onset scans, that ρ0 is 1.5x.
+    own = load_bearing_from(table.assign(transmission=transmission(table)))
+    onset = math.nan if own is None else own
+    preset_onset = (record.onset or {}).get("density", math.nan)
+    far = loaded[loaded["rho_d2"] >= 2 * preset_onset]
     rel_u = (loaded["S_protocol_uncertainty_over_Ef"] / loaded["S_over_Ef"]).to_numpy()
     return {"seed": seed, "frames_from_rho0": len(loaded),
             "settled": int(loaded["settled"].sum()),
             "stalled": int((loaded["hold_end"] == "stalled").sum()),
-            "onset_rho_d2": onset, "frames_at_2x_onset": len(far),
+            "onset_rho_d2": onset, "preset_onset_rho_d2": preset_onset,
+            "reference_transmission": float(transmission(
+                loaded[loaded["stage"] == "reference"])[0]),
+            "frames_at_2x_onset": len(far),
             "all_settled_at_2x_onset": bool(len(far) and far["settled"].all()),
             "median_S_protocol_uncertainty_rel": float(np.nanmedian(rel_u))
             if np.isfinite(rel_u).any() else math.nan,

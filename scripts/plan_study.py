@@ -1,9 +1,9 @@
-"""Plan a fair study of the paper's claims for a budget in core-hours (issue 17, item 2).
+"""Plan a fair study of the paper's claims for a budget in core-hours (docs/onset.md).
 
 For each candidate persistence length (box side 5 L_p, ``--fibre-per-lp`` L_p of fibre)
 it measures the generator's mean fibre length, puts ρ0 at ``--reference-over-onset``
 times the onset expected from the onsets measured (docs/onset.md), estimates l_c(ρ0)
-from the measured ratio to the random-contact spacing, and costs the issue's study
+from the measured ratio to the random-contact spacing, and costs the paper's study
 (unrelaxed at ρ0, relaxed at ρ0 and 2ρ0, ``--realizations`` each, one onset scan per
 seed) from the protocol's schedule and deck at the project machine's measured rates.
 It prints the table, writes it as CSV, and names the candidate with the longest
@@ -40,6 +40,8 @@ def main() -> int:
                         help="total fibre length in L_p (the paper: 1500)")
     parser.add_argument("--realizations", type=int, default=3)
     parser.add_argument("--memory-gib", type=float, help="memory of the machine to fit")
+    parser.add_argument("--max-volume-fraction", type=float, default=0.5,
+                        help="densest state to compress to (0.37 for b = d: docs/limits.md)")
     parser.add_argument("--out", type=Path, default=Path("plan_study.csv"))
     args = parser.parse_args()
     try:
@@ -47,7 +49,8 @@ def main() -> int:
         table = plan(args.budget_core_hours, base, args.lp,
                      reference_over_onset=args.reference_over_onset,
                      fibre_per_lp=args.fibre_per_lp, realizations=args.realizations,
-                     memory_gib=args.memory_gib)
+                     memory_gib=args.memory_gib,
+                     max_volume_fraction=args.max_volume_fraction)
     except WadsimError as exc:
         print(f"plan_study: error: {exc}", file=sys.stderr)
         return 2

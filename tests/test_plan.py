@@ -29,15 +29,15 @@ def test_run_steps_is_the_build_estimate(tmp_path):
 
 
 def test_plan_rows_follow_the_dimensionless_groups():
-    table = plan(1e9, BASE, [5, 8], fibre_per_lp=60, reference_over_onset=2.0)
+    table = plan(1e9, BASE, [8, 12], fibre_per_lp=60, reference_over_onset=1.2)
     n_hi = MEASURED_ONSET_CONTACTS[1]
     for _, row in table.iterrows():
         assert row["box_side"] == 5 * row["persistence_length"]
         # ρ_on = n_on/(π/2·L_f); ρ0 = r·ρ_on; l_c = 1/(π/2·ρ0) within the measured ratio.
         assert row["onset_density"] == pytest.approx(
             n_hi / (math.pi / 2 * row["mean_fibre_length"]), rel=1e-12)
-        assert row["reference_density"] == pytest.approx(2 * row["onset_density"])
-        assert row["contacts_at_rho0"] == pytest.approx(2 * n_hi)
+        assert row["reference_density"] == pytest.approx(1.2 * row["onset_density"])
+        assert row["contacts_at_rho0"] == pytest.approx(1.2 * n_hi)
         assert row["lc_rho0_over_d"] == pytest.approx(
             2 / (math.pi * row["reference_density"]), rel=1e-12)
         assert row["lc_rho0_lo"] == pytest.approx(LC_RANDOM_CONTACT_RATIO[0] *
@@ -45,13 +45,20 @@ def test_plan_rows_follow_the_dimensionless_groups():
     assert table["fits_budget"].all()
 
 
+def test_fibres_too_short_for_a_loaded_reference_are_marked_not_run():
+    # L_p = 2 d: fibres of ~8 d would need ρ0 above the densest a scene allows.
+    (row,) = plan(1e9, BASE, [2], fibre_per_lp=60).to_dict("records")
+    assert not row["feasible"] and not row["fits_budget"]
+    assert "reference_density" in row["note"] and math.isnan(row["study_core_hours"])
+
+
 def test_best_is_the_longest_segments_within_budget():
-    table = plan(1e9, BASE, [5, 8], fibre_per_lp=60)
+    table = plan(1e9, BASE, [8, 12], fibre_per_lp=60)
     assert table["study_core_hours"].iloc[1] > table["study_core_hours"].iloc[0]
     between = float(table["study_core_hours"].mean())
-    tight = plan(between, BASE, [5, 8], fibre_per_lp=60)
+    tight = plan(between, BASE, [8, 12], fibre_per_lp=60)
     assert tight["fits_budget"].tolist() == [True, False]
-    assert best(tight)["persistence_length"] == 5
-    assert best(plan(1e-9, BASE, [5], fibre_per_lp=60)) is None
+    assert best(tight)["persistence_length"] == 8
+    assert best(plan(1e-9, BASE, [8], fibre_per_lp=60)) is None
     with pytest.raises(InputError, match="budget_core_hours"):
-        plan(0, BASE, [5])
+        plan(0, BASE, [8])

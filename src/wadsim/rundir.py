@@ -203,18 +203,21 @@ class BuildRecord:
                 f"{self._reference_summary()}")
 
     def _reference_summary(self) -> str:
-        from .protocol.onset import load_bearing_outlook
+        from .protocol.onset import contacts_per_fibre, load_bearing_outlook
 
-        text = load_bearing_outlook(self.reference_density,
-                                    self.total_length / self.n_fibres)
+        mean_length = self.total_length / self.n_fibres
         if not self.onset:
-            return text
+            return load_bearing_outlook(self.reference_density, mean_length)
         onset = self.onset
         bracket = "" if "lower" not in onset else " (at or below it: the scan carried load " \
             "from its first frame)" if onset["lower"] is None else \
             f" (in ({onset['lower']:.4g}, {onset['density']:.4g}])"
         return (f"rho0 = {self.reference_density / onset['density']:.3g} x the load-bearing "
-                f"onset {onset['density']:.4g}{bracket}, {onset['source']}; {text}")
+                f"onset {onset['density']:.4g}{bracket}, {onset['source']} (the density "
+                "from which the wad carried load from punch to punch at every denser "
+                "frame); "
+                f"{contacts_per_fibre(self.reference_density, mean_length):.3g} contacts "
+                "per fibre at rho0 (random-contact law)")
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=1)

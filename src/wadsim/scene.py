@@ -76,10 +76,10 @@ PRESETS: dict[str, dict] = {
     "paper": dict(persistence_length=50.0, bead_spacing=0.5, compaction_ratio=10.0,
                   n_frames=24, punch_speed=0.01, relax_time=6000.0, timestep_fraction=0.2),
     # The smallest change that gives the paper's wad a loaded reference: rho0 at 1.5x its
-    # measured onset (expected near 0.011, 3.7x the paper's rho0, from the onsets measured
-    # in contacts per fibre), generated at about a third of it. Measure the onset first
-    # (`python -m wadsim onset --preset paper_loaded --seeds 1 2 3`: hours here) and give
-    # it as onset_density, or build measures it on each wad.
+    # measured onset (expected at 0.005-0.013, from the onsets measured in contacts per
+    # fibre: rho0 2.5-7x the paper's), generated below that. Measure the onset first
+    # (`python scripts/reproduce_paper.py --preset paper_loaded --onset-only`: hours here)
+    # and give it as onset_density, or build measures it on each wad.
     "paper_loaded": dict(persistence_length=50.0, bead_spacing=0.5, compaction_ratio=8.0,
                          generation_density=0.004, reference_over_onset=1.5, n_frames=24,
                          punch_speed=0.01, relax_time=6000.0, timestep_fraction=0.2,
@@ -191,16 +191,15 @@ class Scene:
 
     def onset_scan(self) -> "Scene":
         """The scene of this scene's onset scan (:mod:`wadsim.protocol.onset`): the same
-        generation (seed included; the generation density explicit, so that the wad is
-        the same), then frames at :func:`~wadsim.protocol.onset.scan_densities`, each held
+        generation (seed and generation density included, so that the wad is the same),
+        then frames at :func:`~wadsim.protocol.onset.scan_densities`, each held
         as this scene holds its frames from ρ0 on (holds ending once stalled over
         :data:`~wadsim.protocol.onset.ONSET_STALL_FRACTION` of the cap, or sooner), with
         no protocol check."""
         g = self.generation
         densities = scan_densities(g.generation_density, MAX_VOLUME_FRACTION * 4 / math.pi)
         generation = replace(g, reference_over_onset=None, onset_density=None,
-                             reference_density=float(densities[0]),
-                             generation_density=g.generation_density)
+                             reference_density=float(densities[0]))
         protocol = replace(self.protocol, reference="unrelaxed", n_compaction_frames=0,
                            n_frames=len(densities),
                            compaction_ratio=float(densities[-1] / densities[0]),

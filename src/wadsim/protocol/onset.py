@@ -7,7 +7,7 @@ density of the first frame from which on every frame is load-bearing (the bottom
 carries at least :data:`~.frames.LOAD_BEARING_TRANSMISSION` of the top punch's force).
 "Every denser frame" is what makes it robust: near the onset a frictionless pile has no
 unique equilibrium and its transmission swings above and below the threshold from one
-frame to the next (issue 17: 1.12, then 0.58, then 0.64 before settling near 1), so
+frame to the next (a smoke run: 1.12, then 0.58, then 0.64 before settling near 1), so
 the first frame above the threshold is not the onset, the last frame below it bounds it.
 The onset is known to one frame spacing: it lies in (``lower``, ``density``].
 """
@@ -30,8 +30,8 @@ ONSET_SPACING = 2.0 ** 0.25
 #: below it: the top punch starts clear of the highest bead) ...
 ONSET_START_FACTOR = 1.1
 #: ... and ends this factor above it (capped at the volume fraction a scene may reach). A
-#: generated wad has almost no contacts, and the wads measured became load-bearing at
-#: 1.6-2.4x their generation density (docs/onset.md).
+#: generated wad has almost no contacts; the cubic wads measured became load-bearing at
+#: 1.6-2.6x their generation density, a mat from its first frame (docs/onset.md).
 ONSET_END_FACTOR = 8.0
 #: A scan's holds end once the best force residual has not fallen by 10 % over this
 #: fraction of the scene's longest hold. Near the onset frames creep rather than settle,
@@ -45,10 +45,11 @@ RANDOM_CONTACT_FACTOR = math.pi / 2
 
 
 #: Contacts per fibre (random-contact law, mean fibre length) at the onsets measured by
-#: onset scans of wads of 16-40 d mean fibre length (docs/onset.md): the range over
-#: sizes and seeds. Below its low end no wad measured carried load, above its high end
-#: every one did.
-MEASURED_ONSET_CONTACTS = (2.0, 4.0)
+#: onset scans (docs/onset.md, bench/onset/onset_sizes.csv): 1.95-3.16 in the smoke wad
+#: (fibres of 15-17 d), 3.76-4.95 in 40 d boxes (fibres of 28-41 d), at most 1.8 in a
+#: mat of 85 d fibres (load-bearing from its scan's first frame). No wad measured carried
+#: load below the low end; every one did above the high end.
+MEASURED_ONSET_CONTACTS = (1.8, 5.0)
 
 
 def contacts_per_fibre(density: float, mean_fibre_length: float,

@@ -1,5 +1,5 @@
 """Plan a fair study: for a budget in core-hours, the scene with the longest segments at ρ0
-whose reference is load-bearing (issue 17, item 2; docs/onset.md).
+whose reference is load-bearing (docs/onset.md).
 
 The dimensionless groups, for fibres of mean length L_f in a box of side L = 5 L_p:
 
@@ -48,7 +48,7 @@ PLAN_COLUMNS = ("persistence_length", "box_side", "total_length", "n_beads",
                 "mean_fibre_length", "onset_density", "reference_density", "contacts_at_rho0",
                 "lc_rho0_over_d", "lc_rho0_lo", "lc_rho0_hi", "lp_over_lc", "height_over_side",
                 "compaction_ratio", "realization_core_hours", "scan_core_hours",
-                "study_core_hours", "memory_gib", "fits_budget")
+                "study_core_hours", "memory_gib", "feasible", "fits_budget", "note")
 
 
 def mean_fibre_length(persistence_length: float, bead_spacing: float, seed: int = 0) -> float:
@@ -78,20 +78,24 @@ def run_steps(scene: Scene, hold_fraction: float = HOLD_FRACTION) -> float:
     return ramps + hold_fraction * (deck.total_steps - ramps)
 
 
-#: The issue's study: (reference, ρ0 as a multiple of the base ρ0) of each case.
+#: The paper's study: (reference, ρ0 as a multiple of the base ρ0) of each case.
 STUDY_CASES = (("unrelaxed", 1.0), ("relaxed", 1.0), ("relaxed", 2.0))
 
 
 def plan(budget_core_hours: float, base: Scene, persistence_lengths, *,
          reference_over_onset: float = 1.5, fibre_per_lp: float = 1500.0,
-         realizations: int = 3, memory_gib: float | None = None) -> pd.DataFrame:
+         realizations: int = 3, memory_gib: float | None = None,
+         max_volume_fraction: float = MAX_VOLUME_FRACTION) -> pd.DataFrame:
     """One row per candidate L_p (:data:`PLAN_COLUMNS`): the wad of ``base``'s protocol and
     model with L = 5 L_p and ``fibre_per_lp``·L_p of fibre, ρ0 = ``reference_over_onset``
     × the onset expected from :data:`MEASURED_ONSET_CONTACTS` (its high end: every wad
-    measured carried load from there), and the cost of the issue's study
+    measured carried load from there), and the cost of the paper's study
     (:data:`STUDY_CASES`, ``realizations`` each, plus one onset scan per seed) at the
-    project machine's measured rates. ``fits_budget`` marks the rows within
-    ``budget_core_hours`` (and ``memory_gib``)."""
+    project machine's measured rates. The compression stops at ``compaction_ratio`` or at
+    ``max_volume_fraction`` (b = d chains pass through each other from ~0.37 on,
+    docs/limits.md). ``fits_budget`` marks the rows
+    within ``budget_core_hours`` (and ``memory_gib``); ``feasible`` is False, with the
+    reason in ``note``, where the fibres are too short for a loaded ρ0 the scene allows."""
     if not budget_core_hours > 0:
         raise InputError(f"budget_core_hours must be positive, got {budget_core_hours}")
     b = base.generation.bead_spacing
@@ -104,35 +108,43 @@ def plan(budget_core_hours: float, base: Scene, persistence_lengths, *,
         rho0 = reference_over_onset * onset
         side, total = 5.0 * lp, fibre_per_lp * lp
         beads = total / b
-        # The densest frame stays within the volume fraction a scene may reach.
-        ratio = min(base.protocol.compaction_ratio,
-                    MAX_VOLUME_FRACTION * 4 / math.pi / rho0)
-        generation = GenerationParameters(
-            persistence_length=lp, bead_spacing=b, total_length=total, reference_density=rho0,
-            generation_density=0.5 * onset, seed=0)
-        steps = sum(run_steps(Scene(
-            replace(generation, reference_density=factor * rho0), base.model,
-            replace(base.protocol, reference=reference,
-                    compaction_ratio=max(ratio / factor, 1.5)))) for reference, factor in
-            STUDY_CASES)
-        scan = run_steps(Scene(generation, base.model,
-                               replace(base.protocol, compaction_ratio=ratio)).onset_scan(),
-                         SCAN_HOLD_FRACTION)
-        hours = beads / rate / 3600
         lc = 1.0 / (RANDOM_CONTACT_FACTOR * rho0)
+        row = {"persistence_length": lp, "box_side": side, "total_length": total,
+               "n_beads": int(round(beads)), "mean_fibre_length": lf,
+               "onset_density": onset, "reference_density": rho0,
+               "contacts_at_rho0": reference_over_onset * n_on, "lc_rho0_over_d": lc,
+               "lc_rho0_lo": LC_RANDOM_CONTACT_RATIO[0] * lc,
+               "lc_rho0_hi": LC_RANDOM_CONTACT_RATIO[1] * lc, "lp_over_lc": lp / lc,
+               "height_over_side": total / (rho0 * side**3),
+               "memory_gib": beads * BYTES_PER_BEAD / 2**30}
+        # Each case's densest frame stays within the volume fraction allowed.
+        densest = min(max_volume_fraction, MAX_VOLUME_FRACTION) * 4 / math.pi
+        ratio = min(base.protocol.compaction_ratio, densest / rho0)
+        try:
+            generation = GenerationParameters(
+                persistence_length=lp, bead_spacing=b, total_length=total,
+                reference_density=rho0, generation_density=0.5 * onset, seed=0)
+            steps = sum(run_steps(Scene(
+                replace(generation, reference_density=factor * rho0), base.model,
+                replace(base.protocol, reference=reference, compaction_ratio=min(
+                    base.protocol.compaction_ratio, densest / (factor * rho0)))))
+                for reference, factor in STUDY_CASES)
+            scan = run_steps(Scene(generation, base.model,
+                                   replace(base.protocol, compaction_ratio=ratio))
+                             .onset_scan(), SCAN_HOLD_FRACTION)
+        except InputError as exc:          # too dense a reference for these fibres
+            rows.append({**row, "feasible": False, "fits_budget": False,
+                         "note": str(exc)})
+            continue
+        hours = beads / rate / 3600
         study = realizations * (steps + scan) * hours
-        memory = beads * BYTES_PER_BEAD / 2**30
-        rows.append({
-            "persistence_length": lp, "box_side": side, "total_length": total,
-            "n_beads": int(round(beads)), "mean_fibre_length": lf, "onset_density": onset,
-            "reference_density": rho0, "contacts_at_rho0": reference_over_onset * n_on,
-            "lc_rho0_over_d": lc, "lc_rho0_lo": LC_RANDOM_CONTACT_RATIO[0] * lc,
-            "lc_rho0_hi": LC_RANDOM_CONTACT_RATIO[1] * lc, "lp_over_lc": lp / lc,
-            "height_over_side": total / (rho0 * side**3), "compaction_ratio": ratio,
-            "realization_core_hours": steps * hours, "scan_core_hours": scan * hours,
-            "study_core_hours": study, "memory_gib": memory,
-            "fits_budget": bool(study <= budget_core_hours and
-                                (memory_gib is None or memory <= memory_gib))})
+        rows.append({**row, "compaction_ratio": ratio,
+                     "realization_core_hours": steps * hours, "scan_core_hours": scan * hours,
+                     "study_core_hours": study, "feasible": True,
+                     "fits_budget": bool(study <= budget_core_hours and
+                                         (memory_gib is None or
+                                          row["memory_gib"] <= memory_gib)),
+                     "note": ""})
     return pd.DataFrame(rows, columns=list(PLAN_COLUMNS))
 
 
