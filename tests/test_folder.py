@@ -77,6 +77,29 @@ def test_an_input_changed_after_the_build_is_refused_by_run_analyze_and_report(
 
 
 @pytest.mark.lammps
+def test_a_run_kept_as_its_tables_can_be_reported_but_not_changed(finished, tmp_path):
+    """docs/ keeps finished runs as scene.toml, build.json and the CSV tables: report
+    reads them; analyze, which needs the raw frames and snapshots, refuses in one line;
+    an edited scene.toml is refused still."""
+    import shutil
+
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    for name in ("scene.toml", "build.json", "frames.csv", "results.csv", "segments.csv",
+                 "thresholds.csv"):
+        shutil.copy(finished / name, kept / name)
+    proc = _cli("report", kept, "-o", tmp_path / "figs")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "figs" / "fig4_delta_stress.png").is_file()
+    assert "not complete" in _one_line_error(_cli("analyze", kept, "--quiet"))
+    scene = kept / "scene.toml"
+    scene.write_text(scene.read_text().replace("timestep_fraction = 0.1",
+                                               "timestep_fraction = 0.05"))
+    line = _one_line_error(_cli("report", kept, "-o", tmp_path / "figs2"))
+    assert "scene.toml no longer matches the build record" in line
+
+
+@pytest.mark.lammps
 def test_a_build_over_a_finished_run_is_refused_unless_forced(finished, tmp_path):
     out = _copy(finished, tmp_path / "run")
     results = (out / "results.csv").read_bytes()

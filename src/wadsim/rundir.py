@@ -460,13 +460,18 @@ class RunDir:
         self._record = record
         return record
 
-    def check_inputs(self) -> None:
+    def check_inputs(self, archived: bool = False) -> None:
         """Refuse (InputError) a folder whose scene, data file or deck changed after the
-        build: its frames, if any, would be labelled with inputs they did not come from."""
+        build: its frames, if any, would be labelled with inputs they did not come from.
+        ``archived`` accepts a run kept as its tables (scene.toml, build.json and the CSV
+        tables, as docs/ keeps them): its data file and deck may be missing, but what is
+        there must still match the record."""
         record = self.record()
         changed = [name for name in DIGESTED
-                   if not (self.path / name).is_file()
-                   or file_digest(self.path / name) != record.inputs_digest.get(name)]
+                   if not (self.path / name).is_file() and not (archived and
+                                                               name != SCENE_FILE)
+                   or (self.path / name).is_file()
+                   and file_digest(self.path / name) != record.inputs_digest.get(name)]
         if changed:
             raise InputError(
                 f"{', '.join(str(self.path / n) for n in changed)} no longer "

@@ -68,7 +68,7 @@ def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
     """A run's flat scene, results table and provenance (from its build record, with the
     onset its ρ0 was set from as ``onset_density``, or None)."""
     run_dir = RunDir(out)
-    run_dir.check_inputs()
+    run_dir.check_inputs(archived=True)     # the report needs the tables, not the wad
     table = run_dir.read_table(RESULTS_CSV)
     missing = set(_NEEDED_COLUMNS) - set(table.columns)
     if missing:
