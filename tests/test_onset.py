@@ -217,3 +217,33 @@ def test_the_onset_scan_agrees_with_the_full_run(smoke_run, tmp_path):
     ref = frames[frames["stage"] == "reference"]
     assert float(ref["transmission"].iloc[0]) >= 0.5
     assert (tmp_path / "scan" / "onset.csv").is_file()
+
+
+def test_the_outlook_compares_contacts_per_fibre_with_the_onsets_measured():
+    from wadsim.protocol.onset import MEASURED_ONSET_CONTACTS, load_bearing_outlook
+
+    lo, hi = MEASURED_ONSET_CONTACTS
+    # The paper's rho0 with fibres of 237 d: 0.5π·2.93e-3·237 = 1.09 contacts per fibre.
+    text = load_bearing_outlook(2.93e-3, 237.0)
+    assert text.startswith("1.09 contacts per fibre") and "not expected to carry load" in text
+    # ... which these fibres reach at hi/(π/2·237).
+    assert f"{hi / (math.pi / 2 * 237.0):.3g}" in text
+    assert "expected to carry load there" in load_bearing_outlook(
+        1.01 * hi / (math.pi / 2 * 16.0), 16.0)
+    assert "near the onset" in load_bearing_outlook(0.5 * (lo + hi) / (math.pi / 2 * 16.0),
+                                                     16.0)
+
+
+@pytest.mark.slow
+def test_build_of_the_paper_preset_says_its_reference_is_a_pile(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "wadsim", "build", "--preset", "paper",
+                           "-o", str(tmp_path / "paper")], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    record = RunDir(tmp_path / "paper").record()
+    n = contacts_per_fibre(2.93e-3, record.total_length / record.n_fibres)
+    assert f"reference: {n:.3g} contacts per fibre at rho0" in proc.stdout
+    assert "not expected to carry load there" in proc.stdout
