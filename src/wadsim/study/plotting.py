@@ -120,7 +120,10 @@ def _log_log(ax, ylabel: str, xlabel: str = r"$\rho d^2$", fontsize=None,
     ax.set_yscale("log")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.legend(fontsize=fontsize)
+    # A study's legend (cases, fits, marks) would cover its data: beside the axes.
+    many = len(ax.get_legend_handles_labels()[1]) > 6
+    ax.legend(fontsize=fontsize, **({"loc": "upper left", "bbox_to_anchor": (1.02, 1.0)}
+                                    if many else {}))
     return ax
 
 
@@ -230,13 +233,16 @@ def plot_study_stress(cases, ax=None, fits=None, delta: bool = False):
 
 def _mark_reference(ax, case, colour) -> None:
     """Vertical lines at the case's ρ0 (dotted) and at the load-bearing onset it was set
-    from (dash-dotted), if it was, in the case's colour."""
-    ax.axvline(case.rho0, color=colour, linewidth=0.8, linestyle=":",
-               label=rf"$\rho_0$ = {case.rho0:.3g}")
+    from (dash-dotted), if it was, in the case's colour; a density already marked on
+    ``ax`` (cases that share ρ0 or onset) is not marked again."""
+    marked = ax.__dict__.setdefault("_wadsim_marked", set())
     onset = getattr(case, "onset", None)
-    if onset is not None:
-        ax.axvline(onset, color=colour, linewidth=0.8, linestyle="-.",
-                   label=f"load-bearing onset {onset:.3g}")
+    for rho, style, label in ((case.rho0, ":", rf"$\rho_0$ = {case.rho0:.3g}"),
+                              (onset, "-.", f"load-bearing onset {onset or 0:.3g}")):
+        if rho is None or (style, round(rho, 12)) in marked:
+            continue
+        marked.add((style, round(rho, 12)))
+        ax.axvline(rho, color=colour, linewidth=0.8, linestyle=style, label=label)
 
 
 def _regime_fits(fits, case: str, quantity: str, model: str) -> list[dict]:
