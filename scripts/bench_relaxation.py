@@ -211,6 +211,12 @@ def segment_rows(out: Path, runs: list[dict]) -> pd.DataFrame:
 # -- wad and woodpile scenes ---------------------------------------------------------------
 
 
+#: The smoke wad as this benchmark measured it (docs/relaxation.md, 2026-12-16): the
+#: preset's wad and holds from ρ0·d² = 0.1, below its load-bearing onset, to 3ρ0 after two
+#: compaction frames, as the preset was until it moved ρ0 to 1.5x its measured onset.
+SMOKE_WAD = ["reference_density=0.1", "compaction_ratio=3.0", "n_compaction_frames=2"]
+
+
 def _wad_run(out: Path, scene_name: str, seed: int, method: str) -> Path:
     """Run one wad (or woodpile) with every hold to its cap; returns its folder."""
     from wadsim import run
@@ -228,7 +234,7 @@ def _wad_run(out: Path, scene_name: str, seed: int, method: str) -> Path:
         if method == "long-hold":
             settings["relax_time"] = LONG_HOLD * base.protocol.relax_time
     else:
-        base = Scene.preset("smoke")
+        base = Scene.preset("smoke").with_settings(SMOKE_WAD)
     scene = base.with_settings([f"{k}={toml_value(v)}" for k, v in settings.items()])
     if scene_name == "woodpile" and not RunDir(folder).is_built():
         build(scene, folder, wad=woodpile_wad("small", scene.generation.bead_spacing,
