@@ -76,9 +76,10 @@ def onset_summary(table: pd.DataFrame) -> str:
     c = combined_onset(found)
     spread = f" ± {c['se']:.2g} (standard error over {len(found)} seeds)" \
         if len(found) > 1 else " (one seed: its bracket is the uncertainty)"
+    bracket = "" if math.isnan(c["lower"]) else \
+        f" (each onset lies above the frame before it, at most {c['lower']:.4g})"
     lines.append(f"load-bearing onset rho·d²: mean {c['mean']:.4g}{spread}; every seed "
-                 f"load-bearing from {c['max']:.4g} on (each onset lies above the frame "
-                 f"before it, at most {c['lower']:.4g}); contacts per fibre there "
+                 f"load-bearing from {c['max']:.4g} on{bracket}; contacts per fibre there "
                  f"{found['contacts_per_fibre'].min():.3g}-"
                  f"{found['contacts_per_fibre'].max():.3g} (random-contact law)")
     lines.append(f"for realizations that share rho0: --set onset_density={c['max']:.4g} "

@@ -18,16 +18,15 @@ import warnings
 import pandas as pd
 
 from .builder import build, check_folder, resume_deck
+from .errors import FileFormatError, InputError, PhysicsWarning, RunInterrupted
 from .fibres.generate import generate_wad
 from .fibres.wad import Wad
-from .protocol.onset import Onset, onset_from_frames
-from .rundir import BuildRecord
-from .errors import FileFormatError, InputError, PhysicsWarning, RunInterrupted
 from .fileio import atomic_write_text
 from .lammps.runner import ENV_LMP, default_ranks, mpi_command, run_deck
-from .validation import check_int
 from .protocol.frames import physics_warnings
-from .rundir import FRAMES_CSV, RunDir
+from .protocol.onset import Onset, onset_from_frames
+from .rundir import FRAMES_CSV, BuildRecord, RunDir
+from .validation import check_int
 from .scene import Scene
 
 log = logging.getLogger(__name__)
