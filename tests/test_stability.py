@@ -101,10 +101,11 @@ def test_a_scene_pushed_past_its_limits_stops_with_the_knob_to_change(tmp_path, 
     assert not (tmp_path / "results.csv").exists()   # nothing analysed as if it were good
 
 
-#: A small fast variant of the smoke scene (300 d of fibre in a 12 d box, 4 frames).
+#: A small fast variant of the smoke scene (300 d of fibre in a 12 d box, 4 frames), from
+#: ρ0·d² = 0.1 as the extremes below were measured.
 EXTREME_BASE = ["box_side=12.0", "total_length=300.0", "punch_speed=0.02",
                 "relax_steps=3000", "compaction_relax_steps=3000", "n_frames=3",
-                "n_compaction_frames=1"]
+                "n_compaction_frames=1", "reference_density=0.1"]
 
 
 #: The knobs a blow-up message may name (wadsim.lammps.runner._HALT_REASONS).
@@ -121,8 +122,8 @@ KNOBS = ("timestep", "punch_speed", "contact_modulus_scale", "loading rate")
     "contact_modulus_scale=0.01",                  # contacts far softer
     "compaction_ratio=6.0",                        # to volume fraction 0.47
     # To ρ/ρ0 = 20 and 40 from ρ0·d² = 0.02 and 0.01 (to volume fraction 0.31).
-    "reference_density=0.02 compaction_ratio=20.0",
-    "reference_density=0.01 compaction_ratio=40.0",
+    "reference_density=0.02 generation_density=0.01 compaction_ratio=20.0",
+    "reference_density=0.01 generation_density=0.005 compaction_ratio=40.0",
 ])
 def test_extreme_scenes_complete_or_stop_with_the_knob_to_change(tmp_path, setting):
     # Whichever way a scene at the extremes goes, it goes one of two honest ways: it runs
