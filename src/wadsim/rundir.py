@@ -467,11 +467,14 @@ class RunDir:
         tables, as docs/ keeps them): its data file and deck may be missing, but what is
         there must still match the record."""
         record = self.record()
-        changed = [name for name in DIGESTED
-                   if not (self.path / name).is_file() and not (archived and
-                                                               name != SCENE_FILE)
-                   or (self.path / name).is_file()
-                   and file_digest(self.path / name) != record.inputs_digest.get(name)]
+
+        def differs(name: str) -> bool:
+            path = self.path / name
+            if not path.is_file():        # a kept run has no data file or deck
+                return not archived or name == SCENE_FILE
+            return file_digest(path) != record.inputs_digest.get(name)
+
+        changed = [name for name in DIGESTED if differs(name)]
         if changed:
             raise InputError(
                 f"{', '.join(str(self.path / n) for n in changed)} no longer "
