@@ -42,11 +42,12 @@ BYTES_PER_BEAD = 5700
 ENERGY_ALLOWANCE_OVERLAP = 1e-3
 
 
-def expected_steps(frames: list[Frame] | tuple[Frame, ...], total_steps: int) -> int:
-    """Steps a run is expected to take: every ramp, and :data:`HOLD_FRACTION` of the hold
+def expected_steps(frames: list[Frame] | tuple[Frame, ...], total_steps: int,
+                   hold_fraction: float = HOLD_FRACTION) -> int:
+    """Steps a run is expected to take: every ramp, and ``hold_fraction`` of the hold
     steps (``total_steps`` minus the ramps: frame holds and relaxation holds)."""
     ramps = sum(f.ramp_steps for f in frames)
-    return int(round(ramps + HOLD_FRACTION * (total_steps - ramps)))
+    return int(round(ramps + hold_fraction * (total_steps - ramps)))
 
 
 def initial_energy(wad: Wad, coeffs: Coefficients) -> float:

@@ -176,8 +176,9 @@ class Scene:
         """False while ρ0 waits for the load-bearing onset to be measured (``build`` does)."""
         return self.generation.resolved
 
-    def with_onset(self, onset_density: float) -> "Scene":
-        """This scene with ρ0 = ``reference_over_onset`` × ``onset_density``."""
+    def with_onset(self, onset_density: float | None) -> "Scene":
+        """This scene with ρ0 = ``reference_over_onset`` × ``onset_density`` (None: ρ0
+        waits for an onset to be measured)."""
         return Scene(self.generation.with_onset(onset_density), self.model, self.protocol)
 
     def without_onset(self) -> "Scene":
@@ -185,9 +186,7 @@ class Scene:
         scene itself if it gives ρ0 another way)."""
         if self.generation.reference_over_onset is None:
             return self
-        return Scene(
-            GenerationParameters(**{**self.generation.to_dict(), "onset_density": None,
-                                    "reference_density": None}), self.model, self.protocol)
+        return self.with_onset(None)
 
     def onset_scan(self) -> "Scene":
         """The scene of this scene's onset scan (:mod:`wadsim.protocol.onset`): the same
@@ -262,18 +261,18 @@ def _reconcile_reference(flat: dict, base: GenerationParameters) -> None:
     a resolved scene.toml has it) it must be the value that one implies."""
     if "reference_density" not in flat:
         return
-    ratio = flat.get("reference_over_onset", None)
-    if ratio is None and "reference_over_onset" not in flat:
+    if "reference_over_onset" not in flat:
         if base.reference_over_onset is not None:
             flat["reference_over_onset"] = flat["onset_density"] = None
         return
+    ratio = flat["reference_over_onset"]
+    if ratio is None:
+        return
     onset = flat.get("onset_density", base.onset_density)
     rho0 = flat.pop("reference_density")
-    implied = None if ratio is None or onset is None else float(ratio) * float(onset)
-    if ratio is None:
-        flat["reference_density"] = rho0
-    elif rho0 is not None and (implied is None or
-                               not math.isclose(float(rho0), implied, rel_tol=1e-9)):
+    implied = None if onset is None else float(ratio) * float(onset)
+    if rho0 is not None and (implied is None or
+                             not math.isclose(float(rho0), implied, rel_tol=1e-9)):
         raise InputError(f"reference_density {rho0} and reference_over_onset {ratio} both "
                          "set rho0: give one of them")
 

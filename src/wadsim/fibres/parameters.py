@@ -170,8 +170,9 @@ class GenerationParameters:
         """True once ρ0 is known (False while it waits for an onset to be measured)."""
         return self.reference_density is not None
 
-    def with_onset(self, onset_density: float) -> "GenerationParameters":
-        """These parameters with ρ0 = ``reference_over_onset`` × ``onset_density``."""
+    def with_onset(self, onset_density: float | None) -> "GenerationParameters":
+        """These parameters with ρ0 = ``reference_over_onset`` × ``onset_density`` (None:
+        ρ0 waits for an onset to be measured)."""
         if self.reference_over_onset is None:
             raise InputError("with_onset needs reference_over_onset set")
         return GenerationParameters(**{**self.to_dict(), "onset_density": onset_density,

@@ -75,17 +75,23 @@ def transmission(table: pd.DataFrame) -> np.ndarray:
         return np.where(top > 0, bottom / top, np.nan)
 
 
+def first_of_last_run(ok: np.ndarray) -> int | None:
+    """Index of the first element of the run of True values that ends ``ok`` (None if its
+    last element is False): the frame from which on every frame passes."""
+    ok = np.asarray(ok, dtype=bool)
+    if not len(ok) or not ok[-1]:
+        return None
+    return 0 if ok.all() else len(ok) - int(np.argmin(ok[::-1]))
+
+
 def load_bearing_from(table: pd.DataFrame,
                       threshold: float = LOAD_BEARING_TRANSMISSION) -> float | None:
     """ρ·d² of the first frame from which on every frame is load-bearing (column
     ``transmission`` ≥ ``threshold``); None if the last frame is not. The relaxed frame
     is left out: it carries no load by construction, so its ratio is one of noise."""
     table = table[table["stage"] != "relaxed"]
-    ok = table["transmission"].to_numpy(dtype=float) >= threshold
-    if not len(ok) or not ok[-1]:
-        return None
-    first = len(ok) - int(np.argmin(ok[::-1])) if not ok.all() else 0
-    return float(table["rho_d2"].iloc[first])
+    first = first_of_last_run(table["transmission"].to_numpy(dtype=float) >= threshold)
+    return None if first is None else float(table["rho_d2"].iloc[first])
 
 
 def unsettled_warning(table: pd.DataFrame) -> str | None:

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
-from .frames import LOAD_BEARING_TRANSMISSION, transmission
+from .frames import LOAD_BEARING_TRANSMISSION, first_of_last_run, transmission
 
 #: Density ratio between neighbouring frames of an onset scan: the onset's resolution.
 #: 2^(1/4) resolves it to 19 % (the smoke run's own frames are 25 % apart).
@@ -119,10 +119,9 @@ def onset_from_frames(frames: pd.DataFrame, mean_fibre_length: float,
     densest frame is not load-bearing (the onset lies above the scan)."""
     rho = frames["rho_d2"].to_numpy(dtype=float)
     share = transmission(frames)
-    ok = np.nan_to_num(share, nan=0.0) >= threshold
-    if not len(ok) or not ok[-1]:
+    first = first_of_last_run(np.nan_to_num(share, nan=0.0) >= threshold)
+    if first is None:
         return None
-    first = 0 if ok.all() else len(ok) - int(np.argmin(ok[::-1]))
     lower = rho[first - 1] if first else math.nan
     return Onset(density=float(rho[first]), lower=float(lower),
                  transmission=float(share[first]),
