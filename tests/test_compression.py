@@ -183,6 +183,32 @@ def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path,
         assert (again / name).read_bytes() == (mpi_out / name).read_bytes()
 
 
+def test_atom_snapshots_end_at_the_punch_and_carry_forces_on_request(tmp_path):
+    from wadsim.lammps.dumps import read_atoms_dump
+
+    plain, forced = tmp_path / "plain", tmp_path / "forces"
+    run(plain, TINY, quiet=True, analyse=False)
+    run(forced, TINY.with_settings(["dump_forces=true"]), quiet=True, analyse=False)
+    # Writing snapshots touches no state: the run is the same to the last bit.
+    for name in (compression.FRAMES_FILE, deckmod.THERMO_FILE):
+        assert (forced / name).read_bytes() == (plain / name).read_bytes()
+    run_dir = RunDir(forced)
+    area = run_dir.record().side ** 2
+    for row in run_dir.frames().itertuples():
+        snap = read_atoms_dump(run_dir.snapshot("atoms", row.frame))
+        assert read_atoms_dump(RunDir(plain).snapshot("atoms", row.frame)).forces is None
+        # The cell is the space between the punches (both written from v_gap at %.17g).
+        assert snap.box[2, 0] == 0.0 and snap.box[2, 1] == row.h_over_d
+        assert np.all(snap.positions[:, 2] < snap.box[2, 1])
+        # Bonds and contacts between beads cancel in the sum of the net forces, and the
+        # lateral walls push along x and y only: what is left along z is the bottom punch
+        # pushing up minus the top one pushing down. The residual is the rounding of the
+        # internal force sums (a few 1e-16 of each, over ~10^3 terms).
+        scale = np.abs(snap.forces).sum() + (row.S_top_over_Ef + row.S_bottom_over_Ef) * area
+        assert snap.forces[:, 2].sum() == pytest.approx(
+            (row.S_bottom_over_Ef - row.S_top_over_Ef) * area, abs=1e-10 * scale + 1e-300)
+
+
 def test_run_writes_results_checked_against_lammps(unrelaxed):
     out, table = unrelaxed
     from wadsim.analysis import RESULT_COLUMNS, open_run

@@ -43,9 +43,10 @@ def test_every_page_the_readme_links_to_exists():
 def _runnable_blocks():
     for page in PAGES:
         text = page.read_text()
-        for match in re.finditer(r"<!-- runnable[^>]*-->\n```python\n(.*?)```", text, re.S):
+        for match in re.finditer(r"<!-- runnable( \(needs (\w+)\))?[^>]*-->\n```python\n"
+                                 r"(.*?)```", text, re.S):
             line = text[:match.start()].count("\n") + 1
-            yield pytest.param(match.group(1), id=f"{page.name}:{line}")
+            yield pytest.param(match.group(3), match.group(2), id=f"{page.name}:{line}")
 
 
 BLOCKS = list(_runnable_blocks())
@@ -55,12 +56,16 @@ def test_there_are_runnable_blocks():
     # The MDAnalysis recipe of docs/formats.md at least; a marker that no longer matches
     # its block would otherwise drop it from the tests without a word.
     assert any("formats.md" in p.id for p in BLOCKS)
+    assert any(p.values[1] == "ovito" for p in BLOCKS)
 
 
 @pytest.mark.lammps
 @pytest.mark.slow
-@pytest.mark.parametrize("code", BLOCKS)
-def test_a_runnable_block_runs(code, smoke_run, tmp_path):
+@pytest.mark.parametrize("code, needs", BLOCKS)
+def test_a_runnable_block_runs(code, needs, smoke_run, tmp_path):
+    # A block marked "(needs X)" uses an optional package (OVITO): skipped without it.
+    if needs:
+        pytest.importorskip(needs)
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                           text=True, env={**os.environ, "WADSIM_RUN": str(smoke_run)},
                           timeout=600)

@@ -80,8 +80,9 @@ class GenerationParameters:
         ``None`` means no limit other than ``total_length``.
     self_exclusion_length : float or None
         Beads of the same fibre at most this far apart along the contour [d] are not
-        checked for overlap; ``None`` means 3·b, the 1-4 neighbours the model excludes from
-        contacts, so every pair the model lets touch starts apart. Range [b, 10].
+        checked for overlap; ``None`` means 3·b. That is the 1-4 neighbours the model
+        excludes from contacts, so every pair the model lets touch starts apart.
+        Range [b, 10].
     max_attempts : int
         Redraws of a step (it would overlap, or leave the slab) before the walk backtracks.
         Range [1, 10000].

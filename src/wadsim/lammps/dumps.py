@@ -8,7 +8,8 @@ the same files again here, in float64, and checks they agree with what MDAnalysi
 Two kinds of snapshot per frame (see :func:`wadsim.protocol.compression.record_lines`):
 
 ``atoms.NNNN.dump``
-    ``write_dump custom``: ``ITEM: ATOMS id mol type x y z radius``, sorted by id, %.17g.
+    ``write_dump custom``: ``ITEM: ATOMS id mol type x y z radius`` (and ``fx fy fz`` with
+    ``dump_forces``), sorted by id, %.17g, in a cell whose z range is the punch gap.
 ``contacts.NNNN.dump``
     ``write_dump local``: :data:`PAIR_COLUMNS` of every bead pair within the pair cutoff
     (``compute pair/local``); the force is the one on ``atom1``.
@@ -33,9 +34,10 @@ class AtomsSnapshot:
     """Positions of one frame. ``ids`` are LAMMPS atom IDs (1-based), sorted."""
 
     step: int
-    box: np.ndarray          # (3, 2) lower and upper bounds [d]
+    box: np.ndarray          # (3, 2) lower and upper bounds [d]; z: the punches
     ids: np.ndarray          # (N,) int64
     positions: np.ndarray    # (N, 3) float64 [d]
+    forces: np.ndarray | None = None   # (N, 3) net force [E_f·d²], with dump_forces
 
 
 @dataclass(frozen=True)
@@ -103,8 +105,12 @@ def read_atoms_dump(path: str | os.PathLike) -> AtomsSnapshot:
         raise FileFormatError(f"dump file {path} lacks columns {sorted(missing)}")
     table = table.sort_values("id", kind="stable")
     ids = table["id"].to_numpy(np.int64)
+    forces = None
+    if {"fx", "fy", "fz"} <= set(table.columns):
+        forces = np.ascontiguousarray(table[["fx", "fy", "fz"]].to_numpy())
     return AtomsSnapshot(step=step, box=box, ids=ids,
-                         positions=np.ascontiguousarray(table[["x", "y", "z"]].to_numpy()))
+                         positions=np.ascontiguousarray(table[["x", "y", "z"]].to_numpy()),
+                         forces=forces)
 
 
 #: Column names of the contacts dump, as the deck writes them (``modify colname``): the two

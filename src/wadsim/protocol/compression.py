@@ -46,6 +46,11 @@ FRAMES_FILE = "frames.dat"
 FRAMES_DIR = "frames"
 REFERENCE_RESTART = "reference.restart"
 FINAL_RESTART = "final.restart"
+#: Columns of the atom snapshots; with ``dump_forces`` also FORCE_COLUMNS [E_f·d²].
+ATOM_COLUMNS = ("id", "mol", "type", "x", "y", "z", "radius")
+FORCE_COLUMNS = ("fx", "fy", "fz")
+#: The dump header's boundary flags for the deck's ``boundary f f f``.
+DUMP_BOUNDARY = "ff ff ff"
 #: Columns of FRAMES_FILE, one row per recorded frame.
 #: Names as in every wadsim table, units in the names: h the punch gap, S the nominal
 #: stress of each punch, t in τ = d·√(ρ_f/E_f), energies in E_f·d³; ``work_over_Efd3`` is
@@ -205,12 +210,35 @@ def reset_lines() -> list[str]:
     ]
 
 
-def record_lines(k: int, code: int, *, check: bool = False,
-                 work: str = "v_work") -> list[str]:
+def atoms_dump_lines(path: str, forces: bool = False) -> list[str]:
+    """Write the atom snapshot ``path`` (:data:`ATOM_COLUMNS`, with ``forces``
+    :data:`FORCE_COLUMNS` too) in a cell whose z range is the punch gap, 0 to h.
+
+    The simulation box keeps the generated wad's height, so LAMMPS' own header would show
+    every frame in that tall box; viewers (OVITO, MDAnalysis) take the cell from the
+    header, so the deck prints the header itself and appends the rows (``header no``).
+    The box is left alone: changing it would move atoms between processors and perturb the
+    run. The forces are the undamped net force on each bead (:data:`NET_FORCE_FIX`): what
+    the frame leaves unbalanced, near zero in a settled frame."""
+    columns = ATOM_COLUMNS + (FORCE_COLUMNS if forces else ())
+    values = ["id mol type x y z radius"]
+    if forces:
+        values += [f"f_{NET_FORCE_FIX}[{n}]" for n in (1, 2, 3)]
+    header = "\n".join([
+        "ITEM: TIMESTEP", "$(step)", "ITEM: NUMBER OF ATOMS", "$(atoms)",
+        f"ITEM: BOX BOUNDS {DUMP_BOUNDARY}", "$(xlo:%.17g) $(xhi:%.17g)",
+        "$(ylo:%.17g) $(yhi:%.17g)", "0 $(v_gap:%.17g)", f"ITEM: ATOMS {' '.join(columns)}"])
+    return [f'print """{header}""" file {path} screen no',
+            f"write_dump all custom {path} {' '.join(values)} "
+            "modify sort id format float %.17g header no append yes"]
+
+
+def record_lines(k: int, code: int, *, check: bool = False, work: str = "v_work",
+                 forces: bool = False) -> list[str]:
     """Append frame ``k`` to the frames table and write its atom and contact snapshots;
     with ``check``, to the protocol check's table and snapshots (:data:`CHECK_FRAMES_FILE`,
     :data:`CHECK_PREFIX`). ``work``: the expression of the top punch's work since the
-    previous checkpoint."""
+    previous checkpoint; ``forces``: the atom snapshots carry each bead's net force."""
     table, prefix = (CHECK_FRAMES_FILE, CHECK_PREFIX) if check else (FRAMES_FILE, "")
     row = " ".join([str(k), str(code), "$(step)", "$(time:%.17g)", "$(v_gap:%.17g)",
                     "$(v_rho_d2:%.17g)", "$(v_s_top:%.17g)", "$(v_s_bottom:%.17g)",
@@ -219,8 +247,7 @@ def record_lines(k: int, code: int, *, check: bool = False,
                     "${wadsim_hold_end}"])
     return [
         f'print "{row}" append {table} screen no',
-        f"write_dump all custom {FRAMES_DIR}/{prefix}atoms.{k:04d}.dump id mol type x y z "
-        "radius modify sort id format float %.17g",
+        *atoms_dump_lines(f"{FRAMES_DIR}/{prefix}atoms.{k:04d}.dump", forces),
         f"write_dump all local {FRAMES_DIR}/{prefix}contacts.{k:04d}.dump "
         "c_wadsim_pair_ids[1] c_wadsim_pair_ids[2] c_wadsim_pairs[1] c_wadsim_pairs[2] "
         "c_wadsim_pairs[3] c_wadsim_pairs[4] modify format float %.17g "
@@ -323,7 +350,7 @@ def frame_lines(frame, speed: float, protocol: ProtocolParameters) -> list[str]:
     return [
         *ramp_lines(frame, speed),
         *settle_lines(f"wadsim_hold_{frame.index}", frame.hold_steps, protocol),
-        *record_lines(frame.index, STAGE_CODES[frame.stage]),
+        *record_lines(frame.index, STAGE_CODES[frame.stage], forces=protocol.dump_forces),
     ]
 
 
@@ -450,7 +477,7 @@ def _restart_blocks(protocol: ProtocolParameters, coeffs, side: float, total_len
             ("protocol check: hold", [
                 *settle_lines(f"wadsim_hold_{k}_check", frame.hold_steps, check),
                 *record_lines(k, STAGE_CODES[frame.stage], check=True,
-                              work="v_wadsim_ramp_work"),
+                              work="v_wadsim_ramp_work", forces=protocol.dump_forces),
                 *reset_account, "clear"],
              f"frame {k} held with relaxation {check.relaxation!r}")]
     return blocks + setup(protocol, "hold")
@@ -499,7 +526,8 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
             blocks += _restart_blocks(p, coeffs, side, total_length, frame, energy_floor)
             blocks.append((name + ": hold", [
                 *settle_lines(f"wadsim_hold_{k}", frame.hold_steps, p),
-                *record_lines(k, STAGE_CODES[frame.stage], work="v_wadsim_ramp_work"),
+                *record_lines(k, STAGE_CODES[frame.stage], work="v_wadsim_ramp_work",
+                              forces=p.dump_forces),
                 f"shell rm {PREHOLD_RESTART}"], ""))
             if p.protocol_check:
                 steps += frame.hold_steps
@@ -523,7 +551,7 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
             blocks.append((f"relax {it + 1}", settle_lines(
                 f"wadsim_hold_{k}_relax{it + 1}", relax_hold, p), ""))
         blocks.append(("relaxed reference", record_lines(
-            k, STAGE_CODES["relaxed"]), ""))
+            k, STAGE_CODES["relaxed"], forces=p.dump_forces), ""))
         blocks.append(("checkpoint", checkpoint_lines(k), ""))
         units.append(_Unit(k, blocks, p.relax_iterations * relax_hold))
     return units

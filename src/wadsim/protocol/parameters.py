@@ -54,8 +54,8 @@ class ProtocolParameters:
         bottom punch feels nothing), so a long hold there only costs time. Range [0, 1e9].
     relax_time : float or None
         The most time of each hold [time units]; when given it replaces ``relax_steps``
-        (⌈relax_time/dt⌉ steps), so that changing the timestep or the bead spacing (which
-        sets the default timestep) leaves the physical protocol alone. Range [0, 1e9].
+        (⌈relax_time/dt⌉ steps). Changing the timestep or the bead spacing (which sets
+        the default timestep) then leaves the physical protocol alone. Range [0, 1e9].
     compaction_relax_time : float or None
         The same for the holds before ρ0; it replaces ``compaction_relax_steps``.
         Range [0, 1e9].
@@ -113,6 +113,10 @@ class ProtocolParameters:
         Range [1, 100].
     thermo_every : int
         Steps between rows of the raw thermo file. Range [1, 1e7].
+    dump_forces : bool
+        The atom snapshots also carry each bead's net force ``fx fy fz`` [E_f·d²]. It is
+        the undamped force the frame leaves unbalanced (the force residual sums it), for a
+        viewer to show where a frame is out of balance.
     """
 
     reference: str = "unrelaxed"
@@ -136,6 +140,7 @@ class ProtocolParameters:
     drag_time: float = 0.0
     relax_iterations: int = 5
     thermo_every: int = 500
+    dump_forces: bool = False
 
     def __post_init__(self) -> None:
         check_choice("reference", self.reference, REFERENCES)
@@ -165,9 +170,10 @@ class ProtocolParameters:
         if self.viscous_time is not None:
             object.__setattr__(self, "viscous_time", check_range(
                 "viscous_time", self.viscous_time, 1.0, 1e9, unit=" time units"))
-        if not isinstance(self.protocol_check, bool):
-            raise InputError(f"protocol_check must be true or false, got "
-                             f"{self.protocol_check!r}")
+        for name in ("protocol_check", "dump_forces"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"{name} must be true or false, got "
+                                 f"{getattr(self, name)!r}")
         object.__setattr__(self, "rotation_damping_time", check_range(
             "rotation_damping_time", self.rotation_damping_time, 0.1, 1e6,
             unit=" time units"))
