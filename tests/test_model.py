@@ -15,7 +15,8 @@ from wadsim.errors import InputError
 from wadsim.fibres.generate import generate_wad
 from wadsim.fibres.geometry import sine_crimp
 from wadsim.model.calibration import ModelParameters, calibrate
-from wadsim.model.hertz import crossed_fibre_force, effective_modulus, hertz_force
+from wadsim.model.hertz import (crossed_fibre_force, effective_modulus, hertz_force,
+                                mindlin_stiffness)
 from wadsim.lammps.runner import run_deck
 from wadsim.fibres.wad import Wad
 
@@ -36,9 +37,36 @@ def test_bead_pair_modulus_reproduces_crossed_cylinder_hertz():
     assert effective_modulus(1.0, 0.3) == pytest.approx(1 / (2 * 0.91))
 
 
+def test_bead_pair_mindlin_stiffness_is_the_crossed_fibres():
+    # The √2 of the pair modulus scales G* by √2 and a = √(R·δ) is √2 smaller for R = d/4
+    # than for the crossed fibres' R = d/2: the two cancel in k_t = 8·G*·a.
+    c = calibrate(0.5)
+    for delta in (1e-4, 1e-2):
+        assert mindlin_stiffness(delta, 0.25, c.contact_modulus, c.poisson_ratio) == \
+            pytest.approx(mindlin_stiffness(delta, 0.5, 1.0, c.poisson_ratio), rel=1e-14)
+    # Mindlin (1949) for one material: G* = E/(4(2−ν)(1+ν)) (the LAMMPS pair granular
+    # documentation's G_eff), a = √(R·δ) = √(0.5·0.01): 8·a/(4·1.7·1.3).
+    assert mindlin_stiffness(0.01, 0.5, 1.0, 0.3) == \
+        pytest.approx(8 * math.sqrt(0.005) / (4 * 1.7 * 1.3), rel=1e-14)
+
+
+def test_frictionless_contacts_keep_no_history_and_friction_adds_mindlin():
+    plain = "\n".join(deckmod.model_lines(calibrate(0.5), "wad.data"))
+    assert "tangential linear_nohistory 0 0" in plain and "mindlin" not in plain
+    assert "mindlin" not in deckmod.wall_contact(calibrate(0.5))
+    rough = calibrate(0.5, ModelParameters(friction=0.3, wall_friction=0.2))
+    assert "tangential mindlin NULL 0 0.29999999999999999" in \
+        "\n".join(deckmod.model_lines(rough, "wad.data"))
+    assert deckmod.wall_contact(rough).endswith("tangential mindlin NULL 0 0.20000000000000001")
+
+
 def test_timestep_rule_and_override():
     assert calibrate(0.5).timestep == pytest.approx(0.05)
     assert calibrate(1.0, ModelParameters(timestep=0.02)).timestep == 0.02
+    # Friction halves the default (a measured margin, FRICTION_TIMESTEP_FACTOR), not a
+    # timestep the scene gives.
+    assert calibrate(0.5, ModelParameters(wall_friction=0.1)).timestep == pytest.approx(0.025)
+    assert calibrate(0.5, ModelParameters(friction=0.1, timestep=0.04)).timestep == 0.04
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -47,6 +75,8 @@ def test_timestep_rule_and_override():
     ({"axial_stiffness_scale": 0}, r"axial_stiffness_scale must be in \(0, 1\]"),
     ({"timestep": 2}, r"timestep must be in \(0, 1\]"),
     ({"allow_inexact": "yes"}, "allow_inexact must be true or false"),
+    ({"friction": -0.1}, r"friction must be in \[0, 10\]"),
+    ({"wall_friction": 11}, r"wall_friction must be in \[0, 10\]"),
 ])
 def test_bad_model_parameters(kwargs, match):
     with pytest.raises(InputError, match=match):

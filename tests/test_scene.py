@@ -55,6 +55,13 @@ def test_bad_values_and_files_are_one_line_errors(tmp_path):
         Scene.load(tmp_path / "missing.toml")
     with pytest.raises(InputError, match="preset must be one of"):
         Scene.preset("huge")
+    # A word where a number belongs is refused by name, also where ρ0 is reconciled
+    # from an onset (this was a ValueError traceback).
+    with pytest.raises(InputError, match="reference_over_onset must be a number, got 'none'"):
+        Scene.preset("smoke").with_settings(["reference_over_onset=none",
+                                             "reference_density=0.2"])
+    with pytest.raises(InputError, match="onset_density must be a number, got 'abc'"):
+        Scene.preset("smoke").with_settings(["onset_density=abc"])
 
 
 def test_schedule_gaps_match_densities():

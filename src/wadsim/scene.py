@@ -255,6 +255,10 @@ class Scene:
         return cls.from_mapping(data)
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def _reconcile_reference(flat: dict, base: GenerationParameters) -> None:
     """One source of ρ0 in ``flat`` (edited in place): a ``reference_density`` given on
     its own replaces a base's onset-relative ρ0; given with ``reference_over_onset`` (as
@@ -266,9 +270,9 @@ def _reconcile_reference(flat: dict, base: GenerationParameters) -> None:
             flat["reference_over_onset"] = flat["onset_density"] = None
         return
     ratio = flat["reference_over_onset"]
-    if ratio is None:
-        return
     onset = flat.get("onset_density", base.onset_density)
+    if not _is_number(ratio) or not (onset is None or _is_number(onset)):
+        return      # None, or a value the parameters' validation names and refuses
     rho0 = flat.pop("reference_density")
     implied = None if onset is None else float(ratio) * float(onset)
     if rho0 is not None and (implied is None or

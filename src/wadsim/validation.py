@@ -10,15 +10,18 @@ from .errors import InputError
 
 
 def check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
-                unit: str = "") -> float:
-    """``value`` as a float if lo ≤ value ≤ hi (lo < value with ``lo_open``), else raise."""
+                hi_open: bool = False, unit: str = "") -> float:
+    """``value`` as a float if lo ≤ value ≤ hi (lo < value with ``lo_open``, value < hi
+    with ``hi_open``), else raise."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InputError(f"{name} must be a number, got {value!r}")
     value = float(value)
     below = value <= lo if lo_open else value < lo
-    if not math.isfinite(value) or below or value > hi:
-        bracket = "(" if lo_open else "["
-        raise InputError(f"{name} must be in {bracket}{lo:g}, {hi:g}]{unit}, got {value:g}")
+    above = value >= hi if hi_open else value > hi
+    if not math.isfinite(value) or below or above:
+        bracket, close = "(" if lo_open else "[", ")" if hi_open else "]"
+        raise InputError(f"{name} must be in {bracket}{lo:g}, {hi:g}{close}{unit}, "
+                         f"got {value:g}")
     return value
 
 

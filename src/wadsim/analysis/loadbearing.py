@@ -174,6 +174,10 @@ class LoadBearingContacts(AnalysisBase):
         if self.pair_dumps is not None and len(self.pair_dumps) != len(self._trajectory):
             raise InputError(f"pair_dumps has {len(self.pair_dumps)} files for a trajectory "
                              f"of {len(self._trajectory)} frames")
+        if law.friction > 0 and self.pair_dumps is None:
+            raise InputError("pair_dumps are needed with friction: a frictional contact's "
+                             "tangential force depends on its history, which only LAMMPS' "
+                             "contact dumps hold")
         self.exponential_samples = int(exponential_samples)
         self.punch_gaps = None if punch_gaps is None else np.asarray(punch_gaps, dtype=float)
         if self.punch_gaps is not None and len(self.punch_gaps) != len(self._trajectory):
@@ -206,18 +210,26 @@ class LoadBearingContacts(AnalysisBase):
         if self.reference_frame is None or self.floor_fraction == 0:
             return 0.0
         ts = self._trajectory[self.reference_frame]
-        *_, crossings = self._contacts(int(ts.data.get("step", ts.frame)))
+        *_, crossings = self._contacts(int(ts.data.get("step", ts.frame)), ts.frame)
         scale = float(crossings["force_over_Efd2"].mean()) if len(crossings) else float("nan")
         return self.floor_fraction * scale if np.isfinite(scale) else 0.0
 
-    def _contacts(self, step: int):
+    def _contacts(self, step: int, frame: int):
         """Positions, near pairs, contact mask, contact forces, crossing labels and
-        crossings of the current trajectory frame."""
+        crossings of the current trajectory frame.
+
+        The forces are the Hertz law's of the snapshot, along the line of centres; with
+        friction plus LAMMPS' tangential force of each contact, from the frame's contact
+        dump (:meth:`_frictional_forces`). :meth:`_check_lammps` checks the normal parts
+        against LAMMPS' own, with friction or without."""
         positions = self._positions(step)
         pairs, is_contact = near_pairs(positions, self.fibre_id, self.contour,
                                        self.bead_spacing, diameter=self.law.diameter)
         labels = crossing_labels(pairs, self.fibre_id)
         forces = self.law.forces(positions, pairs.i[is_contact], pairs.j[is_contact])
+        if self.law.friction > 0:
+            forces = self._frictional_forces(self.pair_dumps[frame], frame, step, positions,
+                                             pairs, is_contact, forces)
         crossings = merge_crossings(pairs, is_contact, forces, labels, self.fibre_id,
                                     self.contour, positions, self.law.diameter)
         return positions, pairs, is_contact, forces, labels, crossings
@@ -226,7 +238,7 @@ class LoadBearingContacts(AnalysisBase):
         frame = self._ts.frame
         step = int(self._ts.data.get("step", frame))
         floor = self.results.force_floor
-        positions, pairs, is_contact, forces, labels, crossings = self._contacts(step)
+        positions, pairs, is_contact, forces, labels, crossings = self._contacts(step, frame)
         crossings["load_bearing"] = load_bearing(crossings["force_over_Efd2"].to_numpy(),
                                                  self.threshold, floor)
         checked = False
@@ -337,9 +349,11 @@ class LoadBearingContacts(AnalysisBase):
                                   "for the same frame")
         return positions
 
-    def _check_lammps(self, path: Path, frame: int, step: int, positions, pairs,
-                      is_contact, forces, labels, crossings) -> None:
-        """Same contact pairs, same forces and same load-bearing crossings as LAMMPS."""
+    def _lammps_forces(self, path: Path, frame: int, step: int, positions, pairs,
+                       is_contact) -> tuple[np.ndarray, np.ndarray | None]:
+        """LAMMPS' whole force on bead i of each of our contact pairs and its tangential
+        part (None without friction), from the frame's contact dump, after checking that
+        both list the same contacts."""
         lmp = read_pairs_dump(path)
         where = f"frame {frame} (step {step}), {path.name}"
         if lmp.step != step:
@@ -360,11 +374,17 @@ class LoadBearingContacts(AnalysisBase):
                 f"{len(only_lmp)} only in LAMMPS' dump (e.g. atoms {example // n + 1} and "
                 f"{example % n + 1})")
         # Both key lists are sorted by (i, j); match LAMMPS' rows to ours.
-        lmp_forces = np.zeros_like(forces)
+        lmp_forces = np.zeros((len(ours_key), 3))
+        tangential = None if lmp.tangential is None else np.zeros_like(lmp_forces)
         if len(lmp_key):
             row = np.minimum(np.searchsorted(lmp_key, ours_key), len(lmp_key) - 1)
             found = lmp_key[row] == ours_key
             lmp_forces[found] = lmp.force[row[found]]
+            if tangential is not None:
+                tangential[found] = lmp.tangential[row[found]]
+        return lmp_forces if tangential is None else lmp_forces + tangential, tangential
+
+    def _compare_forces(self, where: str, pairs, is_contact, forces, lmp_forces) -> None:
         err = np.linalg.norm(forces - lmp_forces, axis=1)
         ref = np.linalg.norm(lmp_forces, axis=1)
         floor = FORCE_FLOOR * (ref.max() if len(ref) else 0.0)
@@ -376,6 +396,36 @@ class LoadBearingContacts(AnalysisBase):
                 f"{FORCE_RTOL:g} relative (worst: atoms {pairs.i[is_contact][k] + 1} and "
                 f"{pairs.j[is_contact][k] + 1}, {forces[k].tolist()} vs "
                 f"{lmp_forces[k].tolist()})")
+
+    def _frictional_forces(self, path: Path, frame: int, step: int, positions, pairs,
+                           is_contact, normal: np.ndarray) -> np.ndarray:
+        """The contact forces of a frictional frame: the snapshot's Hertz force
+        ``normal`` plus LAMMPS' tangential force of each contact (its contact dump), which
+        must lie within the Coulomb cone, at most μ times the normal force (1e-9 for the
+        rounding of the cap)."""
+        where = f"frame {frame} (step {step}), {path.name}"
+        _, tangential = self._lammps_forces(path, frame, step, positions, pairs, is_contact)
+        if tangential is None:
+            raise FileFormatError(f"{where}: the run has friction but its contact dump "
+                                  "has no tangential forces")
+        across = np.linalg.norm(tangential, axis=1)
+        cone = self.law.friction * np.linalg.norm(normal, axis=1)
+        outside = across > cone * (1 + 1e-9) + FORCE_FLOOR * (cone.max() if len(cone) else 0)
+        if np.any(outside):
+            raise ConsistencyError(
+                f"{where}: {int(outside.sum())} contacts carry a tangential force above "
+                f"friction {self.law.friction:g} times their normal force")
+        return normal + tangential
+
+    def _check_lammps(self, path: Path, frame: int, step: int, positions, pairs,
+                      is_contact, forces, labels, crossings) -> None:
+        """Same contact pairs, same forces and same load-bearing crossings as LAMMPS
+        (with friction, ``forces`` hold LAMMPS' tangential parts already, so this checks
+        their normal parts)."""
+        where = f"frame {frame} (step {step}), {path.name}"
+        d = self.law.diameter
+        lmp_forces, _ = self._lammps_forces(path, frame, step, positions, pairs, is_contact)
+        self._compare_forces(where, pairs, is_contact, forces, lmp_forces)
         lmp_crossings = merge_crossings(pairs, is_contact, lmp_forces, labels, self.fibre_id,
                                         self.contour, positions, d)
         lmp_load = load_bearing(lmp_crossings["force_over_Efd2"].to_numpy(), self.threshold,
@@ -412,7 +462,7 @@ def _fibres(atoms, contour: np.ndarray):
 
 #: Columns of results.csv, in order (units in the names: d = 1, E_f = 1, τ = d·√(ρ_f/E_f)).
 RESULT_COLUMNS = (
-    "frame", "stage", "step", "t_over_tau", "h_over_d", "rho_d2", "rho_over_onset", "phi",
+    "frame", "stage", "cycle", "step", "t_over_tau", "h_over_d", "rho_d2", "rho_over_onset", "phi",
     "S_over_Ef",
     "S_top_over_Ef", "S_bottom_over_Ef", "force_mismatch", "settled", "ke_over_elastic",
     "elastic_energy_over_Efd3", "n_bead_contacts", "n_load_contacts", "lc_over_d",
@@ -550,8 +600,8 @@ def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts",
     with np.errstate(divide="ignore", invalid="ignore"):
         d_rho = np.where(d_rho > 0, d_rho, np.nan)     # the relaxed frame: no compression
         table = pd.DataFrame({
-            **{c: f[c] for c in ("frame", "stage", "step", "t_over_tau", "h_over_d",
-                                 "rho_d2")},
+            **{c: f[c] for c in ("frame", "stage", "cycle", "step", "t_over_tau",
+                                 "h_over_d", "rho_d2")},
             "phi": rho * np.pi * FIBRE_DIAMETER**2 / 4,
             "S_over_Ef": 0.5 * (f["S_top_over_Ef"] + f["S_bottom_over_Ef"]),
             **{c: f[c] for c in ("S_top_over_Ef", "S_bottom_over_Ef", "force_mismatch",

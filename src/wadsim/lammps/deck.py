@@ -278,6 +278,7 @@ def model_lines(coeffs, data_file: str | None = None, *, boundary: str = "f f f"
         topology = template_lines("model_angle", boundary=boundary, data_file=data_file)
     return topology + template_lines(
         "contacts", contact_modulus=coeffs.contact_modulus, poisson=coeffs.poisson_ratio,
+        tangential=tangential_model(coeffs.friction),
         comm_cutoff=1.0 + NEIGHBOR_SKIN + 2 * coeffs.bead_spacing, skin=NEIGHBOR_SKIN,
         timestep=coeffs.timestep)
 
@@ -289,11 +290,21 @@ def integrator_lines(coeffs, group: str = "all", fix_id: str = "wadsim_integrate
     return [f"fix {fix_id} {group} {style}"]
 
 
+def tangential_model(friction: float) -> str:
+    """The tangential model of a contact with Coulomb coefficient ``friction``: none
+    (``linear_nohistory 0 0``, no contact history, the frictionless deck) at 0, else
+    Mindlin's spring with k_t from the material (``NULL``), undamped, capped at μ·F_n."""
+    if friction == 0:
+        return "linear_nohistory 0 0"
+    return f"mindlin NULL 0 {friction:.17g}"
+
+
 def wall_contact(coeffs) -> str:
-    """Frictionless, undamped Hertz for bead–wall contacts. A bead on a flat wall has
-    R_eff = d/2, the crossed-fibre radius, so walls use E_f (``coeffs.wall_modulus``)."""
+    """Undamped Hertz for bead–wall contacts, frictionless unless ``wall_friction``. A bead
+    on a flat wall has R_eff = d/2, the crossed-fibre radius, so walls use E_f
+    (``coeffs.wall_modulus``)."""
     return (f"granular hertz/material {coeffs.wall_modulus:.17g} 0 "
-            f"{coeffs.poisson_ratio:.17g} tangential linear_nohistory 0 0")
+            f"{coeffs.poisson_ratio:.17g} tangential {tangential_model(coeffs.wall_friction)}")
 
 
 def wall_lines(coeffs, fix_id: str, spec: str) -> list[str]:

@@ -49,7 +49,8 @@ class PairsSnapshot:
     i: np.ndarray            # (M,) int64
     j: np.ndarray            # (M,) int64
     distance: np.ndarray     # (M,) float64
-    force: np.ndarray        # (M, 3) float64
+    force: np.ndarray        # (M, 3) float64, along the line of centres
+    tangential: np.ndarray | None = None   # (M, 3) the friction force, with friction
 
 
 def _header(path: Path, lines: list[str], count_item: str, data_item: str) \
@@ -114,30 +115,42 @@ def read_atoms_dump(path: str | os.PathLike) -> AtomsSnapshot:
 
 
 #: Column names of the contacts dump, as the deck writes them (``modify colname``): the two
-#: atom IDs, the centre distance and the force on the first atom.
+#: atom IDs, the centre distance and the force on the first atom along the line of
+#: centres (``compute pair/local fx fy fz`` gives the central part of a granular force);
+#: with friction also the tangential force on the first atom (``p1 p2 p3`` of pair
+#: granular).
 PAIR_COLUMNS = ("atom1", "atom2", "distance_over_d", "fx_over_Efd2", "fy_over_Efd2",
                 "fz_over_Efd2")
+TANGENTIAL_COLUMNS = ("ftx_over_Efd2", "fty_over_Efd2", "ftz_over_Efd2")
 
 
 def read_pairs_dump(path: str | os.PathLike) -> PairsSnapshot:
-    """Read a ``contacts.NNNN.dump``; pairs come back with i < j (0-based), the force
+    """Read a ``contacts.NNNN.dump``; pairs come back with i < j (0-based), the forces
     turned to act on bead i, sorted by (i, j). A pair listed twice is an error."""
     step, _, table = _read(path, "NUMBER OF ENTRIES", "ENTRIES")
-    if tuple(table.columns) != PAIR_COLUMNS:
-        raise FileFormatError(f"dump file {path} has columns {list(table.columns)}, "
-                              f"expected {list(PAIR_COLUMNS)}")
+    columns = tuple(table.columns)
+    if columns not in (PAIR_COLUMNS, PAIR_COLUMNS + TANGENTIAL_COLUMNS):
+        raise FileFormatError(f"dump file {path} has columns {list(columns)}, "
+                              f"expected {list(PAIR_COLUMNS)} (with friction also "
+                              f"{list(TANGENTIAL_COLUMNS)})")
     values = table.to_numpy()
     a = values[:, 0].astype(np.int64) - 1
     b = values[:, 1].astype(np.int64) - 1
-    force = values[:, 3:6].copy()
     swap = a > b
-    force[swap] *= -1.0
     i, j = np.where(swap, b, a), np.where(swap, a, b)
     order = np.lexsort((j, i))
-    i, j, force, dist = i[order], j[order], force[order], values[order, 2]
+
+    def on_i(block: np.ndarray) -> np.ndarray:
+        block = block.copy()
+        block[swap] *= -1.0
+        return block[order]
+
+    tangential = on_i(values[:, 6:9]) if len(columns) > len(PAIR_COLUMNS) else None
+    i, j, force, dist = i[order], j[order], on_i(values[:, 3:6]), values[order, 2]
     if len(i) > 1 and np.any((np.diff(i) == 0) & (np.diff(j) == 0)):
         raise FileFormatError(f"dump file {path} lists a bead pair twice")
-    return PairsSnapshot(step=step, i=i, j=j, distance=dist, force=force)
+    return PairsSnapshot(step=step, i=i, j=j, distance=dist, force=force,
+                         tangential=tangential)
 
 
 def write_atoms_dump(path: str | os.PathLike, step: int, positions: np.ndarray,

@@ -22,12 +22,18 @@ Two representations (the ``representation`` knob):
     E = −(U/2)[1 + cos(θ − θ0)] ≈ const + (U/4)(θ − θ0)² matches the beam's E·I/(2b)·Δθ²
     for U = 2·E·I/b.
 
-Contacts are frictionless Hertz (``pair_style granular``, ``hertz/material``), which for
+Contacts are Hertz (``pair_style granular``, ``hertz/material``), which for
 two spheres of radii R1, R2 gives F = (4/3)·E_eff·√R_eff·δ^{3/2}, with
 E_eff = E/(2(1−ν²)) for one material. Two fibres crossing at right angles touch like a
 sphere of radius d/2 on a flat, F = (4/3)·E*·√(d/2)·δ^{3/2} with E* = E_f/(2(1−ν²)); two
 beads have R_eff = d/4 instead, so the pair modulus is E_f·√2 to make the bead pair at the
 crossing give the fibre law. A bead on a wall already has R_eff = d/2: walls use E_f.
+
+They are frictionless unless ``friction`` (bead pairs) or ``wall_friction`` is set; then
+Mindlin's tangential spring k_t = 8·G*·a, a = √(R_eff·δ), G* = E/(4(2−ν)(1+ν)), holds each
+contact's tangential displacement, and its force is capped at μ·F_n (Coulomb slip). The
+√2 of the pair modulus scales G* by √2 while a is √2 smaller than the crossed fibres', so
+the bead pair's k_t is the crossed fibres' as well.
 """
 
 from __future__ import annotations
@@ -50,6 +56,13 @@ TIMESTEP_FRACTION = 0.1
 #: 1-4 neighbours (3 bonds); the 5th bead along a straight fibre (4b away) must then not
 #: touch, so 4b > d, with a margin for bending (overlap needs curvature radius < ~0.6 d at
 #: b = 0.3 d).
+#: The default timestep is this much shorter with friction (``friction`` or
+#: ``wall_friction`` above 0). Measured at b = d/2 (docs/friction.md): smoke wads with
+#: μ = μ_wall = 0.3 and a denser one with 0.4 had a bead driven into another during a
+#: ramp, at ρ·d² 0.30–0.34, in four of four runs at 0.1·b; at 0.05·b both scenes ran
+#: (one smoke seed failed later, at 0.39, where the contacts approach the limit of a
+#: sound Hertz overlap); halving the punch speed instead also ran.
+FRICTION_TIMESTEP_FACTOR = 0.5
 MIN_BEAD_SPACING = 0.3
 MAX_BEAD_SPACING = 1.0
 
@@ -71,11 +84,18 @@ class ModelParameters:
     contact_modulus_scale : float
         Multiplies the contact modulus relative to E_f. Range [1e-3, 1e3].
     timestep : float or None
-        Timestep [d·√(ρ_f/E_f)]; ``None`` means ``timestep_fraction``·b.
+        Timestep [d·√(ρ_f/E_f)]; ``None`` means ``timestep_fraction``·b, halved with
+        friction (``FRICTION_TIMESTEP_FACTOR``).
     timestep_fraction : float
         Timestep per bead spacing when ``timestep`` is None. Range (0, 1].
     allow_inexact : bool
         Allow the ``angle`` representation for crimped fibres (to measure its error).
+    friction : float
+        Coulomb friction coefficient μ between fibres; 0 (the default) is the paper's
+        frictionless model. Above 0 contacts get Mindlin's tangential spring, capped at
+        μ·N, with its contact history; the default timestep is then halved. Range [0, 10].
+    wall_friction : float
+        The same between fibres and the punches and lateral walls. Range [0, 10].
     """
 
     representation: str = "bpm"
@@ -85,6 +105,8 @@ class ModelParameters:
     timestep: float | None = None
     timestep_fraction: float = TIMESTEP_FRACTION
     allow_inexact: bool = False
+    friction: float = 0.0
+    wall_friction: float = 0.0
 
     def __post_init__(self) -> None:
         if self.representation not in REPRESENTATIONS:
@@ -100,7 +122,10 @@ class ModelParameters:
             "timestep", self.timestep, 0.0, 1.0, lo_open=True, unit=" d·sqrt(rho_f/E_f)")
         if not isinstance(self.allow_inexact, bool):
             raise InputError(f"allow_inexact must be true or false, got {self.allow_inexact!r}")
-        for name, value in [("poisson_ratio", nu), ("axial_stiffness_scale", scale),
+        mu = _check_range("friction", self.friction, 0.0, 10.0)
+        mu_wall = _check_range("wall_friction", self.wall_friction, 0.0, 10.0)
+        for name, value in [("friction", mu), ("wall_friction", mu_wall),
+                            ("poisson_ratio", nu), ("axial_stiffness_scale", scale),
                             ("contact_modulus_scale", cscale), ("timestep_fraction", frac),
                             ("timestep", dt)]:
             object.__setattr__(self, name, value)
@@ -134,6 +159,9 @@ class Coefficients:
     wall_modulus: float          # E given to wall/gran fixes
     poisson_ratio: float
     timestep: float
+    # Coulomb μ of bead pairs and of walls; build records written before friction lack them.
+    friction: float = 0.0
+    wall_friction: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -160,7 +188,8 @@ def calibrate(bead_spacing: float, params: ModelParameters | None = None) -> Coe
     angle: harmonic K = s_a·E·A/(2b), cosine/shift U = 2·E·I/b;
     contacts: E_pair = √2·s_c·E_f (bead pair, R_eff = d/4, corrected to the crossed-cylinder
     R = d/2), E_wall = s_c·E_f (sphere on flat, R_eff = d/2);
-    timestep dt = f·b unless given.
+    timestep dt = f·b unless given (f/2 with friction);
+    friction μ and μ_wall as given (Mindlin's k_t comes from E and ν inside LAMMPS).
     """
     p = params or ModelParameters()
     b = check_bead_spacing(bead_spacing)
@@ -180,4 +209,6 @@ def calibrate(bead_spacing: float, params: ModelParameters | None = None) -> Coe
         harmonic_k=ea / (2 * b), cosine_shift_u=2 * ei / b,
         contact_modulus=math.sqrt(2) * p.contact_modulus_scale * e,
         wall_modulus=p.contact_modulus_scale * e, poisson_ratio=p.poisson_ratio,
-        timestep=p.timestep if p.timestep is not None else p.timestep_fraction * b)
+        timestep=p.timestep if p.timestep is not None else p.timestep_fraction * b * (
+            FRICTION_TIMESTEP_FACTOR if p.friction > 0 or p.wall_friction > 0 else 1.0),
+        friction=p.friction, wall_friction=p.wall_friction)

@@ -39,6 +39,13 @@ def hertz_force(overlap, radius: float, modulus: float, poisson_ratio: float):
     return hertz_stiffness(radius, modulus, poisson_ratio) * overlap ** 1.5
 
 
+def mindlin_stiffness(overlap, radius: float, modulus: float, poisson_ratio: float):
+    """Mindlin's tangential stiffness k_t = 8·G*·√(R·δ) of two bodies of one material,
+    G* = E/(4(2−ν)(1+ν)) (``tangential mindlin NULL`` of pair granular and the walls)."""
+    shear = modulus / (4 * (2 - poisson_ratio) * (1 + poisson_ratio))
+    return 8 * shear * np.sqrt(radius * np.asarray(overlap, dtype=float))
+
+
 def crossed_fibre_force(overlap, poisson_ratio: float = 0.3, modulus: float = FIBRE_MODULUS):
     """Contact force of two fibres of diameter d crossing at right angles (R = d/2)."""
     return hertz_force(overlap, BEAD_WALL_RADIUS, modulus, poisson_ratio)
@@ -56,17 +63,22 @@ class ContactLaw:
     repulsive along the line of centres.
 
     ``modulus`` is the pair modulus given to LAMMPS (``Coefficients.contact_modulus``).
+    ``friction`` is the pairs' Coulomb μ: above 0 a contact also carries a tangential
+    force of at most μ times its normal one, which depends on the contact's history and
+    so is not a function of the positions (:meth:`forces` gives the normal part only).
     """
 
     modulus: float
     poisson_ratio: float
     diameter: float = FIBRE_DIAMETER
+    friction: float = 0.0
 
     @classmethod
     def from_coefficients(cls, coeffs: Coefficients) -> "ContactLaw":
         """The bead-pair law of a run's calibrated coefficients."""
         return cls(modulus=float(coeffs.contact_modulus),
-                   poisson_ratio=float(coeffs.poisson_ratio))
+                   poisson_ratio=float(coeffs.poisson_ratio),
+                   friction=float(coeffs.friction))
 
     def magnitude(self, distance: np.ndarray) -> np.ndarray:
         overlap = np.clip(self.diameter - np.asarray(distance, dtype=float), 0.0, None)
@@ -78,7 +90,7 @@ class ContactLaw:
         return 0.4 * self.magnitude(distance) * overlap
 
     def forces(self, positions: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """(M, 3) force on bead i from bead j for each pair."""
+        """(M, 3) normal force on bead i from bead j for each pair."""
         delta = positions[i] - positions[j]
         r = np.linalg.norm(delta, axis=1)
         return delta * (self.magnitude(r) / r)[:, None]

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 
 from ..errors import InputError
 from ..lammps import deck as deckmod
-from ..lammps.dumps import PAIR_COLUMNS
+from ..lammps.dumps import PAIR_COLUMNS, TANGENTIAL_COLUMNS
 from ..model.beamtheory import critical_damping_time
 from ..model.hertz import wall_stiffness
 from .parameters import Frame, ProtocolParameters
@@ -77,7 +77,8 @@ NET_FORCE_FIX = "wadsim_net_force"
 #: Steps a hold lasts at least, so that the settle test does not fire on the transient
 #: pause of kinetic energy just after the punch stops.
 MIN_HOLD_STEPS = 200
-STAGE_CODES = {"compaction": 0, "reference": 1, "compression": 2, "relaxed": 3}
+STAGE_CODES = {"compaction": 0, "reference": 1, "compression": 2, "relaxed": 3,
+               "unload": 4, "reload": 5}
 RELAX_DATA = "relaxed.data"
 #: Every frame from ρ0 on is held from the state its ramp ended in, kept in
 #: PREHOLD_RESTART while the frame is made. With ``protocol_check`` it is held a second
@@ -89,7 +90,7 @@ CHECK_THERMO_FILE = "thermo_check.dat"
 CHECK_PREFIX = "check_"
 PREHOLD_RESTART = "prehold.restart"
 #: Stages whose frames the protocol check holds again: the relaxed frame carries no load.
-CHECKED_STAGES = ("reference", "compression")
+CHECKED_STAGES = ("reference", "compression", "unload", "reload")
 #: Checkpoint of frame k, written after the frame is recorded; a run resumes from the
 #: newest one (see :func:`checkpoint_lines`).
 CHECKPOINT = "checkpoint.{:04d}.restart"
@@ -104,11 +105,30 @@ def punch_lines(coeffs, side: float, top_start: float, total_length: float) -> l
     Both punches are ``fix wall/gran/region`` with ``contacts``, whose per-atom array holds
     the force each bead feels from the wall (column 4: f_z); summed, the force on the wall
     is minus that. S = compressive force / L² (nominal stress, initial = lateral area).
+
+    With ``wall_friction`` the lateral walls hold part of the load by friction (the
+    Janssen effect), so the punches no longer agree at equilibrium: the walls report
+    their forces too (``contacts``), and ``v_s_walls`` is the upward force they exert on
+    the wad over L², with S_top = S_bottom + S_walls at rest.
     """
-    return deckmod.template_lines("punches", wall_contact=deckmod.wall_contact(coeffs),
-                                  side=float(side),
-                          top_start=float(top_start), total_length=float(total_length),
-                          area=float(side * side))
+    walls = coeffs.wall_friction > 0
+    lines = deckmod.template_lines(
+        "punches", wall_contact=deckmod.wall_contact(coeffs), side=float(side),
+        top_start=float(top_start), total_length=float(total_length),
+        area=float(side * side), wall_output=" contacts" if walls else "")
+    if walls:
+        lines += ["compute wadsim_walls_fz all reduce sum f_wadsim_wall_x[4] "
+                  "f_wadsim_wall_y[4]",
+                  "variable s_walls equal (c_wadsim_walls_fz[1]+c_wadsim_walls_fz[2])/"
+                  f"{float(side * side):.17g}"]
+    return lines
+
+
+def thermo_columns(coeffs) -> dict[str, str]:
+    """:data:`THERMO_COLUMNS`, and with wall friction the walls' share of the load."""
+    if coeffs.wall_friction > 0:
+        return {**THERMO_COLUMNS, "S_walls_over_Ef": "v_s_walls"}
+    return THERMO_COLUMNS
 
 
 def residual_lines() -> list[str]:
@@ -182,16 +202,20 @@ def relaxation_lines(protocol: ProtocolParameters, coeffs, side: float) -> list[
     return lines
 
 
-def snapshot_lines(header: bool = True, check: bool = False) -> list[str]:
+def snapshot_lines(header: bool = True, check: bool = False,
+                   friction: bool = False, thermo_columns: dict | None = None) -> list[str]:
     """Computes for the per-contact dump: bead pairs within the pair cutoff, with their
-    distance and force (``compute pair/local``) and atom IDs (``property/local``), and the
-    header of the frames table. The ``FRAMES_DIR`` folder must exist (the build makes it)."""
-    lines = ["compute wadsim_pairs all pair/local dist fx fy fz",
+    distance and force (``compute pair/local``; ``fx fy fz`` is the part along the line of
+    centres, and with ``friction`` pair granular's ``p1 p2 p3`` the tangential part) and
+    atom IDs (``property/local``), and the header of the frames table. The ``FRAMES_DIR``
+    folder must exist (the build makes it)."""
+    lines = ["compute wadsim_pairs all pair/local dist fx fy fz"
+             + (" p1 p2 p3" if friction else ""),
              "compute wadsim_pair_ids all property/local patom1 patom2"]
     if header:
         lines.append(f'print "# {" ".join(FRAME_COLUMNS)}" file {FRAMES_FILE} screen no')
         if check:
-            thermo = " ".join({**deckmod.BASE_THERMO, **THERMO_COLUMNS})
+            thermo = " ".join({**deckmod.BASE_THERMO, **(thermo_columns or THERMO_COLUMNS)})
             lines += [f'print "# {" ".join(FRAME_COLUMNS)}" file {CHECK_FRAMES_FILE} '
                       "screen no", f'print "# {thermo}" file {CHECK_THERMO_FILE} screen no']
     return lines
@@ -234,12 +258,15 @@ def atoms_dump_lines(path: str, forces: bool = False) -> list[str]:
 
 
 def record_lines(k: int, code: int, *, check: bool = False, work: str = "v_work",
-                 forces: bool = False) -> list[str]:
+                 forces: bool = False, friction: bool = False) -> list[str]:
     """Append frame ``k`` to the frames table and write its atom and contact snapshots;
     with ``check``, to the protocol check's table and snapshots (:data:`CHECK_FRAMES_FILE`,
     :data:`CHECK_PREFIX`). ``work``: the expression of the top punch's work since the
-    previous checkpoint; ``forces``: the atom snapshots carry each bead's net force."""
+    previous checkpoint; ``forces``: the atom snapshots carry each bead's net force;
+    ``friction``: the contact snapshots carry the tangential forces (:func:`snapshot_lines`
+    must have had it too)."""
     table, prefix = (CHECK_FRAMES_FILE, CHECK_PREFIX) if check else (FRAMES_FILE, "")
+    columns = PAIR_COLUMNS + (TANGENTIAL_COLUMNS if friction else ())
     row = " ".join([str(k), str(code), "$(step)", "$(time:%.17g)", "$(v_gap:%.17g)",
                     "$(v_rho_d2:%.17g)", "$(v_s_top:%.17g)", "$(v_s_bottom:%.17g)",
                     "$(ke:%.17g)", f"$({work}:%.17g)", "$(v_settled)",
@@ -249,9 +276,10 @@ def record_lines(k: int, code: int, *, check: bool = False, work: str = "v_work"
         f'print "{row}" append {table} screen no',
         *atoms_dump_lines(f"{FRAMES_DIR}/{prefix}atoms.{k:04d}.dump", forces),
         f"write_dump all local {FRAMES_DIR}/{prefix}contacts.{k:04d}.dump "
-        "c_wadsim_pair_ids[1] c_wadsim_pair_ids[2] c_wadsim_pairs[1] c_wadsim_pairs[2] "
-        "c_wadsim_pairs[3] c_wadsim_pairs[4] modify format float %.17g "
-        + " ".join(f"colname {n} {name}" for n, name in enumerate(PAIR_COLUMNS, start=1)),
+        "c_wadsim_pair_ids[1] c_wadsim_pair_ids[2] "
+        + " ".join(f"c_wadsim_pairs[{n}]" for n in range(1, 5 + 3 * friction))
+        + " modify format float %.17g "
+        + " ".join(f"colname {n} {name}" for n, name in enumerate(columns, start=1)),
     ]
 
 
@@ -266,12 +294,14 @@ def checkpoint_lines(k: int) -> list[str]:
     return lines
 
 
-def settle_lines(label: str, steps: int, protocol: ProtocolParameters) -> list[str]:
+def settle_lines(label: str, steps: int, protocol: ProtocolParameters,
+                 walls: bool = False) -> list[str]:
     """Hold for at most ``steps``, ending on evidence (``label`` names the hold, unique in
     the deck). The hold ends
 
-    - settled, as soon as punch forces agree within ``force_tolerance``, kinetic energy
-      ≤ ``ke_tolerance`` × F·h (punch force times gap, which exceeds the stored energy
+    - settled, as soon as punch forces agree within ``force_tolerance`` (with ``walls``,
+      the lateral walls' friction share included: S_top = S_bottom + S_walls), kinetic
+      energy ≤ ``ke_tolerance`` × F·h (punch force times gap, which exceeds the stored energy
       ∫F dh by a factor of order n − 1 for S ∼ ρ^n) and the force residual ≤
       ``residual_tolerance`` (checked every 100 steps by ``fix halt``);
     - stalled, when ``stall_fraction`` < 1 and the best residual of the checks made every
@@ -285,12 +315,13 @@ def settle_lines(label: str, steps: int, protocol: ProtocolParameters) -> list[s
     p = protocol
     hold_min = min(MIN_HOLD_STEPS, steps)
     codes = HOLD_ENDS
+    imbalance = "v_s_top - v_s_bottom - v_s_walls" if walls else "v_s_top - v_s_bottom"
     lines = [
         "variable wadsim_hold_start equal $(step)",
         f"variable wadsim_hold_last equal $(step+{steps})",
         *deckmod.run_lines(hold_min),
         "variable settled equal "
-        f'"(abs(v_s_top - v_s_bottom) <= {p.force_tolerance:.17g}*abs(v_s_top) + 1e-12) && '
+        f'"(abs({imbalance}) <= {p.force_tolerance:.17g}*abs(v_s_top) + 1e-12) && '
         f'(ke <= {p.ke_tolerance:.17g}*abs(c_wadsim_top_fz)*v_gap) && '
         f'(v_wadsim_residual <= {p.residual_tolerance:.17g})"',
         "fix wadsim_settle all halt 100 v_settled > 0 error continue message no",
@@ -330,27 +361,32 @@ def settle_lines(label: str, steps: int, protocol: ProtocolParameters) -> list[s
 
 
 def ramp_lines(frame, speed: float) -> list[str]:
-    """Move the top punch down by ``frame.ramp_distance`` at ``speed`` (each frame's setup
-    defines the punch at the previous frame's gap)."""
-    distance = f"{frame.ramp_distance:.17g}"
+    """Move the top punch down by ``frame.ramp_distance`` at ``speed``, or up where it is
+    negative (unloading); each frame's setup defines the punch at the previous frame's
+    gap. ``punch_speed`` is the downward speed, which the punch's work needs."""
+    down = frame.ramp_distance >= 0
+    distance = f"{abs(frame.ramp_distance):.17g}"
+    sign, rate = ("-", f"{speed:.17g}") if down else ("", f"{-speed:.17g}")
     return [
         "variable ramp_t0 equal $(time)",
         f"variable ramp_travel equal {speed:.17g}*(time-v_ramp_t0)",
-        f'variable top_dz equal "-ternary(v_ramp_travel < {distance}, v_ramp_travel, '
+        f'variable top_dz equal "{sign}ternary(v_ramp_travel < {distance}, v_ramp_travel, '
         f'{distance})"',
-        f'variable punch_speed equal "ternary(v_ramp_travel < {distance}, {speed:.17g}, 0)"',
+        f'variable punch_speed equal "ternary(v_ramp_travel < {distance}, {rate}, 0)"',
         *deckmod.run_lines(frame.ramp_steps),
     ]
 
 
-def frame_lines(frame, speed: float, protocol: ProtocolParameters) -> list[str]:
+def frame_lines(frame, speed: float, protocol: ProtocolParameters,
+                friction: bool = False, walls: bool = False) -> list[str]:
     """Ramp the top punch to the frame's gap (:func:`ramp_lines`); hold it until the frame
     settles, or for ``frame.hold_steps`` (:func:`settle_lines`); then record the frame
     (row, atoms, contacts)."""
     return [
         *ramp_lines(frame, speed),
-        *settle_lines(f"wadsim_hold_{frame.index}", frame.hold_steps, protocol),
-        *record_lines(frame.index, STAGE_CODES[frame.stage], forces=protocol.dump_forces),
+        *settle_lines(f"wadsim_hold_{frame.index}", frame.hold_steps, protocol, walls),
+        *record_lines(frame.index, STAGE_CODES[frame.stage], forces=protocol.dump_forces,
+                      friction=friction),
     ]
 
 
@@ -431,9 +467,11 @@ def _setup_blocks(protocol: ProtocolParameters, coeffs, side: float, top_start: 
         ("walls and punches", punch_lines(coeffs, side, top_start, total_length), ""),
         ("relaxation", relaxation_lines(p, coeffs, side), ""),
         ("integrator", deckmod.integrator_lines(coeffs), ""),
-        ("snapshots", snapshot_lines(header=first, check=check), ""),
+        ("snapshots", snapshot_lines(header=first, check=check,
+                                     friction=coeffs.friction > 0,
+                                     thermo_columns=thermo_columns(coeffs)), ""),
         ("output", deckmod.thermo_lines(
-            p.thermo_every, THERMO_COLUMNS,
+            p.thermo_every, thermo_columns(coeffs),
             append=not first or thermo_file != deckmod.THERMO_FILE, file=thermo_file), ""),
         ("guards", deckmod.guard_lines(min(p.thermo_every, 100)) + _overlap_guard(coeffs)
          + energy_guard_lines(wall_stiffness(coeffs), energy_floor), ""),
@@ -475,9 +513,11 @@ def _restart_blocks(protocol: ProtocolParameters, coeffs, side: float, total_len
         blocks += [
             *setup(check, "protocol check", CHECK_THERMO_FILE),
             ("protocol check: hold", [
-                *settle_lines(f"wadsim_hold_{k}_check", frame.hold_steps, check),
+                *settle_lines(f"wadsim_hold_{k}_check", frame.hold_steps, check,
+                              coeffs.wall_friction > 0),
                 *record_lines(k, STAGE_CODES[frame.stage], check=True,
-                              work="v_wadsim_ramp_work", forces=protocol.dump_forces),
+                              work="v_wadsim_ramp_work", forces=protocol.dump_forces,
+                              friction=coeffs.friction > 0),
                 *reset_account, "clear"],
              f"frame {k} held with relaxation {check.relaxation!r}")]
     return blocks + setup(protocol, "hold")
@@ -525,14 +565,16 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
             blocks.append((name + ": ramp", ramp_lines(frame, p.punch_speed), ""))
             blocks += _restart_blocks(p, coeffs, side, total_length, frame, energy_floor)
             blocks.append((name + ": hold", [
-                *settle_lines(f"wadsim_hold_{k}", frame.hold_steps, p),
+                *settle_lines(f"wadsim_hold_{k}", frame.hold_steps, p,
+                              coeffs.wall_friction > 0),
                 *record_lines(k, STAGE_CODES[frame.stage], work="v_wadsim_ramp_work",
-                              forces=p.dump_forces),
+                              forces=p.dump_forces, friction=coeffs.friction > 0),
                 f"shell rm {PREHOLD_RESTART}"], ""))
             if p.protocol_check:
                 steps += frame.hold_steps
         else:
-            blocks.append((name, frame_lines(frame, p.punch_speed, p), ""))
+            blocks.append((name, frame_lines(frame, p.punch_speed, p, coeffs.friction > 0,
+                                             coeffs.wall_friction > 0), ""))
         if frame.stage == "reference":
             blocks.append(("reference restart",
                            [f"write_restart {REFERENCE_RESTART}"], ""))
@@ -549,9 +591,11 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
                        _setup_blocks(protocol, coeffs, side, gap, total_length,
                                      energy_floor=energy_floor, data_file=RELAX_DATA)]
             blocks.append((f"relax {it + 1}", settle_lines(
-                f"wadsim_hold_{k}_relax{it + 1}", relax_hold, p), ""))
+                f"wadsim_hold_{k}_relax{it + 1}", relax_hold, p,
+                coeffs.wall_friction > 0), ""))
         blocks.append(("relaxed reference", record_lines(
-            k, STAGE_CODES["relaxed"], forces=p.dump_forces), ""))
+            k, STAGE_CODES["relaxed"], forces=p.dump_forces,
+            friction=coeffs.friction > 0), ""))
         blocks.append(("checkpoint", checkpoint_lines(k), ""))
         units.append(_Unit(k, blocks, p.relax_iterations * relax_hold))
     return units

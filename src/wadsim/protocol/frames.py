@@ -20,7 +20,7 @@ _HOLD_ENDS = {code: name for name, code in HOLD_ENDS.items()}
 _LATER_COLUMNS = ("force_residual", "hold_steps", "hold_end")
 
 #: Columns of the frames table, in order.
-FRAMES_TABLE_COLUMNS = ("frame", "stage", "step", "t_over_tau", "h_over_d", "rho_d2",
+FRAMES_TABLE_COLUMNS = ("frame", "stage", "cycle", "step", "t_over_tau", "h_over_d", "rho_d2",
                         "S_top_over_Ef", "S_bottom_over_Ef", "ke_over_Efd3", "work_over_Efd3",
                         "elastic_energy_over_Efd3", "settled", "force_mismatch",
                         "force_residual", "hold_steps", "hold_end")
@@ -33,7 +33,8 @@ def frames_table(raw: pd.DataFrame, side: float) -> pd.DataFrame:
     """The recorded frames as a tidy table (one row per frame, :data:`FRAMES_TABLE_COLUMNS`)
     from the raw rows the deck wrote and the box side L [d].
 
-    Added: ``stage`` (name of the stage code); ``hold_end`` as a name (:data:`HOLD_ENDS`;
+    Added: ``stage`` (name of the stage code); ``cycle``, the unload–reload cycle a frame
+    belongs to (0 for the monotonic loading, 1 from the first unloading on); ``hold_end`` as a name (:data:`HOLD_ENDS`;
     missing, with ``force_residual`` and ``hold_steps``, in folders written before they
     were recorded); ``force_mismatch`` |S_top − S_bottom|/|S_top|;
     ``elastic_energy_over_Efd3``, the stored energy as the quasi-static punch work ∫F dh
@@ -50,6 +51,7 @@ def frames_table(raw: pd.DataFrame, side: float) -> pd.DataFrame:
             table[name] = np.nan
     table["frame"] = table["frame"].astype(int)
     table["stage"] = table.pop("stage_code").map(_STAGES)
+    table["cycle"] = cycle_numbers(table["stage"].to_numpy())
     table["hold_end"] = table["hold_end"].map(_HOLD_ENDS)
     table["settled"] = table["settled"].astype(bool)
     top, bottom = table["S_top_over_Ef"], table["S_bottom_over_Ef"]
@@ -64,6 +66,15 @@ def frames_table(raw: pd.DataFrame, side: float) -> pd.DataFrame:
         steps[: start[0] + 1] = 0.0
     table["elastic_energy_over_Efd3"] = np.cumsum(steps)
     return table[list(FRAMES_TABLE_COLUMNS)]
+
+
+def cycle_numbers(stages: np.ndarray) -> np.ndarray:
+    """The cycle of each frame: how many unloadings have begun by it (a frame of stage
+    ``unload`` after one of another stage begins one)."""
+    stages = np.asarray(stages)
+    unload = stages == "unload"
+    begins = unload & ~np.concatenate([[False], unload[:-1]])
+    return np.cumsum(begins).astype(int)
 
 
 def transmission(table: pd.DataFrame) -> np.ndarray:

@@ -60,8 +60,8 @@ class ProtocolParameters:
         The same for the holds before ρ0; it replaces ``compaction_relax_steps``.
         Range [0, 1e9].
     force_tolerance : float
-        Settled when |S_top − S_bottom| ≤ this · |S_top| (plus 1e-12 for unloaded frames).
-        Range (0, 1].
+        Settled when |S_top − S_bottom| ≤ this · |S_top| (plus 1e-12 for unloaded frames;
+        with wall friction S_bottom + S_walls, the walls' share). Range (0, 1].
     ke_tolerance : float
         Settled when the kinetic energy ≤ this · F·h (top punch force times gap, a scale of
         the stored elastic energy). Range (0, 1].
@@ -113,6 +113,17 @@ class ProtocolParameters:
         Range [1, 100].
     thermo_every : int
         Steps between rows of the raw thermo file. Range [1, 1e7].
+    n_cycles : int
+        Unload–reload cycles after ρ_max (stages ``unload`` and ``reload``). The top punch
+        goes back up to the gap of ``unload_strain_fraction`` and down to ρ_max again,
+        ``n_cycles`` times, with ``cycle_frames`` frames on each branch; 0 (the default) is
+        the paper's monotonic compression. Range [0, 100].
+    unload_strain_fraction : float
+        Each unloading stops where the strain from ρ0, 1 − h/h0, is this fraction of its
+        largest value (0: back to ρ0's gap). Range [0, 1).
+    cycle_frames : int
+        Frames on each unloading and each reloading branch, evenly spaced in the punch gap.
+        Range [1, 1000].
     dump_forces : bool
         The atom snapshots also carry each bead's net force ``fx fy fz`` [E_f·d²]. It is
         the undamped force the frame leaves unbalanced (the force residual sums it), for a
@@ -140,6 +151,9 @@ class ProtocolParameters:
     drag_time: float = 0.0
     relax_iterations: int = 5
     thermo_every: int = 500
+    n_cycles: int = 0
+    unload_strain_fraction: float = 0.0
+    cycle_frames: int = 4
     dump_forces: bool = False
 
     def __post_init__(self) -> None:
@@ -188,6 +202,10 @@ class ProtocolParameters:
                              f"{drag:g}")
         check_int("relax_iterations", self.relax_iterations, 1, 100)
         check_int("thermo_every", self.thermo_every, 1, 10**7)
+        check_int("n_cycles", self.n_cycles, 0, 100)
+        object.__setattr__(self, "unload_strain_fraction", check_range(
+            "unload_strain_fraction", self.unload_strain_fraction, 0.0, 1.0, hi_open=True))
+        check_int("cycle_frames", self.cycle_frames, 1, 1000)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -220,7 +238,8 @@ class Frame:
     """One recorded state: index, stage, target density and punch gap, step counts."""
 
     index: int
-    stage: str           # "compaction" (towards ρ0), "reference" (at ρ0), "compression"
+    stage: str           # "compaction" (towards ρ0), "reference" (at ρ0), "compression",
+                         # "unload", "reload" (the cycles after ρ_max)
     density: float       # ρ·d²
     gap: float           # punch gap h [d]
     ramp_distance: float # punch travel from the previous frame [d]
@@ -251,11 +270,28 @@ def schedule(total_length: float, side: float, start_gap: float, reference_densi
     per_step = protocol.punch_speed * timestep
     densities = [(r, "compaction") for r in before] + \
         [(r, "reference" if k == 0 else "compression") for k, r in enumerate(after)]
-    for k, (rho, stage) in enumerate(densities):
-        gap = gap_for_density(total_length, side, rho)
-        travel = gap_prev - gap
+    gaps = [(gap_for_density(total_length, side, r), stage, r) for r, stage in densities]
+    gaps += [(h, stage, total_length / (side * side * h)) for h, stage in cycle_gaps(
+        gaps[-1][0], gap_for_density(total_length, side, rho0), protocol)]
+    for k, (gap, stage, rho) in enumerate(gaps):
+        travel = gap_prev - gap          # negative while unloading
         frames.append(Frame(k, stage, float(rho), float(gap), float(travel),
-                            int(math.ceil(travel / per_step)),
+                            int(math.ceil(abs(travel) / per_step)),
                             protocol.hold_steps(stage, timestep)))
         gap_prev = gap
     return frames
+
+
+def cycle_gaps(gap_max: float, gap0: float, protocol: ProtocolParameters) \
+        -> list[tuple[float, str]]:
+    """Punch gaps and stages of the unload–reload cycles after ρ_max (gap ``gap_max``):
+    each unloading goes up to h_u = h_max + (1 − f)·(h0 − h_max), f the
+    ``unload_strain_fraction`` (the strain 1 − h/h0 is then f times its largest value),
+    and each reloading back down to h_max, ``cycle_frames`` frames evenly spaced in h on
+    each branch."""
+    p = protocol
+    gap_unload = gap_max + (1.0 - p.unload_strain_fraction) * (gap0 - gap_max)
+    up = np.linspace(gap_max, gap_unload, p.cycle_frames + 1)[1:]
+    down = np.linspace(gap_unload, gap_max, p.cycle_frames + 1)[1:]
+    branch = [(float(h), "unload") for h in up] + [(float(h), "reload") for h in down]
+    return branch * p.n_cycles

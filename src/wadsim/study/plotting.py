@@ -231,6 +231,38 @@ def plot_study_stress(cases, ax=None, fits=None, delta: bool = False):
     return _log_log(ax, r"$(S - S(\rho_0))/E_f$" if delta else "$S/E_f$", fontsize=7)
 
 
+def plot_study_cycles(cases, ax=None):
+    """S/E_f (top punch) against ρ·d² along every run's whole path, unload–reload cycles
+    included: loading solid, unloading dashed, reloading dotted, one colour per case,
+    hollow where a frame did not settle. A loop that encloses area dissipated energy
+    (``cycles.csv`` gives it, from the loop in S and the punch gap)."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5.5, 4.5))
+    styles = {"unload": "--", "reload": ":"}
+    for k, case in enumerate(cases):
+        colour = f"C{k % 10}"
+        for n, path in enumerate(case.paths):
+            # Each branch is drawn from the frame before it, so that the path is unbroken.
+            branch = np.where(path["stage"].isin(list(styles)), path["stage"], "loading")
+            starts = np.flatnonzero(np.r_[True, branch[1:] != branch[:-1]])
+            for a, b in zip(starts, [*starts[1:], len(path)]):
+                part = path.iloc[max(a - 1, 0):b]
+                ax.plot(part["rho_d2"], part["S_top_over_Ef"], color=colour,
+                        linestyle=styles.get(branch[a], "-"), linewidth=1.2,
+                        label=case.label if n == 0 and a == 0 else None)
+            settled = path["settled"].astype(bool).to_numpy()
+            ax.scatter(path["rho_d2"], path["S_top_over_Ef"], s=14,
+                       facecolors=np.where(settled, colour, "none"), edgecolors=colour)
+    ax.plot([], [], color="0.4", linestyle="--", label="unloading")
+    ax.plot([], [], color="0.4", linestyle=":", label="reloading")
+    ax.set_xlabel(r"$\rho d^2$")
+    ax.set_ylabel(r"$S_\mathrm{top}/E_f$")
+    ax.legend(fontsize=7)
+    return ax
+
+
 def _mark_reference(ax, case, colour) -> None:
     """Vertical lines at the case's ρ0 (dotted) and at the load-bearing onset it was set
     from (dash-dotted), if it was, in the case's colour; a density already marked on

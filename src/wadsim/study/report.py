@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..analysis.cycles import CYCLE_COLUMNS, CYCLE_STAGES, cycles_table
 from ..analysis.scaling import (combine_realizations, detect_regimes, fit_power_law,
                                 fit_stress, local_slopes)
 from ..errors import FileFormatError, InputError
@@ -31,6 +32,7 @@ from ..rundir import RESULTS_CSV, RunDir
 #: Local slopes are fitted over this many consecutive frames.
 SLOPE_WINDOW = 3
 FITS_CSV = "fits.csv"
+CYCLES_CSV = "cycles.csv"
 CURVES_CSV = "curves.csv"
 #: The mechanism's columns of results.csv the report combines and draws (Fig. M).
 MECHANISM_COLUMNS = ("nonaffinity", "nonaffinity_load", "orientation_zz", "orientation_max",
@@ -57,6 +59,11 @@ class Case:
     table: pd.DataFrame
     provenance: list[dict] = field(default_factory=list)   # one per run, in order
     onset: float | None = None    # the load-bearing onset ρ0 was set from, if it was
+    #: Each run's frames from the start frame on, cycles included (``paths``), and its
+    #: unload–reload cycles (:func:`wadsim.analysis.cycles.cycles_table`, with ``run``).
+    paths: list[pd.DataFrame] = field(default_factory=list)
+    cycles: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(
+        columns=["run", *CYCLE_COLUMNS]))
 
 
 #: Columns of results.csv the report reads.
@@ -77,7 +84,8 @@ def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
     record = run_dir.record()
     onset = (record.onset or {}).get("density")
     return run_dir.scene().to_flat(), table, {**asdict(record.provenance),
-                                              "onset_density": onset}
+                                              "onset_density": onset,
+                                              "area_d2": record.side ** 2}
 
 
 def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
@@ -113,13 +121,17 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
         scene = members[0][1]
         reference, rho0 = scene["reference"], float(scene["reference_density"])
         start = "relaxed" if reference == "relaxed" else "reference"
-        tables = []
-        for out, _, table, _ in members:
+        tables, paths, cycles = [], [], []
+        for out, _, table, provenance in members:
             stages = table["stage"].to_numpy()
             if start not in stages:
                 raise FileFormatError(f"{out}/results.csv has no '{start}' frame")
-            tables.append(table.iloc[int(np.flatnonzero(stages == start)[0]):]
-                          .reset_index(drop=True))
+            path = table.iloc[int(np.flatnonzero(stages == start)[0]):].reset_index(drop=True)
+            paths.append(path)
+            if "cycle" in path:
+                cycles.append(cycles_table(path, provenance["area_d2"]).assign(run=str(out)))
+            # The fits and Figs. 2 and 4 are of the monotonic loading.
+            tables.append(path[~path["stage"].isin(CYCLE_STAGES)].reset_index(drop=True))
         tables = [t.assign(transmission=transmission(t), settled=t["settled"].astype(float))
                   for t in tables]
         combined = combine_realizations(tables, ["lc_over_d", "lc_geom_over_d", "S_over_Ef",
@@ -142,8 +154,10 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
         combined = combined[keep].reset_index(drop=True)
         onsets = [m[3]["onset_density"] for m in members]
         onset = None if None in onsets else float(np.mean(onsets))
+        cycles = pd.concat(cycles, ignore_index=True) if cycles else None
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
-                          [m[3] for m in members], onset))
+                          [m[3] for m in members], onset, paths,
+                          *([] if cycles is None else [cycles[["run", *CYCLE_COLUMNS]]])))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
 
 
@@ -329,6 +343,15 @@ def summary(cases: list[Case], fits: pd.DataFrame) -> str:
                 lines.append(f"  protocol check: the {what} of {int(flag.sum())} of "
                              f"{len(case.table)} frames differs between relaxation methods "
                              "by more than between realizations")
+        for cycle, group in case.cycles.groupby("cycle"):
+            mean = group.mean(numeric_only=True)
+            lines.append(
+                f"  cycle {cycle}: dissipated {mean['dissipated_energy_over_Efd3']:.3g} "
+                f"E_f·d³ (loss factor {mean['loss_factor']:.3g}), set at rho·d² "
+                f"{mean['rho_set_d2']:.4g} after unloading "
+                f"({int(group['rho_set_d2'].notna().sum())} of {len(group)} runs set); "
+                f"closure {mean['closure']:+.1%} (S back at rho_max over S before; a loop "
+                "that does not close holds a change of stored energy)")
         if case.onset is not None:
             lines.append(f"  rho0·d² {case.rho0:.4g} = {case.rho0 / case.onset:.3g} x the "
                          f"measured load-bearing onset {case.onset:.4g}")
@@ -354,8 +377,11 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     ``curves.csv``, ``runs.csv`` (the runs used and their provenance), ``summary.txt``,
     ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}``, ``fig4_delta_stress.{png,pdf}``
     (ΔS = S − S(ρ0), what the stress law fits), ``figm_mechanism.{png,pdf}``
-    (nonaffinity, orientation and contact formation against ρ) and, with
-    ``experiment``, ``fig5_experiment``; returns the fits table. ``settled_only``,
+    (nonaffinity, orientation and contact formation against ρ), for runs with
+    unload–reload cycles ``cycles.csv`` (dissipated energy and set density of every
+    cycle) and ``figc_cycles`` (the S(ρ) loops), and, with ``experiment``,
+    ``fig5_experiment``; returns the fits table. Fits and Figs. 2 and 4 use the
+    monotonic loading only. ``settled_only``,
     ``load_bearing_only``: fit and draw only the frames that settled in every
     realization, or those from the load-bearing density on (see :func:`load_cases`)."""
     import matplotlib
@@ -363,8 +389,8 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plotting import (plot_experiment, plot_study_lc, plot_study_mechanism,
-                           plot_study_stress)
+    from .plotting import (plot_experiment, plot_study_cycles, plot_study_lc,
+                           plot_study_mechanism, plot_study_stress)
 
     if not outs:
         raise InputError("report needs at least one run folder")
@@ -377,6 +403,10 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
                ("fig4_delta_stress", lambda: plot_study_stress(cases, fits=fits,
                                                                delta=True)),
                ("figm_mechanism", lambda: plot_study_mechanism(cases)[0])]
+    cycles = pd.concat([c.cycles.assign(case=c.label) for c in cases if len(c.cycles)],
+                       ignore_index=True) if any(len(c.cycles) for c in cases) else None
+    if cycles is not None:
+        figures.append(("figc_cycles", lambda: plot_study_cycles(cases)))
     if experiment is not None:
         data, rows = experiment_fits(experiment, experiment_ranges or [])
         fits = pd.concat([fits, rows], ignore_index=True)
@@ -395,6 +425,8 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
                   CURVES_CSV: curves(cases).to_csv(index=False),
                   RUNS_CSV: runs_table(cases).to_csv(index=False),
                   SUMMARY_TXT: summary(cases, fits) + "\n"}
+        if cycles is not None:
+            tables[CYCLES_CSV] = cycles[["case", "run", *CYCLE_COLUMNS]].to_csv(index=False)
         for name, text in tables.items():
             (staging / name).write_text(text)
         for path in sorted(staging.iterdir()):

@@ -29,7 +29,8 @@ from ..lammps.datafile import write_data
 from ..errors import LammpsRunError
 from ..fibres.geometry import sine_crimp
 from ..model.calibration import Coefficients, ModelParameters, calibrate
-from ..model.hertz import crossed_fibre_force
+from ..model.hertz import (BEAD_PAIR_RADIUS, BEAD_WALL_RADIUS, crossed_fibre_force,
+                           mindlin_stiffness)
 from ..lammps.runner import run_deck
 from ..fibres.wad import Wad
 
@@ -37,6 +38,21 @@ BEAM_TOLERANCE = 0.03
 HERTZ_TOLERANCE = 0.10
 BUCKLING_TOLERANCE = 0.05
 ENERGY_TOLERANCE = 1e-3
+#: Friction scenes: μ, the overlap the contacts are held at [d], and the drag cycle's
+#: period [time units] (slow: the drag speed is ~1e-3 of the contact's sound speed).
+FRICTION_MU, FRICTION_OVERLAP, FRICTION_PERIOD = 0.5, 0.01, 200.0
+#: The sliding force is capped at μ·F_n exactly (LAMMPS rescales the spring to the cap),
+#: so only rounding separates them.
+SLIP_TOLERANCE = 1e-6
+#: Mindlin's k_t from the first samples of the drag: the velocity-Verlet lag of one
+#: sample (~1e-3 of the stroke) and the sampling of the slope.
+STICK_TOLERANCE = 0.01
+#: The work of a closed drag cycle against the spring–slider's parallelogram: the
+#: tangential spring's history trails the imposed motion by about a step, a phase lag of
+#: ω·dt = 2π·dt/T (1.6e-3 at b = d/2, 3.1e-3 at b = d), which opens a loop of that
+#: relative area even where the contact sticks (measured: 0.6e-3 and 1.2e-3; the sliding
+#: loops 1.0e-3 and 1.9e-3 above theory).
+DISSIPATION_TOLERANCE = 5e-3
 #: Crimp of the verification fibres [d]: amplitude and wavelength as in the issue.
 CRIMP_AMPLITUDE, CRIMP_WAVELENGTH = 0.5, 10.0
 #: Length of the beam scenes [d].
@@ -356,6 +372,117 @@ def fibre_on_wall(coeffs: Coefficients, workdir: Path) -> list[Check]:
     return checks
 
 
+def _drag(workdir: Path, name: str, coeffs: Coefficients, fibres: list[np.ndarray],
+          lines: list[str], amplitude: float, distance: float | None) -> pd.DataFrame:
+    """Two periods of x = A·sin(2πt/T) for group ``mover`` (the scene's ``lines`` define
+    it and computes ``ft``, ``fn`` of the force it feels): at a fixed height, or, with
+    ``distance`` D, on the circle that keeps its contact's centre distance at D (z drops
+    by D − √(D² − x²)). Returns the thermo, one row per 5 steps."""
+    omega = 2 * math.pi / FRICTION_PERIOD
+    if distance is None:
+        z, vz = "0.0", "0.0"
+    else:
+        z = f"sqrt({distance:.17g}^2-v_px^2)-{distance:.17g}"
+        vz = f"-v_px*v_vx/sqrt({distance:.17g}^2-v_px^2)"
+    steps = int(math.ceil(2 * FRICTION_PERIOD / coeffs.timestep))
+    motion = [f"variable px equal {amplitude:.17g}*sin({omega:.17g}*time)",
+              f"variable vx equal {amplitude * omega:.17g}*cos({omega:.17g}*time)",
+              f"variable pz equal {z}", f"variable vz equal {vz}", "variable zero equal 0.0",
+              "fix drive mover move variable v_px v_zero v_pz v_vx v_zero v_vz"]
+    return _run(workdir, name, fibres, coeffs, [*lines, *motion],
+                {"x": "v_px", "ft": "v_ft", "fn": "v_fn"}, steps, integrate=None,
+                thermo_every=5)
+
+
+def _friction_checks(scene: str, coeffs: Coefficients, thermo: pd.DataFrame, mu: float,
+                     normal: float, stiffness: float, amplitude: float,
+                     stick: pd.DataFrame) -> list[Check]:
+    """Coulomb slip, Mindlin stick and the dissipation of a closed cycle of one drag."""
+    t, x, ft = thermo["time"].to_numpy(), thermo["x"].to_numpy(), thermo["ft"].to_numpy()
+    cap = mu * normal
+    # Virgin loading from x = 0: elastic until x = μN/k_t; the samples below half of it.
+    early = (t < FRICTION_PERIOD / 4) & (np.abs(ft) < 0.5 * cap) & (x > 0)
+    slope = float(np.polyfit(x[early], -ft[early], 1)[0])
+    cycle = t >= FRICTION_PERIOD - 1e-9          # the second, steady cycle
+    work = float(np.trapezoid(-ft[cycle], x[cycle]))
+    slip = 4 * cap * (amplitude - cap / stiffness)
+    small = float(stick["x"].abs().max())
+    stick_work = float(np.trapezoid(-stick["ft"].to_numpy(), stick["x"].to_numpy()))
+    return [
+        _check(scene, "sliding force / (mu N)", coeffs, 1.0,
+               float(np.abs(ft).max()) / cap, SLIP_TOLERANCE,
+               f"mu = {mu:g}, N = {normal:.4g} E_f d^2 at overlap {FRICTION_OVERLAP:g} d"),
+        _check(scene, "stick stiffness k_t [E_f d]", coeffs, stiffness, slope,
+               STICK_TOLERANCE, "Mindlin 8 G* sqrt(R delta), from the virgin loading"),
+        _check(scene, "work of a closed drag cycle [E_f d^3]", coeffs, slip, work,
+               DISSIPATION_TOLERANCE, "theory: mu N x the sliding path, "
+               "4 mu N (A - mu N / k_t)"),
+        Check(scene, "stick below mu N: cycle work / (4 mu N A)", coeffs.bead_spacing,
+              coeffs.representation, 0.0, abs(stick_work) / (4 * cap * small),
+              DISSIPATION_TOLERANCE,
+              bool(abs(stick_work) <= DISSIPATION_TOLERANCE * 4 * cap * small
+                   and float(stick["ft"].abs().max()) < cap),
+              f"a drag of amplitude {small:.3g} d < mu N / k_t stays stuck: "
+              "no slip, no dissipation"),
+    ]
+
+
+def friction(coeffs: Coefficients, workdir: Path) -> list[Check]:
+    """Coulomb friction of a fibre on a punch and of two crossed fibres, μ = 0.5: each
+    contact held at overlap δ (constant normal force N) and dragged back and forth by
+    A = 2.5·μN/k_t, twice. The tangential force rises with Mindlin's stiffness
+    k_t = 8·G*·√(R·δ), slides at μ·N, and a closed cycle dissipates μ·N times the
+    sliding path, 4·μN·(A − μN/k_t); a drag of ½·μN/k_t sticks and dissipates nothing.
+    On the punch (``fix wall/gran/region``, as the compression's) the fibre slides along
+    x; the crossed fibres keep their centre distance on a circle, and forces are taken
+    along and across the line of centres."""
+    mu = FRICTION_MU
+    fc = Coefficients(**{**coeffs.to_dict(), "friction": mu, "wall_friction": mu})
+    b, delta = coeffs.bead_spacing, FRICTION_OVERLAP
+    checks = []
+    # A fibre along y on the punch z = 0, every bead pressed by δ.
+    n = int(round(5.0 / b)) + 1
+    chain = _straight(n, b)[:, [1, 0, 2]] + [0, 0, 0.5 - delta]
+    normal = n * crossed_fibre_force(delta, coeffs.poisson_ratio, coeffs.wall_modulus)
+    k_t = n * float(mindlin_stiffness(delta, BEAD_WALL_RADIUS, coeffs.wall_modulus,
+                                      coeffs.poisson_ratio))
+    wall = ["group mover type 1", "region floor plane 0 0 0 0 0 1 side in",
+            f"fix floor all wall/gran/region {deckmod.wall_contact(fc)} region floor contacts",
+            "compute floor_fx all reduce sum f_floor[2]",
+            "compute floor_fz all reduce sum f_floor[4]",
+            "variable ft equal c_floor_fx", "variable fn equal c_floor_fz"]
+    amplitude = 2.5 * mu * normal / k_t
+    runs = [_drag(workdir, f"friction_wall_b{b:g}_{k}", fc, [chain], wall, a, None)
+            for k, a in enumerate((amplitude, 0.5 * mu * normal / k_t))]
+    checks += _friction_checks("friction on a punch", coeffs, runs[0], mu, normal, k_t,
+                               amplitude, runs[1])
+    # Two fibres crossing at right angles, bead on bead at the crossing: the top one
+    # (along y) is dragged along the bottom one (along x).
+    m = 2 * int(round(3.0 / b)) + 1
+    mid = m // 2
+    bottom = _straight(m, b) - [mid * b, 0, 0]
+    top = _straight(m, b)[:, [1, 0, 2]] - [0, mid * b, 0] + [0, 0, 1.0 - delta]
+    normal = crossed_fibre_force(delta, coeffs.poisson_ratio, coeffs.wall_modulus)
+    k_t = float(mindlin_stiffness(delta, BEAD_PAIR_RADIUS, coeffs.contact_modulus,
+                                  coeffs.poisson_ratio))
+    # The force on the top fibre along the line of centres (x, z) and across it.
+    pair = [f"group mover id {m + 1}:{2 * m}",
+            "compute top_fx mover reduce sum fx", "compute top_fz mover reduce sum fz",
+            f"variable cz equal sqrt({1 - delta:.17g}^2-v_px^2)",
+            f'variable fn equal "(c_top_fx*v_px + c_top_fz*v_cz)/{1 - delta:.17g}"',
+            f'variable ft equal "(c_top_fx*v_cz - c_top_fz*v_px)/{1 - delta:.17g}"']
+    amplitude = 2.5 * mu * normal / k_t
+    runs = [_drag(workdir, f"friction_pair_b{b:g}_{k}", fc, [bottom, top], pair, a,
+                  1.0 - delta) for k, a in enumerate((amplitude, 0.5 * mu * normal / k_t))]
+    measured_n = float(runs[0]["fn"].iloc[0])
+    checks.append(_check("friction between fibres", "normal force held [E_f d^2]", coeffs,
+                         normal, measured_n, HERTZ_TOLERANCE,
+                         "the bead pair at the crossing, bead-aligned"))
+    checks += _friction_checks("friction between fibres", coeffs, runs[0], mu, measured_n,
+                               k_t, amplitude, runs[1])
+    return checks
+
+
 def energy_conservation(coeffs: Coefficients, workdir: Path) -> list[Check]:
     """Free straight fibre set vibrating by a half-sine transverse velocity, no damping,
     5000 steps: drift of ke + pe relative to the vibration energy. Only the ``angle`` representation
@@ -410,6 +537,7 @@ SCENES: dict[str, Callable[[Coefficients, Path], list[Check]]] = {
     "euler_buckling": euler_buckling,
     "crossed_fibres": crossed_fibres,
     "fibre_on_wall": fibre_on_wall,
+    "friction": friction,
     "energy_conservation": energy_conservation,
     "stable_timestep": stable_timestep,
 }
