@@ -143,3 +143,20 @@ def test_data_file_roundtrips_through_lammps_and_mdanalysis(tmp_path, representa
     np.testing.assert_allclose(back.atoms.positions[order], ours.atoms.positions, atol=1e-5)
     assert len(back.bonds) == len(ours.bonds) == wad.n_beads - wad.n_fibres
     np.testing.assert_array_equal(back.atoms.resids[order], wad.fibre_id + 1)
+
+
+def test_a_frictionless_scene_adds_no_friction_command(tmp_path):
+    # μ = μ_wall = 0 must be the frictionless deck of before friction existed: no contact
+    # history, no wall output, no tangential columns, no walls' share in the settle test.
+    from wadsim.builder import build
+    from wadsim.scene import Scene
+
+    build(Scene.preset("smoke"), tmp_path / "plain")
+    build(Scene.preset("smoke").with_settings(["friction=0.2", "wall_friction=0.1"]),
+          tmp_path / "rough")
+    plain = (tmp_path / "plain" / "in.wad").read_text()
+    rough = (tmp_path / "rough" / "in.wad").read_text()
+    for marker in ("mindlin", " p1 p2 p3", "s_walls", "ftx_over_Efd2", "wadsim_walls_fz"):
+        assert marker not in plain
+        assert marker in rough
+    assert "xplane 0 20.0 contacts" not in plain and "xplane 0 20.0 contacts" in rough

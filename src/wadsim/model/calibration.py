@@ -57,11 +57,11 @@ TIMESTEP_FRACTION = 0.1
 #: touch, so 4b > d, with a margin for bending (overlap needs curvature radius < ~0.6 d at
 #: b = 0.3 d).
 #: The default timestep is this much shorter with friction (``friction`` or
-#: ``wall_friction`` above 0). Measured at b = d/2 (docs/friction.md): smoke wads with
-#: μ = μ_wall = 0.3 and a denser one with 0.4 had a bead driven into another during a
-#: ramp, at ρ·d² 0.30–0.34, in four of four runs at 0.1·b; at 0.05·b both scenes ran
-#: (one smoke seed failed later, at 0.39, where the contacts approach the limit of a
-#: sound Hertz overlap); halving the punch speed instead also ran.
+#: ``wall_friction`` above 0). Measured on smoke-scale wads at b = d (docs/friction.md):
+#: with μ = μ_wall = 0.3, and a denser wad at 0.4, a bead was driven into another during a
+#: ramp at ρ·d² 0.30–0.34 in four of four runs at 0.1·b (runs that stopped at 0.294 went
+#: through); at 0.05·b both scenes ran on (one smoke seed stopped later, at 0.39, where
+#: the contacts approach the limit of a sound Hertz overlap). It costs 1.3× per run.
 FRICTION_TIMESTEP_FACTOR = 0.5
 MIN_BEAD_SPACING = 0.3
 MAX_BEAD_SPACING = 1.0

@@ -345,13 +345,16 @@ def summary(cases: list[Case], fits: pd.DataFrame) -> str:
                              "by more than between realizations")
         for cycle, group in case.cycles.groupby("cycle"):
             mean = group.mean(numeric_only=True)
+            set_runs = int(group["rho_set_d2"].notna().sum())
+            unloaded = (group["S_unloaded_over_Ef"] / group["S_max_over_Ef"]).mean()
+            setting = (f"set at rho·d² {mean['rho_set_d2']:.4g} ({set_runs} of {len(group)} "
+                       "runs)" if set_runs else
+                       f"still pressing at the end of unloading ({unloaded:.1%} of S_max)")
             lines.append(
                 f"  cycle {cycle}: dissipated {mean['dissipated_energy_over_Efd3']:.3g} "
-                f"E_f·d³ (loss factor {mean['loss_factor']:.3g}), set at rho·d² "
-                f"{mean['rho_set_d2']:.4g} after unloading "
-                f"({int(group['rho_set_d2'].notna().sum())} of {len(group)} runs set); "
-                f"closure {mean['closure']:+.1%} (S back at rho_max over S before; a loop "
-                "that does not close holds a change of stored energy)")
+                f"E_f·d³ (loss factor {mean['loss_factor']:.3g}), {setting}; closure "
+                f"{mean['closure']:+.1%} (S back at rho_max over S before; a loop that does "
+                "not close holds a change of stored energy)")
         if case.onset is not None:
             lines.append(f"  rho0·d² {case.rho0:.4g} = {case.rho0 / case.onset:.3g} x the "
                          f"measured load-bearing onset {case.onset:.4g}")
