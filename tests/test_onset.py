@@ -131,7 +131,7 @@ def test_reference_over_onset_needs_the_generation_density():
 
 
 def test_the_scan_compacts_the_same_wad():
-    scene = BASE.with_settings(["reference_over_onset=1.5", "seed=4"])
+    scene = BASE.with_settings(["reference_over_onset=1.5", "seed=4", "n_cycles=2"])
     scan = scene.onset_scan()
     g, s = scene.generation, scan.generation
     assert {k: v for k, v in s.to_dict().items() if "reference" not in k
@@ -140,7 +140,8 @@ def test_the_scan_compacts_the_same_wad():
          and k != "onset_density"}
     assert s.reference_density == pytest.approx(scan_densities(0.05, 1.0)[0])
     p = scan.protocol
-    assert (p.n_compaction_frames, p.protocol_check, p.reference) == (0, False, "unrelaxed")
+    assert (p.n_compaction_frames, p.protocol_check, p.reference, p.n_cycles) == \
+        (0, False, "unrelaxed", 0)
     assert p.compaction_ratio == pytest.approx(ONSET_SPACING ** (p.n_frames - 1), rel=1e-12)
     assert p.stall_fraction == ONSET_STALL_FRACTION
     assert p.relax_steps == scene.protocol.relax_steps

@@ -231,3 +231,29 @@ def test_load_bearing_only_fits_from_the_onset_with_rho0_as_the_stress_zero(stud
             out / "results.csv", index=False)
     with pytest.raises(InputError, match="no frames from which on it is load-bearing"):
         load_cases(unrelaxed, load_bearing_only=True)
+
+
+def test_cycles_are_reported_apart_from_the_loading_that_is_fitted(tmp_path):
+    # The committed frictional cycle study (docs/friction_smoke, kept as tables): the fits
+    # and curves hold the monotonic loading only, cycles.csv every cycle of every run, and
+    # its numbers are those of the runs' own results (cycles_table on each).
+    from pathlib import Path
+
+    from wadsim.analysis.cycles import cycles_table
+    from wadsim.rundir import RunDir
+
+    runs = sorted((Path(__file__).parent.parent / "docs" / "friction_smoke").glob("mu*/seed*"))
+    assert len(runs) == 6
+    report(runs, tmp_path)
+    curves = pd.read_csv(tmp_path / "curves.csv")
+    assert not curves["stage"].isin(["unload", "reload"]).any()
+    assert (tmp_path / "figc_cycles.png").is_file()
+    cycles = pd.read_csv(tmp_path / "cycles.csv")
+    assert len(cycles) == 6 * 2
+    run = runs[0]
+    own = cycles_table(pd.read_csv(run / "results.csv"), RunDir(run).record().side ** 2)
+    mine = cycles[cycles["run"] == str(run)].reset_index(drop=True)
+    np.testing.assert_allclose(mine["dissipated_energy_over_Efd3"],
+                               own["dissipated_energy_over_Efd3"], rtol=1e-12)
+    summary = (tmp_path / "summary.txt").read_text()
+    assert "cycle 2: dissipated" in summary

@@ -194,7 +194,7 @@ class Scene:
         then frames at :func:`~wadsim.protocol.onset.scan_densities`, each held
         as this scene holds its frames from ρ0 on (holds ending once stalled over
         :data:`~wadsim.protocol.onset.ONSET_STALL_FRACTION` of the cap, or sooner), with
-        no protocol check."""
+        no protocol check and no unload–reload cycles."""
         g = self.generation
         densities = scan_densities(g.generation_density, MAX_VOLUME_FRACTION * 4 / math.pi)
         generation = replace(g, reference_over_onset=None, onset_density=None,
@@ -202,7 +202,7 @@ class Scene:
         protocol = replace(self.protocol, reference="unrelaxed", n_compaction_frames=0,
                            n_frames=len(densities),
                            compaction_ratio=float(densities[-1] / densities[0]),
-                           protocol_check=False,
+                           protocol_check=False, n_cycles=0,
                            stall_fraction=min(ONSET_STALL_FRACTION,
                                               self.protocol.stall_fraction))
         return Scene(generation, self.model, protocol)

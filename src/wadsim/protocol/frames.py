@@ -20,10 +20,10 @@ _HOLD_ENDS = {code: name for name, code in HOLD_ENDS.items()}
 _LATER_COLUMNS = ("force_residual", "hold_steps", "hold_end")
 
 #: Columns of the frames table, in order.
-FRAMES_TABLE_COLUMNS = ("frame", "stage", "cycle", "step", "t_over_tau", "h_over_d", "rho_d2",
-                        "S_top_over_Ef", "S_bottom_over_Ef", "ke_over_Efd3", "work_over_Efd3",
-                        "elastic_energy_over_Efd3", "settled", "force_mismatch",
-                        "force_residual", "hold_steps", "hold_end")
+FRAMES_TABLE_COLUMNS = ("frame", "stage", "cycle", "step", "t_over_tau", "h_over_d",
+                        "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef", "ke_over_Efd3",
+                        "work_over_Efd3", "elastic_energy_over_Efd3", "settled",
+                        "force_mismatch", "force_residual", "hold_steps", "hold_end")
 #: A frame is load-bearing when the bottom punch carries at least this fraction of the top
 #: punch's force: the wad then transmits the load rather than being pushed into as a pile.
 LOAD_BEARING_TRANSMISSION = 0.5
@@ -34,9 +34,9 @@ def frames_table(raw: pd.DataFrame, side: float) -> pd.DataFrame:
     from the raw rows the deck wrote and the box side L [d].
 
     Added: ``stage`` (name of the stage code); ``cycle``, the unload–reload cycle a frame
-    belongs to (0 for the monotonic loading, 1 from the first unloading on); ``hold_end`` as a name (:data:`HOLD_ENDS`;
-    missing, with ``force_residual`` and ``hold_steps``, in folders written before they
-    were recorded); ``force_mismatch`` |S_top − S_bottom|/|S_top|;
+    belongs to (0 for the monotonic loading, 1 from the first unloading on);
+    ``hold_end`` as a name (:data:`HOLD_ENDS`; missing, with ``force_residual`` and
+    ``hold_steps``, in folders written before they were recorded); ``force_mismatch`` |S_top − S_bottom|/|S_top|;
     ``elastic_energy_over_Efd3``, the stored energy as the quasi-static punch work ∫F dh
     between frames (trapezoidal, from the first frame or, for a relaxed reference, from
     the relaxed frame; bpm bonds and Hertz contacts tally no energy in LAMMPS). ``work``

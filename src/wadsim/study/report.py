@@ -128,7 +128,7 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
                 raise FileFormatError(f"{out}/results.csv has no '{start}' frame")
             path = table.iloc[int(np.flatnonzero(stages == start)[0]):].reset_index(drop=True)
             paths.append(path)
-            if "cycle" in path:
+            if "cycle" in path:      # results written before cycles existed have none
                 cycles.append(cycles_table(path, provenance["area_d2"]).assign(run=str(out)))
             # The fits and Figs. 2 and 4 are of the monotonic loading.
             tables.append(path[~path["stage"].isin(CYCLE_STAGES)].reset_index(drop=True))
@@ -154,10 +154,10 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
         combined = combined[keep].reset_index(drop=True)
         onsets = [m[3]["onset_density"] for m in members]
         onset = None if None in onsets else float(np.mean(onsets))
-        cycles = pd.concat(cycles, ignore_index=True) if cycles else None
+        cycles = pd.concat(cycles, ignore_index=True)[["run", *CYCLE_COLUMNS]] if cycles \
+            else pd.DataFrame(columns=["run", *CYCLE_COLUMNS])
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
-                          [m[3] for m in members], onset, paths,
-                          *([] if cycles is None else [cycles[["run", *CYCLE_COLUMNS]]])))
+                          [m[3] for m in members], onset, paths, cycles))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
 
 
