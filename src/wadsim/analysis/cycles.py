@@ -5,7 +5,7 @@ A loop of cycle k runs from the frame before its first unloading frame (ρ_max, 
 reloading frame of cycle k − 1) through its unloading and reloading frames. Its dissipated
 energy is the net quasi-static work of the top punch around it, ∮ F dh by the trapezoidal
 rule over the frames (F = S_top·L²): zero for an elastic wad whose path is unique,
-positive where friction slides or the network rearranges. The set density is where the
+positive where friction slides, of either sign where the network rearranges. The set density is where the
 unloading stress falls to :data:`SET_FRACTION` of the loop's largest, interpolated in the
 punch gap between the frames on either side; NaN when the wad still presses on the punch
 at the end of the unloading.
@@ -14,8 +14,8 @@ The loop work is the energy dissipated only if the loop closes: a wad whose netw
 rearranges in a cycle (a frictionless wad's first cycle, measured: the stress back at
 ρ_max 17 % below where it began) ends in another state, and the work then also holds the
 change of the stored energy, which LAMMPS does not tally for bpm bonds and Hertz contacts.
-``closure`` = S(end)/S(start) − 1 of the loop says how far it is from closed; later cycles
-close as the network shakes down.
+``closure`` = S(end)/S(start) − 1 of the loop says how far it is from closed (later cycles
+may close as the network shakes down, or not: docs/friction.md).
 """
 
 from __future__ import annotations
@@ -88,7 +88,8 @@ def cycles_table(results: pd.DataFrame, area: float) -> pd.DataFrame:
             "S_unloaded_over_Ef": float(unload["S_top_over_Ef"].iloc[-1]),
             "rho_set_d2": set_density(unload["S_top_over_Ef"], unload["h_over_d"],
                                       unload["rho_d2"]),
-            "S_end_over_Ef": s[-1], "closure": s[-1] / s[0] - 1 if s[0] > 0 else float("nan"),
+            "S_end_over_Ef": s[-1],
+            "closure": s[-1] / s[0] - 1 if s[0] > 0 else float("nan"),
             "dissipated_energy_over_Efd3": dissipated,
             "reload_work_over_Efd3": reload_work,
             "loss_factor": dissipated / reload_work if reload_work > 0 else float("nan"),

@@ -375,7 +375,8 @@ def fibre_on_wall(coeffs: Coefficients, workdir: Path) -> list[Check]:
 def _drag(workdir: Path, name: str, coeffs: Coefficients, fibres: list[np.ndarray],
           lines: list[str], amplitude: float, distance: float | None) -> pd.DataFrame:
     """Two periods of x = A·sin(2πt/T) for group ``mover`` (the scene's ``lines`` define
-    it and computes ``ft``, ``fn`` of the force it feels): at a fixed height, or, with
+    it and the variables ``ft``, ``fn``, the tangential and normal force it feels): at a
+    fixed height, or, with
     ``distance`` D, on the circle that keeps its contact's centre distance at D (z drops
     by D − √(D² − x²)). Returns the thermo, one row per 5 steps."""
     omega = 2 * math.pi / FRICTION_PERIOD
