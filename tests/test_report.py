@@ -257,3 +257,9 @@ def test_cycles_are_reported_apart_from_the_loading_that_is_fitted(tmp_path):
                                own["dissipated_energy_over_Efd3"], rtol=1e-12)
     summary = (tmp_path / "summary.txt").read_text()
     assert "cycle 2: dissipated" in summary
+    # A report of runs without cycles into the same folder leaves no cycles of the last.
+    plain = sorted((Path(__file__).parent.parent / "docs" / "study_onset_smoke")
+                   .glob("relaxed_rho0/seed*"))
+    report(plain, tmp_path)
+    assert not (tmp_path / "cycles.csv").exists()
+    assert not (tmp_path / "figc_cycles.png").exists()

@@ -130,13 +130,14 @@ def _cmd_onset(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .study.report import SUMMARY_TXT, report
+    from .study.report import CYCLES_CSV, SUMMARY_TXT, report
 
     ranges = [tuple(r) for r in args.experiment_range or []]
     report(args.runs, args.output, experiment=args.experiment, experiment_ranges=ranges,
            settled_only=args.settled_only, load_bearing_only=args.load_bearing_only)
     print((Path(args.output) / SUMMARY_TXT).read_text(), end="")
-    print(f"fits, figures and the runs used (runs.csv) written to {args.output}")
+    cycles = ", the cycles (cycles.csv)" if (Path(args.output) / CYCLES_CSV).is_file() else ""
+    print(f"fits, figures{cycles} and the runs used (runs.csv) written to {args.output}")
     return EXIT_OK
 
 

@@ -434,6 +434,9 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
             (staging / name).write_text(text)
         for path in sorted(staging.iterdir()):
             os.replace(path, figdir / path.name)
+    if cycles is None:      # an earlier report's cycles must not pass for this one's
+        for name in (CYCLES_CSV, "figc_cycles.png", "figc_cycles.pdf"):
+            (figdir / name).unlink(missing_ok=True)
     return fits
 
 
