@@ -210,13 +210,14 @@ class LoadBearingContacts(AnalysisBase):
         if self.reference_frame is None or self.floor_fraction == 0:
             return 0.0
         ts = self._trajectory[self.reference_frame]
-        *_, crossings = self._contacts(int(ts.data.get("step", ts.frame)), ts.frame)
+        *_, crossings, _ = self._contacts(int(ts.data.get("step", ts.frame)), ts.frame)
         scale = float(crossings["force_over_Efd2"].mean()) if len(crossings) else float("nan")
         return self.floor_fraction * scale if np.isfinite(scale) else 0.0
 
     def _contacts(self, step: int, frame: int):
         """Positions, near pairs, contact mask, contact forces, crossing labels and
-        crossings of the current trajectory frame.
+        crossings of the current trajectory frame, and LAMMPS' forces of the contacts
+        where they had to be read (with friction; else None).
 
         The forces are the Hertz law's of the snapshot, along the line of centres; with
         friction plus LAMMPS' tangential force of each contact, from the frame's contact
@@ -227,24 +228,29 @@ class LoadBearingContacts(AnalysisBase):
                                        self.bead_spacing, diameter=self.law.diameter)
         labels = crossing_labels(pairs, self.fibre_id)
         forces = self.law.forces(positions, pairs.i[is_contact], pairs.j[is_contact])
+        lammps = None
         if self.law.friction > 0:
-            forces = self._frictional_forces(self.pair_dumps[frame], frame, step, positions,
-                                             pairs, is_contact, forces)
+            path = self.pair_dumps[frame]
+            lammps, tangential = self._lammps_forces(path, frame, step, positions, pairs,
+                                                     is_contact)
+            forces = self._frictional_forces(f"frame {frame} (step {step}), {path.name}",
+                                             forces, tangential)
         crossings = merge_crossings(pairs, is_contact, forces, labels, self.fibre_id,
                                     self.contour, positions, self.law.diameter)
-        return positions, pairs, is_contact, forces, labels, crossings
+        return positions, pairs, is_contact, forces, labels, crossings, lammps
 
     def _single_frame(self):
         frame = self._ts.frame
         step = int(self._ts.data.get("step", frame))
         floor = self.results.force_floor
-        positions, pairs, is_contact, forces, labels, crossings = self._contacts(step, frame)
+        positions, pairs, is_contact, forces, labels, crossings, lammps = \
+            self._contacts(step, frame)
         crossings["load_bearing"] = load_bearing(crossings["force_over_Efd2"].to_numpy(),
                                                  self.threshold, floor)
         checked = False
         if self.pair_dumps is not None:
             self._check_lammps(self.pair_dumps[frame], frame, step, positions,
-                               pairs, is_contact, forces, labels, crossings)
+                               pairs, is_contact, forces, labels, crossings, lammps)
             checked = True
 
         load = crossings[crossings["load_bearing"].to_numpy()]
@@ -397,14 +403,12 @@ class LoadBearingContacts(AnalysisBase):
                 f"{pairs.j[is_contact][k] + 1}, {forces[k].tolist()} vs "
                 f"{lmp_forces[k].tolist()})")
 
-    def _frictional_forces(self, path: Path, frame: int, step: int, positions, pairs,
-                           is_contact, normal: np.ndarray) -> np.ndarray:
+    def _frictional_forces(self, where: str, normal: np.ndarray,
+                           tangential: np.ndarray | None) -> np.ndarray:
         """The contact forces of a frictional frame: the snapshot's Hertz force
-        ``normal`` plus LAMMPS' tangential force of each contact (its contact dump), which
-        must lie within the Coulomb cone, at most μ times the normal force (1e-9 for the
-        rounding of the cap)."""
-        where = f"frame {frame} (step {step}), {path.name}"
-        _, tangential = self._lammps_forces(path, frame, step, positions, pairs, is_contact)
+        ``normal`` plus LAMMPS' tangential force of each contact (from its contact dump),
+        which must lie within the Coulomb cone, at most μ times the normal force (1e-9 for
+        the rounding of the cap)."""
         if tangential is None:
             raise FileFormatError(f"{where}: the run has friction but its contact dump "
                                   "has no tangential forces")
@@ -418,13 +422,16 @@ class LoadBearingContacts(AnalysisBase):
         return normal + tangential
 
     def _check_lammps(self, path: Path, frame: int, step: int, positions, pairs,
-                      is_contact, forces, labels, crossings) -> None:
+                      is_contact, forces, labels, crossings, lmp_forces=None) -> None:
         """Same contact pairs, same forces and same load-bearing crossings as LAMMPS
         (with friction, ``forces`` hold LAMMPS' tangential parts already, so this checks
-        their normal parts)."""
+        their normal parts). ``lmp_forces``: LAMMPS' forces if already read
+        (:meth:`_contacts`), else they are read from ``path``."""
         where = f"frame {frame} (step {step}), {path.name}"
         d = self.law.diameter
-        lmp_forces, _ = self._lammps_forces(path, frame, step, positions, pairs, is_contact)
+        if lmp_forces is None:
+            lmp_forces, _ = self._lammps_forces(path, frame, step, positions, pairs,
+                                                is_contact)
         self._compare_forces(where, pairs, is_contact, forces, lmp_forces)
         lmp_crossings = merge_crossings(pairs, is_contact, lmp_forces, labels, self.fibre_id,
                                         self.contour, positions, d)
