@@ -256,7 +256,10 @@ def test_cycles_are_reported_apart_from_the_loading_that_is_fitted(tmp_path):
     np.testing.assert_allclose(mine["dissipated_energy_over_Efd3"],
                                own["dissipated_energy_over_Efd3"], rtol=1e-12)
     summary = (tmp_path / "summary.txt").read_text()
-    assert "cycle 2: dissipated" in summary
+    # The summary says how many loops settled in every frame (the μ = 0 and 0.1 cases
+    # each have one seed with unsettled frames in its loops).
+    assert "cycle 2 (2 of 2 loops with every frame settled): dissipated" in summary
+    assert "cycle 1 (1 of 2 loops with every frame settled): dissipated" in summary
     # A report of runs without cycles into the same folder leaves no cycles of the last.
     plain = sorted((Path(__file__).parent.parent / "docs" / "study_onset_smoke")
                    .glob("relaxed_rho0/seed*"))

@@ -350,8 +350,10 @@ def summary(cases: list[Case], fits: pd.DataFrame) -> str:
             setting = (f"set at rho·d² {mean['rho_set_d2']:.4g} ({set_runs} of {len(group)} "
                        "runs)" if set_runs else
                        f"still pressing at the end of unloading ({unloaded:.1%} of S_max)")
+            settled = int(group["all_settled"].astype(bool).sum())
             lines.append(
-                f"  cycle {cycle}: dissipated {mean['dissipated_energy_over_Efd3']:.3g} "
+                f"  cycle {cycle} ({settled} of {len(group)} loops with every frame "
+                f"settled): dissipated {mean['dissipated_energy_over_Efd3']:.3g} "
                 f"E_f·d³ (loss factor {mean['loss_factor']:.3g}), {setting}; closure "
                 f"{mean['closure']:+.1%} (S back at rho_max over S before; a loop that does "
                 "not close holds a change of stored energy)")
