@@ -21,7 +21,7 @@ from .lammps.datafile import write_data
 from .model.beadpairs import near_pairs
 from .model.calibration import Coefficients, calibrate
 from .model.hertz import ContactLaw, wall_stiffness
-from .protocol.compression import compression_deck
+from .protocol.compression import affine_energy_bound, compression_deck
 from .protocol.parameters import PUNCH_CLEARANCE, Frame, schedule
 from .rundir import BuildRecord, Provenance, RunDir
 from .scene import Scene
@@ -152,7 +152,8 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
     frames = schedule(total_length, side, top_start, g.reference_density, scene.protocol,
                       coeffs.timestep)
     energy_floor = initial_energy(wad, coeffs) + 0.4 * wall_stiffness(coeffs) * \
-        ENERGY_ALLOWANCE_OVERLAP**2.5
+        ENERGY_ALLOWANCE_OVERLAP**2.5 + affine_energy_bound(frames, coeffs, wad.n_beads,
+                                                           wad.n_fibres)
     deck = compression_deck(scene.protocol, coeffs, side, top_start, total_length, frames,
                             energy_floor=energy_floor)
     rate = ATOM_STEPS_PER_S[coeffs.representation]

@@ -194,7 +194,9 @@ class Scene:
         then frames at :func:`~wadsim.protocol.onset.scan_densities`, each held
         as this scene holds its frames from ρ0 on (holds ending once stalled over
         :data:`~wadsim.protocol.onset.ONSET_STALL_FRACTION` of the cap, or sooner), with
-        no protocol check and no unload–reload cycles."""
+        no protocol check and no unload–reload cycles. Every ramp of the scan is driven
+        as this scene drives the wad to ρ0 (``compaction_drive``): the onset belongs to
+        the way the reference is made."""
         g = self.generation
         densities = scan_densities(g.generation_density, MAX_VOLUME_FRACTION * 4 / math.pi)
         generation = replace(g, reference_over_onset=None, onset_density=None,
@@ -203,6 +205,7 @@ class Scene:
                            n_frames=len(densities),
                            compaction_ratio=float(densities[-1] / densities[0]),
                            protocol_check=False, n_cycles=0,
+                           compression_drive=self.protocol.compaction_drive,
                            stall_fraction=min(ONSET_STALL_FRACTION,
                                               self.protocol.stall_fraction))
         return Scene(generation, self.model, protocol)

@@ -27,7 +27,7 @@ from ..errors import InputError
 from ..lammps import deck as deckmod
 from ..lammps.dumps import PAIR_COLUMNS, TANGENTIAL_COLUMNS
 from ..model.beamtheory import critical_damping_time
-from ..model.hertz import wall_stiffness
+from ..model.hertz import BEAD_PAIR_RADIUS, hertz_stiffness, wall_stiffness
 from .parameters import Frame, ProtocolParameters
 
 #: Variable holding the top punch's work before the current setup: the punch-work fix
@@ -377,13 +377,84 @@ def ramp_lines(frame, speed: float) -> list[str]:
     ]
 
 
-def frame_lines(frame, speed: float, protocol: ProtocolParameters,
-                friction: bool = False, walls: bool = False) -> list[str]:
-    """Ramp the top punch to the frame's gap (:func:`ramp_lines`); hold it until the frame
-    settles, or for ``frame.hold_steps`` (:func:`settle_lines`); then record the frame
-    (row, atoms, contacts)."""
+def affine_ramp_lines(frame, timestep: float) -> list[str]:
+    """Squeeze the wad homogeneously to the frame's gap (``compaction_drive`` or
+    ``compression_drive`` "affine"): ``frame.affine_increments`` equal increments, each
+    moving every bead's z towards the bottom punch in proportion to its height
+    (``displace_atoms … ramp``) and the top punch with it, then running the increment's
+    steps with both punches still. A LAMMPS loop keeps the deck short.
+
+    ``punch_speed`` is the ramp's mean speed meanwhile: the energy account then adds the
+    measured punch force times each increment, the work of squeezing a wad in that
+    stress by that strain to first order (no punch moves into it, so nothing else
+    counts it).
+    """
+    n = frame.affine_increments
+    if n == 0:
+        return []
+    each = frame.ramp_steps // n
+    step = frame.ramp_distance / n                 # negative while unloading
+    mean_speed = frame.ramp_distance / (frame.ramp_steps * timestep)
+    loop, label = "wadsim_affine_k", f"wadsim_affine_{frame.index}"
     return [
-        *ramp_lines(frame, speed),
+        # LAMMPS refuses displace_atoms while per-atom data of a restart file (the contact
+        # and bond histories) wait for their fixes; the first run hands them over.
+        "run 0 post no",
+        f"variable punch_speed equal {mean_speed:.17g}",
+        f"variable {loop} loop {n}",
+        f"label {label}",
+        f"displace_atoms all ramp z 0.0 {-step:.17g} z 0.0 $(v_gap:%.17g) units box",
+        f"variable top_dz equal -${{{loop}}}*({step:.17g})",
+        f"run {each} post no",
+        *deckmod.stop_check_lines(),
+        f"next {loop}",
+        f"jump SELF {label}",
+        "variable punch_speed equal 0.0",
+    ]
+
+
+def affine_energy_bound(frames, coeffs, n_beads: int, n_fibres: int) -> float:
+    """An upper bound of the energy the affine ramps of ``frames`` put into the wad beyond
+    the first-order work the energy account counts (:func:`affine_ramp_lines`)
+    [E_f·d³], for the energy guards' floor.
+
+    An increment of strain ε moves two points Δz apart by ε·Δz towards each other, and
+    turns the line between them by at most ε. A bond of a wad at rest therefore gains
+    at most ½(E·A/b)(ε·b)² axially, as much in shear, and ½(E·I/b)(2ε)² in bending (a
+    generous bound: each bead's frame stays put while the bond turns), and a contact
+    ½·k·(ε·d)², with k the Hertz stiffness at the deepest overlap the guards allow and
+    at most six contacts per bead. A free fibre gains exactly that
+    second-order energy (nothing else moves it, no punch force counts it); summed over
+    every increment ε_k of every affine ramp, ε_k taken over the smaller gap."""
+    increments = sum(f.affine_increments * (abs(f.ramp_distance) / f.affine_increments
+                                            / min(f.gap, f.gap + f.ramp_distance)) ** 2
+                     for f in frames if f.affine_increments)
+    if not increments:
+        return 0.0
+    b = coeffs.bead_spacing
+    per_bond = coeffs.axial_rigidity * b + 2.0 * coeffs.bending_rigidity / b
+    overlap = deckmod.max_overlap(b)
+    contact = 1.5 * hertz_stiffness(BEAD_PAIR_RADIUS, coeffs.contact_modulus,
+                                    coeffs.poisson_ratio) * overlap ** 0.5
+    per_unit = (n_beads - n_fibres) * per_bond + 6 * n_beads * 0.5 * contact
+    return float(increments * per_unit)
+
+
+def drive_lines(frame, speed: float, timestep: float) -> list[str]:
+    """The ramp to ``frame``: the punch (:func:`ramp_lines`) or an affine squeeze
+    (:func:`affine_ramp_lines`), as ``frame.drive`` says."""
+    if frame.drive == "affine":
+        return affine_ramp_lines(frame, timestep)
+    return ramp_lines(frame, speed)
+
+
+def frame_lines(frame, speed: float, timestep: float, protocol: ProtocolParameters,
+                friction: bool = False, walls: bool = False) -> list[str]:
+    """Ramp to the frame's gap (:func:`drive_lines`); hold it until the frame settles, or
+    for ``frame.hold_steps`` (:func:`settle_lines`); then record the frame (row, atoms,
+    contacts)."""
+    return [
+        *drive_lines(frame, speed, timestep),
         *settle_lines(f"wadsim_hold_{frame.index}", frame.hold_steps, protocol, walls),
         *record_lines(frame.index, STAGE_CODES[frame.stage], forces=protocol.dump_forces,
                       friction=friction),
@@ -562,7 +633,8 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
         name = f"{frame.stage}, rho_d2 {frame.density:.4g}"
         steps = frame.ramp_steps + frame.hold_steps
         if frame.stage in CHECKED_STAGES:
-            blocks.append((name + ": ramp", ramp_lines(frame, p.punch_speed), ""))
+            blocks.append((name + ": ramp", drive_lines(frame, p.punch_speed,
+                                                        coeffs.timestep), ""))
             blocks += _restart_blocks(p, coeffs, side, total_length, frame, energy_floor)
             blocks.append((name + ": hold", [
                 *settle_lines(f"wadsim_hold_{k}", frame.hold_steps, p,
@@ -573,7 +645,8 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
             if p.protocol_check:
                 steps += frame.hold_steps
         else:
-            blocks.append((name, frame_lines(frame, p.punch_speed, p, coeffs.friction > 0,
+            blocks.append((name, frame_lines(frame, p.punch_speed, coeffs.timestep, p,
+                                             coeffs.friction > 0,
                                              coeffs.wall_friction > 0), ""))
         if frame.stage == "reference":
             blocks.append(("reference restart",

@@ -27,6 +27,14 @@ REFERENCES = ("unrelaxed", "relaxed")
 RELAXATIONS = ("cundall", "viscous")
 #: Gap between the highest bead surface and the top punch at the start [d].
 PUNCH_CLEARANCE = 0.1
+#: How a ramp brings the wad to the next frame's gap (see :class:`ProtocolParameters`,
+#: ``compaction_drive``).
+DRIVES = ("punch", "affine")
+#: Largest compressive strain of one affine increment. Beads 1 d apart in z (touching)
+#: close by at most this much of d per increment, 1/150 of the overlap the guards allow at
+#: b = d, and bonds are strained by as much; the increment's steps relax it before the
+#: next.
+AFFINE_STRAIN_STEP = 1e-3
 
 
 @dataclass(frozen=True)
@@ -124,6 +132,25 @@ class ProtocolParameters:
     cycle_frames : int
         Frames on each unloading and each reloading branch, evenly spaced in the punch gap.
         Range [1, 1000].
+    compaction_drive : str
+        How the wad is brought to ρ0: ``"punch"`` or ``"affine"`` (a homogeneous
+        squeeze). It drives the ramps of stages ``compaction`` and ``reference``.
+        ``"punch"``: the top punch moves down at ``punch_speed`` and pushes the fibres it
+        meets. ``"affine"``: the wad is squeezed homogeneously, in
+        increments of at most :data:`AFFINE_STRAIN_STEP` (every bead's z scaled towards
+        the bottom punch with the top punch, then the increment's share of the ramp's
+        steps to relax), at the same mean speed. A frictionless wad without gravity that
+        is not yet a network has no stiffness to pass the punch's push on: the punch
+        sweeps the fibres it meets into a dense layer that moves ahead of it, and where
+        the box is wider than the fibres the wad reaches ρ0 as that layer over a loose
+        rest which carries no load (measured: docs/onset.md). The affine drive gives the
+        homogeneous reference of the paper's Fig. 1(b); the punch does no work on the
+        squeeze itself, so the energy guards count the work of a punch moving at the
+        mean speed against the measured punch force (the squeeze's work to first order).
+    compression_drive : str
+        How the wad is compressed from ρ0 on: ``"punch"`` (the paper's compression) or
+        ``"affine"`` (a homogeneous squeeze, as ``compaction_drive`` describes: a wad
+        without punch boundary layers).
     dump_forces : bool
         The atom snapshots also carry each bead's net force ``fx fy fz`` [E_f·d²]. It is
         the undamped force the frame leaves unbalanced (the force residual sums it), for a
@@ -154,6 +181,8 @@ class ProtocolParameters:
     n_cycles: int = 0
     unload_strain_fraction: float = 0.0
     cycle_frames: int = 4
+    compaction_drive: str = "punch"
+    compression_drive: str = "punch"
     dump_forces: bool = False
 
     def __post_init__(self) -> None:
@@ -206,6 +235,8 @@ class ProtocolParameters:
         object.__setattr__(self, "unload_strain_fraction", check_range(
             "unload_strain_fraction", self.unload_strain_fraction, 0.0, 1.0, hi_open=True))
         check_int("cycle_frames", self.cycle_frames, 1, 1000)
+        check_choice("compaction_drive", self.compaction_drive, DRIVES)
+        check_choice("compression_drive", self.compression_drive, DRIVES)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -214,6 +245,11 @@ class ProtocolParameters:
     def other_relaxation(self) -> str:
         """The relaxation method the protocol check holds with."""
         return next(r for r in RELAXATIONS if r != self.relaxation)
+
+    def drive(self, stage: str) -> str:
+        """How the ramp to a frame of ``stage`` moves the wad (:data:`DRIVES`)."""
+        return self.compaction_drive if stage in ("compaction", "reference") \
+            else self.compression_drive
 
     def hold_steps(self, stage: str, timestep: float) -> int:
         """Most steps of a hold at a frame of ``stage`` (a relaxation hold: "reference")."""
@@ -245,6 +281,21 @@ class Frame:
     ramp_distance: float # punch travel from the previous frame [d]
     ramp_steps: int      # steps moving the punch from the previous frame
     hold_steps: int
+    drive: str = "punch" # how the ramp moves the wad (DRIVES)
+    affine_increments: int = 0   # increments of an affine ramp (each ramp_steps/this steps)
+
+
+def affine_increments(gap_from: float, gap_to: float, ramp_steps: int) -> tuple[int, int]:
+    """(increments, steps per increment) of an affine ramp from ``gap_from`` to ``gap_to``
+    taking about ``ramp_steps``: enough equal increments that none strains the wad by more
+    than :data:`AFFINE_STRAIN_STEP` (the strain of an increment δ is δ over the smaller
+    gap), and at least one step each."""
+    travel = abs(gap_from - gap_to)
+    if travel == 0.0:
+        return 0, 0
+    n = max(1, int(math.ceil(travel / (AFFINE_STRAIN_STEP * min(gap_from, gap_to))
+                             - 1e-9)))
+    return n, max(1, int(round(ramp_steps / n)))
 
 
 def gap_for_density(total_length: float, side: float, density: float) -> float:
@@ -275,9 +326,13 @@ def schedule(total_length: float, side: float, start_gap: float, reference_densi
         gaps[-1][0], gap_for_density(total_length, side, rho0), protocol)]
     for k, (gap, stage, rho) in enumerate(gaps):
         travel = gap_prev - gap          # negative while unloading
-        frames.append(Frame(k, stage, float(rho), float(gap), float(travel),
-                            int(math.ceil(abs(travel) / per_step)),
-                            protocol.hold_steps(stage, timestep)))
+        ramp = int(math.ceil(abs(travel) / per_step))
+        drive, increments = protocol.drive(stage), 0
+        if drive == "affine":
+            increments, each = affine_increments(gap_prev, gap, ramp)
+            ramp = increments * each
+        frames.append(Frame(k, stage, float(rho), float(gap), float(travel), ramp,
+                            protocol.hold_steps(stage, timestep), drive, increments))
         gap_prev = gap
     return frames
 
