@@ -72,3 +72,25 @@ def _no_external_lmp(monkeypatch):
     """Tests choose their backend explicitly; a user's WADSIM_LMP must not leak in."""
     monkeypatch.delenv("WADSIM_LMP", raising=False)
     yield
+
+
+def stop_after_checkpoint(out: Path, k: int, timeout: float = 300.0) -> None:
+    """Run the built folder ``out`` with ``wadsim run`` in a subprocess and ask it to stop
+    (the stop file) as soon as frame ``k``'s checkpoint exists; it must end resumable."""
+    import subprocess
+    import time
+
+    from wadsim.lammps.deck import STOP_FILE
+    from wadsim.protocol.compression import CHECKPOINT
+    from wadsim.rundir import RunDir
+
+    proc = subprocess.Popen([sys.executable, "-m", "wadsim", "run", "-o", str(out),
+                             "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    checkpoint = out / CHECKPOINT.format(k)
+    deadline = time.monotonic() + timeout
+    while not checkpoint.is_file() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    (out / STOP_FILE).touch()
+    proc.wait(timeout=timeout)
+    assert not RunDir(out).is_complete(), "the run ended before it could be stopped"
+    assert RunDir(out).resume_point() >= k

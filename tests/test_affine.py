@@ -155,27 +155,15 @@ TINY_AFFINE = Scene.preset("smoke").with_settings([
 def test_an_affine_run_stopped_and_resumed_repeats_the_uninterrupted_one(tmp_path):
     # Affine ramps after a checkpoint start from a restart file (LAMMPS then needs a run
     # before displace_atoms); a resumed run starts from one, and must go the same way.
-    import subprocess
-    import sys
-    import time
+    from conftest import stop_after_checkpoint
 
     from wadsim.lammps import deck as deckmod
 
     whole, stopped = tmp_path / "whole", tmp_path / "stopped"
     run(whole, TINY_AFFINE, quiet=True, analyse=False)
-    frames = RunDir(whole).frames()
-    assert frames["S_top_over_Ef"].iloc[-1] > 0          # it was squeezed into contact
+    assert RunDir(whole).frames()["S_top_over_Ef"].iloc[-1] > 0   # squeezed into contact
     build(TINY_AFFINE, stopped)
-    proc = subprocess.Popen([sys.executable, "-m", "wadsim", "run", "-o", str(stopped),
-                             "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    checkpoint = stopped / compression.CHECKPOINT.format(2)
-    deadline = time.monotonic() + 300
-    while not checkpoint.is_file() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.01)
-    (stopped / deckmod.STOP_FILE).touch()
-    proc.wait(timeout=300)
-    assert not RunDir(stopped).is_complete(), "the run ended before it could be stopped"
-    assert RunDir(stopped).resume_point() >= 2
+    stop_after_checkpoint(stopped, 2)
     run(stopped, quiet=True, analyse=False)
     for name in (compression.FRAMES_FILE, deckmod.THERMO_FILE):
         assert (stopped / name).read_bytes() == (whole / name).read_bytes(), name

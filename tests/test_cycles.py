@@ -233,30 +233,18 @@ def test_a_frictional_run_stopped_and_resumed_repeats_the_uninterrupted_one(tmp_
     # The contact history (tangential springs of bead pairs and walls) must travel with
     # the checkpoints: a resumed frictional run restarts from one, and any history lost
     # there would send it on another path.
-    import subprocess
-    import sys
-    import time
+    from conftest import stop_after_checkpoint
 
     from wadsim import run
     from wadsim.lammps import deck as deckmod
     from wadsim.protocol import compression
-    from wadsim.rundir import RunDir
 
     rough = ["friction=0.4", "wall_friction=0.4"]
     whole, stopped = tmp_path / "whole", tmp_path / "stopped"
     for out in (whole, stopped):
         _build_woodpile(out, end_overlap=0.01, settings=rough)
     run(whole, quiet=True, analyse=False)
-    proc = subprocess.Popen([sys.executable, "-m", "wadsim", "run", "-o", str(stopped),
-                             "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    checkpoint = stopped / compression.CHECKPOINT.format(2)
-    deadline = time.monotonic() + 120
-    while not checkpoint.is_file() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.01)
-    (stopped / deckmod.STOP_FILE).touch()
-    proc.wait(timeout=120)
-    assert not RunDir(stopped).is_complete(), "the run ended before it could be stopped"
-    assert RunDir(stopped).resume_point() >= 2
+    stop_after_checkpoint(stopped, 2, timeout=120)
     run(stopped, quiet=True, analyse=False)
     for name in (compression.FRAMES_FILE, deckmod.THERMO_FILE):
         assert (stopped / name).read_bytes() == (whole / name).read_bytes(), name
