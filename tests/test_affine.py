@@ -26,8 +26,9 @@ def test_affine_increments_bound_the_strain_and_keep_the_mean_speed():
         assert n == 1 or abs(gap_from - gap_to) / (n - 1) / min(gap_from, gap_to) \
             > AFFINE_STRAIN_STEP
         assert each >= 1
-        # The mean speed is the punch's to within half a step per increment (rounding).
-        assert abs(n * each - steps) <= max(n / 2, n * 1 - steps)
+        # The mean speed is the punch's to within half a step per increment (rounding),
+        # unless there are more increments than steps and each gets its one step.
+        assert abs(n * each - steps) <= n / 2 or (each == 1 and steps < n)
     assert affine_increments(5.0, 5.0, 100) == (0, 0)
 
 
@@ -43,6 +44,9 @@ def test_schedule_drives_the_stages_as_the_keys_say():
         assert (f.affine_increments > 0) == (f.drive == "affine")
         if f.drive == "affine":
             assert f.ramp_steps % f.affine_increments == 0
+            assert 0 < f.affine_strain <= AFFINE_STRAIN_STEP * (1 + 1e-12)
+        else:
+            assert f.affine_strain == 0.0
     both = ProtocolParameters(n_frames=3, n_compaction_frames=0, compaction_ratio=2.0,
                               compaction_drive="affine", compression_drive="affine")
     assert {f.drive for f in schedule(1000.0, 20.0, 60.0, 0.05, both, 0.05)} == {"affine"}

@@ -426,9 +426,7 @@ def affine_energy_bound(frames, coeffs, n_beads: int, n_fibres: int) -> float:
     at most six contacts per bead. A free fibre gains exactly that
     second-order energy (nothing else moves it, no punch force counts it); summed over
     every increment ε_k of every affine ramp, ε_k taken over the smaller gap."""
-    increments = sum(f.affine_increments * (abs(f.ramp_distance) / f.affine_increments
-                                            / min(f.gap, f.gap + f.ramp_distance)) ** 2
-                     for f in frames if f.affine_increments)
+    increments = sum(f.affine_increments * f.affine_strain ** 2 for f in frames)
     if not increments:
         return 0.0
     b = coeffs.bead_spacing

@@ -284,6 +284,15 @@ class Frame:
     drive: str = "punch" # how the ramp moves the wad (DRIVES)
     affine_increments: int = 0   # increments of an affine ramp (each ramp_steps/this steps)
 
+    @property
+    def affine_strain(self) -> float:
+        """Strain of each increment of an affine ramp, the increment over the smaller of
+        the two gaps (0 for a punch ramp)."""
+        if not self.affine_increments:
+            return 0.0
+        return abs(self.ramp_distance) / self.affine_increments / min(
+            self.gap, self.gap + self.ramp_distance)
+
 
 def affine_increments(gap_from: float, gap_to: float, ramp_steps: int) -> tuple[int, int]:
     """(increments, steps per increment) of an affine ramp from ``gap_from`` to ``gap_to``
