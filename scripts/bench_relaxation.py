@@ -32,6 +32,13 @@ benchmark measures N (steps until the residual stays below tol) for each method 
     onset scans, docs/onset.md) or above settled, the protocol uncertainty of S, and the
     wall time
     against ``wadsim build``'s estimate (``OUT/preset_smoke.csv``).
+``study_a``
+    The README's study A (box 30 d, b = d/2, L_p 10 d, 1,620 d of fibre, unrelaxed,
+    seed 1 or ``--study-seeds``, ρ0·d² = 0.06 to 0.24 in 12 frames), once per protocol of
+    :data:`STUDY_A_PROTOCOLS`, side by side in one invocation: the frames that settled,
+    the hold steps, the steps per settled frame and the wall time, each also as a ratio
+    to ``before`` (``OUT/study_a_side_by_side.csv`` per frame,
+    ``OUT/study_a_summary.csv``).
 
 Writes ``OUT/relaxation_<scene>.csv`` (one row per scene case, method and tolerance) and
 ``OUT/holds_wad.csv`` (one row per frame and method: final S, mismatch, residual, decay
@@ -74,6 +81,32 @@ METHODS = {
 REFERENCES = {"long-hold": {"relaxation": "cundall", "damping": 0.5},
               "shifted": {"relaxation": "cundall", "damping": 0.5}}
 LONG_HOLD = 5.0
+#: Study A, its scene as ``--set`` settings (the smoke preset's model otherwise).
+STUDY_A = {"persistence_length": 10.0, "box_side": 30.0, "total_length": 1620.0,
+           "bead_spacing": 0.5, "reference_density": 0.06, "compaction_ratio": 4.0,
+           "n_frames": 12, "n_compaction_frames": 2, "punch_speed": 0.01,
+           "relax_steps": 60000, "compaction_relax_steps": 10000, "seed": 1,
+           "protocol_check": False}
+#: The protocols compared on study A. ``before`` is the protocol the relaxation issue was
+#: measured with (every unsettled hold to its cap, no residual test); the others are
+#: today's hold rules (residual test, stall) at the smoke preset's timestep 0.1·b and at
+#: the larger timesteps the accuracy benchmark puts within its noise floor
+#: (docs/benchmarks.md), with caps of 60,000 steps or of the time ``before`` held, and
+#: squeezed affinely (no punch boundary layer to creep out of; docs/onset.md).
+STUDY_A_PROTOCOLS = {
+    "before": {"timestep_fraction": 0.1, "residual_tolerance": 1000.0,
+               "stall_fraction": 1.0},
+    "dt0.4": {"timestep_fraction": 0.4},
+    "dt0.4-equal-time": {"timestep_fraction": 0.4, "relax_steps": 15000,
+                         "compaction_relax_steps": 2500},
+    "dt0.3": {"timestep_fraction": 0.3},
+    "dt0.4-affine": {"timestep_fraction": 0.4, "compaction_drive": "affine",
+                     "compression_drive": "affine"},
+    "dt0.3-affine": {"timestep_fraction": 0.3, "compaction_drive": "affine",
+                     "compression_drive": "affine"},
+    "dt0.2": {"timestep_fraction": 0.2},
+    "dt0.1": {"timestep_fraction": 0.1},
+}
 SHIFT = 1e-12
 TOLERANCES = (1e-2, 1e-3)
 SEGMENT_LENGTHS = (10.0, 20.0, 50.0, 100.0, 200.0)
@@ -250,6 +283,73 @@ def _wad_run(out: Path, scene_name: str, seed: int, method: str) -> Path:
     atomic_write_text(folder / "done.json", json.dumps(
         {"wall_s": time.perf_counter() - start, "status": status}))
     return folder
+
+
+def _study_a_run(out: Path, protocol: str, seed: int = 1) -> Path:
+    """Study A with one protocol of :data:`STUDY_A_PROTOCOLS`; returns its folder."""
+    import warnings
+
+    from wadsim import run
+    from wadsim.errors import LammpsRunError, PhysicsWarning
+    from wadsim.scene import Scene
+
+    folder = out / (f"study_a_{protocol}" if seed == 1 else f"study_a_{protocol}_seed{seed}")
+    if (folder / "done.json").is_file():
+        return folder
+    settings = {**STUDY_A, **STUDY_A_PROTOCOLS[protocol], "seed": seed}
+    scene = Scene.preset("smoke").with_settings(
+        [f"{k}={toml_value(v)}" for k, v in settings.items()])
+    start = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PhysicsWarning)
+            run(folder, scene, quiet=True, analyse=False, ranks=1)
+        status = "ok"
+    except LammpsRunError as exc:
+        status = f"failed: {str(exc).split(' (log:')[0]}"
+    atomic_write_text(folder / "done.json", json.dumps(
+        {"wall_s": time.perf_counter() - start, "status": status}))
+    return folder
+
+
+def study_a_tables(runs: dict) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Per frame from ρ0 on, per protocol and seed (``runs`` maps (protocol, seed) to a
+    folder): S, mismatch, residual, how the hold ended; and per protocol and seed the
+    totals, with the ratios to ``before`` of the same seed."""
+    from wadsim.rundir import RunDir
+
+    frames, rows = [], []
+    for (name, seed), folder in runs.items():
+        done = json.loads((folder / "done.json").read_text())
+        if done["status"] != "ok":
+            rows.append({"protocol": name, "seed": seed, "status": done["status"]})
+            continue
+        table = pd.read_csv(folder / "frames.csv")
+        table = table[table["stage"] != "compaction"]
+        frames.append(table.assign(protocol=name, seed=seed)[
+            ["protocol", "seed", "frame", "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef",
+             "force_mismatch", "force_residual", "settled", "hold_end", "hold_steps"]])
+        settled = int(table["settled"].sum())
+        steps = float(table["hold_steps"].sum())
+        record = RunDir(folder).record()
+        dt = record.timestep
+        rows.append({"protocol": name, "seed": seed, "status": "ok", "timestep": dt,
+                     "frames": len(table), "settled": settled,
+                     "hold_steps": steps, "hold_time_over_tau": steps * dt,
+                     "steps_per_settled_frame": steps / settled if settled else math.nan,
+                     "total_steps": int(pd.read_csv(folder / "frames.csv")["step"].max()),
+                     "wall_s": done["wall_s"],
+                     "wall_s_per_settled_frame":
+                         done["wall_s"] / settled if settled else math.nan,
+                     "estimate_over_measured": record.estimated_wall_s / done["wall_s"],
+                     "S_last_over_Ef": float(table["S_top_over_Ef"].iloc[-1])})
+    summary_rows = pd.DataFrame(rows)
+    base = summary_rows[(summary_rows["protocol"] == "before")
+                        & (summary_rows["status"] == "ok")].set_index("seed")
+    for col in ("steps_per_settled_frame", "wall_s_per_settled_frame", "S_last_over_Ef"):
+        summary_rows[f"{col}_over_before"] = summary_rows[col] / \
+            summary_rows["seed"].map(base[col]) if col in base else math.nan
+    return pd.concat(frames, ignore_index=True), summary_rows
 
 
 def run_status(folder: Path) -> str:
@@ -476,8 +576,13 @@ def plot_creep(out: Path, folder: Path) -> Path:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--out", type=Path, required=True)
-    parser.add_argument("--scene", choices=("segment", "wad", "woodpile", "preset"),
+    parser.add_argument("--scene", choices=("segment", "wad", "woodpile", "preset",
+                                            "study_a"),
                         nargs="+", default=["segment", "wad", "woodpile", "preset"])
+    parser.add_argument("--protocols", nargs="+", choices=list(STUDY_A_PROTOCOLS),
+                        default=list(STUDY_A_PROTOCOLS), help="study_a only")
+    parser.add_argument("--study-seeds", type=int, nargs="+", default=[1],
+                        help="study_a only: its realizations")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     parser.add_argument("--lengths", type=float, nargs="+", default=list(SEGMENT_LENGTHS))
     parser.add_argument("--methods", nargs="+", choices=list(METHODS), default=list(METHODS))
@@ -503,7 +608,15 @@ def main(argv=None) -> None:
             rows = list(pool.map(_preset_run, [runs_dir] * len(args.seeds), args.seeds))
             report(pd.DataFrame(rows), out / "preset_smoke.csv")
             print(f"drew {plot_creep(out, runs_dir / f'preset_smoke_seed{args.seeds[0]}')}")
-        for scene_name in [s for s in args.scene if s not in ("segment", "preset")]:
+        if "study_a" in args.scene:
+            keys = [(p, s) for s in args.study_seeds for p in args.protocols]
+            folders = pool.map(_study_a_run, [runs_dir] * len(keys), *zip(*keys))
+            per_frame, totals = study_a_tables(dict(zip(keys, folders)))
+            atomic_write_text(out / "study_a_side_by_side.csv",
+                              per_frame.to_csv(index=False))
+            report(totals, out / "study_a_summary.csv")
+        for scene_name in [s for s in args.scene
+                           if s not in ("segment", "preset", "study_a")]:
             seeds = args.seeds if scene_name == "wad" else [1]
             keys = [(s, m) for s in seeds for m in METHODS]
             if scene_name == "woodpile":

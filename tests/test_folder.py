@@ -284,11 +284,13 @@ def test_files_get_the_users_umask(tmp_path):
 
 
 def test_a_timestep_near_the_stability_limit_is_warned_about(tmp_path):
+    # 0.4·b is the largest timestep the benchmarks ran stably (builder.WARNED_TIMESTEP_SHARE)
     with pytest.warns(PhysicsWarning, match="of the stable limit"):
-        wadsim.build(TINY.with_settings(["timestep_fraction=0.4"]), tmp_path / "fast")
+        wadsim.build(TINY.with_settings(["timestep_fraction=0.45"]), tmp_path / "fast")
     with warnings.catch_warnings():
         warnings.simplefilter("error", PhysicsWarning)
         wadsim.build(TINY, tmp_path / "default")                # 0.1·b: no warning
+        wadsim.build(TINY.with_settings(["timestep_fraction=0.4"]), tmp_path / "measured")
 
 
 def test_a_run_refused_at_its_build_leaves_no_folder(tmp_path):

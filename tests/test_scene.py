@@ -103,7 +103,7 @@ def test_holds_given_in_time_keep_their_length_when_the_timestep_changes():
 def test_a_hold_given_in_steps_replaces_a_presets_hold_in_time():
     paper = Scene.preset("paper")
     assert paper.protocol.relax_time == 6000.0
-    assert paper.protocol.hold_steps("compression", 0.1) == 60000        # b = d/2, dt 0.2·b
+    assert paper.protocol.hold_steps("compression", 0.1) == 60000        # 6000 time units
     assert Scene.preset("paper").with_settings(["bead_spacing=0.3333333333333333"]) \
         .protocol.hold_steps("compression", 0.2 / 3) == 90000
     mine = paper.with_settings(["relax_steps=2000"]).protocol

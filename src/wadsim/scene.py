@@ -58,10 +58,15 @@ PRESETS: dict[str, dict] = {
                   compaction_relax_steps=10000, relax_iterations=2, thermo_every=500,
                   protocol_check=True),
     # small and paper follow the accuracy benchmark (README, docs/bench/): b = d/2, bpm, full
-    # axial stiffness, Cundall damping 0.5, settle tolerance 2 %, dt = 0.2·b (mean S error
-    # 2.8 % / 0.6 % on the small / large woodpile, floors 3.4 % / 2.0 %; 1.8x faster; 0.4·b
-    # leaves 1.25x to the 0.5·b stability limit) and punch speed 0.01 (4.4 % / 3.4 %; 1.5x
-    # on wads; 0.02 is unmeasured). The bead spacing is the one knob with a systematic error: loaded
+    # axial stiffness, Cundall damping 0.5, settle tolerance 2 %, dt = 0.4·b (mean S error
+    # 1.2 % / 1.9 % on the small / large woodpile, floors 3.4 % / 2.0 %; 3x faster; the
+    # largest timestep measured, 1.25x below the 0.5·b stability limit of free chains, and
+    # no wad run there blew up) and punch speed 0.01 (4.4 % / 3.4 %; 1.5x on wads; 0.02 is
+    # unmeasured). They squeeze affinely (compaction_drive and compression_drive): their
+    # boxes are 5 L_p wide, where a punch sweeps a loose frictionless wad into a layer
+    # ahead of it (docs/onset.md), and on the README's study A the affine squeeze settled
+    # 9 of 12 frames from rho0 where the punch at the same dt settled 7, at half the steps
+    # per settled frame (docs/relaxation.md). The bead spacing is the one knob with a systematic error: loaded
     # crossings of bead chains sink 1 - sqrt(1 - b²/2) d into each other's grooves, which
     # shifts S(ρ) along ρ (woodpile: 3-4 % in ρ between b = d/3 and d/2, 5 % for 2d/3,
     # 16-21 % for d). d/3, the finest allowed, costs 2x d/2 and still leaves 2.8 % of d.
@@ -70,11 +75,13 @@ PRESETS: dict[str, dict] = {
     # settle, and frames say so.
     "small": dict(persistence_length=20.0, total_length=6000.0, bead_spacing=0.5,
                   compaction_ratio=10.0, n_frames=16, punch_speed=0.01, relax_time=6000.0,
-                  timestep_fraction=0.2),
+                  timestep_fraction=0.4, compaction_drive="affine",
+                  compression_drive="affine"),
     # The paper's stated numbers: its build says that at its rho0 the fibres of this L_p
     # have ~1 contact each, too few to carry load (docs/onset.md).
     "paper": dict(persistence_length=50.0, bead_spacing=0.5, compaction_ratio=10.0,
-                  n_frames=24, punch_speed=0.01, relax_time=6000.0, timestep_fraction=0.2),
+                  n_frames=24, punch_speed=0.01, relax_time=6000.0, timestep_fraction=0.4,
+                  compaction_drive="affine", compression_drive="affine"),
     # The smallest change that gives the paper's wad a loaded reference: rho0 at 1.5x its
     # measured onset (expected at 0.005-0.013, from the onsets measured in contacts per
     # fibre: rho0 2.5-7x the paper's), generated below that. Measure the onset first
@@ -82,7 +89,8 @@ PRESETS: dict[str, dict] = {
     # and give it as onset_density, or build measures it on each wad.
     "paper_loaded": dict(persistence_length=50.0, bead_spacing=0.5, compaction_ratio=8.0,
                          generation_density=0.004, reference_over_onset=1.5, n_frames=24,
-                         punch_speed=0.01, relax_time=6000.0, timestep_fraction=0.2,
+                         punch_speed=0.01, relax_time=6000.0, timestep_fraction=0.4,
+                         compaction_drive="affine", compression_drive="affine",
                          protocol_check=True),
 }
 
