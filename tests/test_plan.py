@@ -64,12 +64,12 @@ def test_best_is_the_longest_segments_within_budget():
         plan(0, BASE, [8])
 
 
-def test_the_proposed_keys_build_a_scene_brought_to_rho0_affinely():
+def test_the_proposed_keys_build_a_scene_squeezed_affinely():
     from wadsim.study.plan import scene_settings
 
     (row,) = plan(1e9, BASE, [12], fibre_per_lp=60).to_dict("records")
     settings = scene_settings(row, reference_over_onset=1.5)
     scene = BASE.with_settings(settings + [f"onset_density={row['onset_density']!r}"])
     assert scene.protocol.compaction_drive == "affine"
-    assert scene.protocol.compression_drive == "punch"       # the paper's compression
+    assert scene.protocol.compression_drive == "affine"
     assert scene.generation.reference_density == pytest.approx(1.5 * row["onset_density"])

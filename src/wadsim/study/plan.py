@@ -156,13 +156,14 @@ def best(table: pd.DataFrame) -> pd.Series | None:
 def scene_settings(row: pd.Series, reference_over_onset: float = 1.5) -> list[str]:
     """``--set`` arguments for the chosen candidate (the onset to be measured with
     ``python -m wadsim onset`` and given as ``onset_density``). The wad is brought to
-    ρ0 affinely: in boxes wider than the fibres a punch sweeps a loose wad into a layer
-    ahead of it and reaches ρ0 with a pile that carries nothing (docs/onset.md, the
-    compaction front)."""
+    ρ0 affinely, and compressed affinely from there: in boxes wider than the fibres a
+    punch sweeps a loose wad into a layer ahead of it and reaches ρ0 with a pile that
+    carries nothing, and from an affine reference the punch swept it again (bottom punch
+    at 0.19 of the top's force one frame on; docs/onset.md, the compaction front)."""
     return [f"persistence_length={row['persistence_length']:g}",
             f"total_length={row['total_length']:g}",
             f"compaction_ratio={row['compaction_ratio']:.4g}",
             f"generation_density={0.5 * row['onset_density']:.4g}",
             f"reference_over_onset={reference_over_onset:g}",
-            'compaction_drive="affine"']
+            'compaction_drive="affine"', 'compression_drive="affine"']
 
