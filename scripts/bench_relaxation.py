@@ -583,6 +583,8 @@ def main(argv=None) -> None:
                         default=list(STUDY_A_PROTOCOLS), help="study_a only")
     parser.add_argument("--study-seeds", type=int, nargs="+", default=[1],
                         help="study_a only: its realizations")
+    parser.add_argument("--tables-only", action="store_true",
+                        help="study_a only: tabulate the runs that are done, run none")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     parser.add_argument("--lengths", type=float, nargs="+", default=list(SEGMENT_LENGTHS))
     parser.add_argument("--methods", nargs="+", choices=list(METHODS), default=list(METHODS))
@@ -610,8 +612,14 @@ def main(argv=None) -> None:
             print(f"drew {plot_creep(out, runs_dir / f'preset_smoke_seed{args.seeds[0]}')}")
         if "study_a" in args.scene:
             keys = [(p, s) for s in args.study_seeds for p in args.protocols]
-            folders = pool.map(_study_a_run, [runs_dir] * len(keys), *zip(*keys))
-            per_frame, totals = study_a_tables(dict(zip(keys, folders)))
+            if args.tables_only:        # what has run, without starting the rest
+                found = {k: runs_dir / (f"study_a_{k[0]}" if k[1] == 1
+                                        else f"study_a_{k[0]}_seed{k[1]}") for k in keys}
+                runs = {k: f for k, f in found.items() if (f / "done.json").is_file()}
+            else:
+                runs = dict(zip(keys, pool.map(_study_a_run, [runs_dir] * len(keys),
+                                               *zip(*keys))))
+            per_frame, totals = study_a_tables(runs)
             atomic_write_text(out / "study_a_side_by_side.csv",
                               per_frame.to_csv(index=False))
             report(totals, out / "study_a_summary.csv")

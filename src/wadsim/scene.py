@@ -65,8 +65,9 @@ PRESETS: dict[str, dict] = {
     # unmeasured). They squeeze affinely (compaction_drive and compression_drive): their
     # boxes are 5 L_p wide, where a punch sweeps a loose frictionless wad into a layer
     # ahead of it (docs/onset.md), and on the README's study A the affine squeeze settled
-    # 9 of 12 frames from rho0 where the punch at the same dt settled 7, at half the steps
-    # per settled frame (docs/relaxation.md). The bead spacing is the one knob with a systematic error: loaded
+    # 9 of 12 frames from rho0 where the punch at the same dt settled 7, at 0.48-0.67 of
+    # its steps per settled frame (two seeds, docs/relaxation.md). The bead spacing is the
+    # one knob with a systematic error: loaded
     # crossings of bead chains sink 1 - sqrt(1 - b²/2) d into each other's grooves, which
     # shifts S(ρ) along ρ (woodpile: 3-4 % in ρ between b = d/3 and d/2, 5 % for 2d/3,
     # 16-21 % for d). d/3, the finest allowed, costs 2x d/2 and still leaves 2.8 % of d.
