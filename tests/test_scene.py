@@ -113,6 +113,25 @@ def test_a_hold_given_in_steps_replaces_a_presets_hold_in_time():
     assert both.hold_steps("compression", 0.1) == 3000
 
 
+@pytest.mark.parametrize("name", ["small", "paper", "paper_loaded"])
+def test_the_study_presets_squeeze_affinely_at_the_largest_measured_timestep(name):
+    """docs/relaxation.md (iv): dt = 0.4·b and the affine drive, measured on study A; the
+    build warns only above that timestep (builder.WARNED_TIMESTEP_SHARE)."""
+    import warnings
+
+    from wadsim.builder import _warn_about_timestep
+    from wadsim.errors import PhysicsWarning
+    from wadsim.model.calibration import calibrate
+
+    scene = Scene.preset(name)
+    assert scene.protocol.compaction_drive == scene.protocol.compression_drive == "affine"
+    coeffs = calibrate(scene.generation.bead_spacing, scene.model)
+    assert coeffs.timestep == pytest.approx(0.4 * scene.generation.bead_spacing)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PhysicsWarning)
+        _warn_about_timestep(coeffs)
+
+
 def test_relaxation_holds_of_a_relaxed_build_follow_relax_time(tmp_path):
     scene = Scene.preset("smoke").with_settings(['reference="relaxed"', "relax_time=1000",
                                                  "compaction_relax_time=100"])
