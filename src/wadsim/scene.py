@@ -67,11 +67,11 @@ PRESETS: dict[str, dict] = {
     # ahead of it (docs/onset.md), and on the README's study A the affine squeeze settled
     # 9 of 12 frames from rho0 where the punch at the same dt settled 7, at 0.48-0.67 of
     # its steps per settled frame (two seeds, docs/relaxation.md). The bead spacing is the
-    # one knob with a systematic error: loaded
-    # crossings of bead chains sink 1 - sqrt(1 - b²/2) d into each other's grooves, which
-    # shifts S(ρ) along ρ (woodpile: 3-4 % in ρ between b = d/3 and d/2, 5 % for 2d/3,
-    # 16-21 % for d). d/3, the finest allowed, costs 2x d/2 and still leaves 2.8 % of d.
-    # Holds of up to 6000 time units (60,000 steps at dt = 0.1), given in time so that a
+    # one knob with a systematic error: loaded crossings of bead chains sink
+    # 1 - sqrt(1 - b²/2) d into each other's grooves, which shifts S(ρ) along ρ (woodpile:
+    # 3-4 % in ρ between b = d/3 and d/2, 5 % for 2d/3, 16-21 % for d). d/3, the finest
+    # allowed, costs 2x d/2 and still leaves 2.8 % of d.
+    # Holds of up to 6000 time units (30,000 steps at dt = 0.2), given in time so that a
     # study of b or dt keeps them; near the onset of load transmission even these do not
     # settle, and frames say so.
     "small": dict(persistence_length=20.0, total_length=6000.0, bead_spacing=0.5,
