@@ -285,6 +285,11 @@ def _wad_run(out: Path, scene_name: str, seed: int, method: str) -> Path:
     return folder
 
 
+def _study_a_folder(out: Path, protocol: str, seed: int) -> Path:
+    # Seed 1 keeps the name of the first measurement's folders.
+    return out / (f"study_a_{protocol}" if seed == 1 else f"study_a_{protocol}_seed{seed}")
+
+
 def _study_a_run(out: Path, protocol: str, seed: int = 1) -> Path:
     """Study A with one protocol of :data:`STUDY_A_PROTOCOLS`; returns its folder."""
     import warnings
@@ -293,7 +298,7 @@ def _study_a_run(out: Path, protocol: str, seed: int = 1) -> Path:
     from wadsim.errors import LammpsRunError, PhysicsWarning
     from wadsim.scene import Scene
 
-    folder = out / (f"study_a_{protocol}" if seed == 1 else f"study_a_{protocol}_seed{seed}")
+    folder = _study_a_folder(out, protocol, seed)
     if (folder / "done.json").is_file():
         return folder
     settings = {**STUDY_A, **STUDY_A_PROTOCOLS[protocol], "seed": seed}
@@ -613,8 +618,7 @@ def main(argv=None) -> None:
         if "study_a" in args.scene:
             keys = [(p, s) for s in args.study_seeds for p in args.protocols]
             if args.tables_only:        # what has run, without starting the rest
-                found = {k: runs_dir / (f"study_a_{k[0]}" if k[1] == 1
-                                        else f"study_a_{k[0]}_seed{k[1]}") for k in keys}
+                found = {k: _study_a_folder(runs_dir, *k) for k in keys}
                 runs = {k: f for k, f in found.items() if (f / "done.json").is_file()}
             else:
                 runs = dict(zip(keys, pool.map(_study_a_run, [runs_dir] * len(keys),
