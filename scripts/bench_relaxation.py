@@ -252,7 +252,6 @@ SMOKE_WAD = ["reference_density=0.1", "compaction_ratio=3.0", "n_compaction_fram
 
 def _wad_run(out: Path, scene_name: str, seed: int, method: str) -> Path:
     """Run one wad (or woodpile) with every hold to its cap; returns its folder."""
-    from wadsim import run
     from wadsim.builder import build
     from wadsim.rundir import RunDir
     from wadsim.scene import Scene
@@ -272,17 +271,25 @@ def _wad_run(out: Path, scene_name: str, seed: int, method: str) -> Path:
     if scene_name == "woodpile" and not RunDir(folder).is_built():
         build(scene, folder, wad=woodpile_wad("small", scene.generation.bead_spacing,
                                               SHIFT if method == "shifted" else 0.0))
+    _run_recorded(folder, scene)
+    return folder
+
+
+def _run_recorded(folder: Path, scene, **run_options) -> None:
+    """Run ``scene`` in ``folder`` (no analysis) and write ``done.json``: its wall time and
+    whether LAMMPS finished. A blow-up is a result (the protocol is unstable there), not an
+    error of the benchmark."""
+    from wadsim import run
     from wadsim.errors import LammpsRunError
 
     start = time.perf_counter()
     try:
-        run(folder, scene, quiet=True, analyse=False)
+        run(folder, scene, quiet=True, analyse=False, **run_options)
         status = "ok"
-    except LammpsRunError as exc:       # a blow-up is a result: the method is unstable here
+    except LammpsRunError as exc:
         status = f"failed: {str(exc).split(' (log:')[0]}"
     atomic_write_text(folder / "done.json", json.dumps(
         {"wall_s": time.perf_counter() - start, "status": status}))
-    return folder
 
 
 def _study_a_folder(out: Path, protocol: str, seed: int) -> Path:
@@ -294,8 +301,7 @@ def _study_a_run(out: Path, protocol: str, seed: int = 1) -> Path:
     """Study A with one protocol of :data:`STUDY_A_PROTOCOLS`; returns its folder."""
     import warnings
 
-    from wadsim import run
-    from wadsim.errors import LammpsRunError, PhysicsWarning
+    from wadsim.errors import PhysicsWarning
     from wadsim.scene import Scene
 
     folder = _study_a_folder(out, protocol, seed)
@@ -304,16 +310,9 @@ def _study_a_run(out: Path, protocol: str, seed: int = 1) -> Path:
     settings = {**STUDY_A, **STUDY_A_PROTOCOLS[protocol], "seed": seed}
     scene = Scene.preset("smoke").with_settings(
         [f"{k}={toml_value(v)}" for k, v in settings.items()])
-    start = time.perf_counter()
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", PhysicsWarning)
-            run(folder, scene, quiet=True, analyse=False, ranks=1)
-        status = "ok"
-    except LammpsRunError as exc:
-        status = f"failed: {str(exc).split(' (log:')[0]}"
-    atomic_write_text(folder / "done.json", json.dumps(
-        {"wall_s": time.perf_counter() - start, "status": status}))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PhysicsWarning)
+        _run_recorded(folder, scene, ranks=1)
     return folder
 
 
@@ -329,8 +328,8 @@ def study_a_tables(runs: dict) -> tuple[pd.DataFrame, pd.DataFrame]:
         if done["status"] != "ok":
             rows.append({"protocol": name, "seed": seed, "status": done["status"]})
             continue
-        table = pd.read_csv(folder / "frames.csv")
-        table = table[table["stage"] != "compaction"]
+        whole = pd.read_csv(folder / "frames.csv")
+        table = whole[whole["stage"] != "compaction"]
         frames.append(table.assign(protocol=name, seed=seed)[
             ["protocol", "seed", "frame", "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef",
              "force_mismatch", "force_residual", "settled", "hold_end", "hold_steps"]])
@@ -342,7 +341,7 @@ def study_a_tables(runs: dict) -> tuple[pd.DataFrame, pd.DataFrame]:
                      "frames": len(table), "settled": settled,
                      "hold_steps": steps, "hold_time_over_tau": steps * dt,
                      "steps_per_settled_frame": steps / settled if settled else math.nan,
-                     "total_steps": int(pd.read_csv(folder / "frames.csv")["step"].max()),
+                     "total_steps": int(whole["step"].max()),
                      "wall_s": done["wall_s"],
                      "wall_s_per_settled_frame":
                          done["wall_s"] / settled if settled else math.nan,
