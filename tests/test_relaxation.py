@@ -220,3 +220,53 @@ def test_ranks_are_refused_with_another_launcher(tmp_path):
     assert backend == "subprocess" and command[1:3] == ["-n", "2"]
     # A small wad, nothing chosen: one rank, the default backend.
     assert _launch(None, None, None, 100) == (None, None)
+
+
+def test_the_wave_gate_is_written_only_where_the_scene_asks_for_it(tmp_path):
+    """Without ``stall_wave_periods`` the deck has no wave period; with it, every setup
+    defines it and only the holds from rho0 on wait for it (the compaction holds bear no
+    load, and a relaxed reference's rest-shape resets none either)."""
+    plain = "\n".join(_deck(tmp_path / "plain"))
+    assert "wadsim_wave_period" not in plain
+    lines = _deck(tmp_path / "gated", "stall_wave_periods=2.0", 'reference="relaxed"')
+    coeffs = RunDir(tmp_path / "gated").record().coefficients
+    definitions = [ln for ln in lines if ln.startswith("variable wadsim_wave_period ")]
+    setups = [ln for ln in lines if ln.startswith(f"fix {compression.NET_FORCE_FIX} ")]
+    assert len(definitions) == len(setups) > 1
+    assert f"v_rho_d2*{coeffs.mass_per_length:.17g}/(2*abs(v_s_top)" in definitions[0]
+    stall_tests = [ln for ln in lines if ln.startswith('if "${wadsim_since} >= ')]
+    gated = [ln for ln in stall_tests if "2*v_wadsim_wave_period" in ln]
+    # TINY: one compaction frame, rho0 and 3 frames from it, 5 resets at rho0.
+    scene = TINY.with_settings(['reference="relaxed"'])
+    assert len(stall_tests) == (scene.protocol.n_compaction_frames + scene.protocol.n_frames
+                                + scene.protocol.relax_iterations)
+    assert len(gated) == scene.protocol.n_frames
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_from_rho0_on_a_hold_stalls_only_after_its_wave_periods(tmp_path):
+    """The tiny wad's reference hold stalls within its cap when the residual alone
+    decides; gated at 3 wave periods it holds on. No gated hold stalls before 3 periods
+    of the deck's estimate, T = 2h·√(ρ·μ/(2·S_top)), recomputed here from its row."""
+    k = 3.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PhysicsWarning)
+        plain = wadsim.run(tmp_path / "plain", TINY, quiet=True, analyse=False)
+        gated = wadsim.run(tmp_path / "gated", TINY.with_settings([f"stall_wave_periods={k}"]),
+                           quiet=True, analyse=False)
+    dt = RunDir(tmp_path / "gated").record().timestep
+    ref_plain = plain[plain["stage"] == "reference"].iloc[0]
+    ref_gated = gated[gated["stage"] == "reference"].iloc[0]
+    assert ref_plain["hold_end"] == "stalled", "premise: without the gate rho0 stalls"
+    assert ref_gated["hold_steps"] > ref_plain["hold_steps"]
+    loaded = gated[gated["stage"] != "compaction"]
+    estimate = 2 * loaded["h_over_d"] * np.sqrt(loaded["rho_d2"] * math.pi / 4
+                                                / (2 * loaded["S_top_over_Ef"].abs()))
+    stalled = loaded["hold_end"] == "stalled"
+    # The gate is tested at the step the row records, so the bound is exact up to rounding.
+    assert np.all(loaded.loc[stalled, "hold_steps"] * dt >= k * estimate[stalled] * (1 - 1e-9))
+    # The compaction hold is not gated: it stalls as it did without the gate.
+    comp_plain = plain[plain["stage"] == "compaction"]["hold_steps"].to_numpy()
+    comp_gated = gated[gated["stage"] == "compaction"]["hold_steps"].to_numpy()
+    np.testing.assert_array_equal(comp_plain, comp_gated)

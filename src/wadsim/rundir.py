@@ -378,7 +378,8 @@ class RunDir:
         if self._frames is None or self._frames[0] != key:
             raw = self.raw_frames()
             try:
-                table = frames_table(raw, self.record().side)
+                record = self.record()
+                table = frames_table(raw, record.side, record.timestep)
             except KeyError as exc:
                 raise FileFormatError(f"frames table {self.frames_file}: {exc.args[0]}") \
                     from exc
@@ -395,7 +396,9 @@ class RunDir:
         if not self.check_frames_file.is_file():
             return None
         try:
-            return frames_table(read_thermo(self.check_frames_file), self.record().side)
+            record = self.record()
+            return frames_table(read_thermo(self.check_frames_file), record.side,
+                                record.timestep)
         except KeyError as exc:
             raise FileFormatError(f"frames table {self.check_frames_file}: {exc.args[0]}") \
                 from exc

@@ -482,7 +482,8 @@ RESULT_COLUMNS = (
     "orientation_zz_load", "orientation_max_load", "n_kept", "n_formed", "n_lost",
     "formation_rate_d2", "net_rate_d2", "random_contact_rate_d2", "lc_regime_rate_d2",
     # The run's frames from rho0 on held again with another relaxation (protocol_check):
-    "force_residual", "hold_steps", "hold_end", "S_check_over_Ef", "lc_check_over_d",
+    "force_residual", "hold_steps", "hold_end", "wave_period_over_tau",
+    "hold_over_wave_period", "S_check_over_Ef", "lc_check_over_d",
     "settled_check", "S_protocol_uncertainty_over_Ef", "lc_protocol_uncertainty_over_d")
 #: Columns of the protocol check (:func:`protocol_check`).
 CHECK_COLUMNS = ("frame", "S_check_over_Ef", "lc_check_over_d", "settled_check")
@@ -623,7 +624,8 @@ def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts",
             "random_contact_rate_d2": random_rate,
             "lc_regime_rate_d2": [reference_rates(total_length, n, r)[1]
                                   for n, r in zip(n_load, rho)],
-            **{c: f[c] for c in ("force_residual", "hold_steps", "hold_end")},
+            **{c: f[c] for c in ("force_residual", "hold_steps", "hold_end",
+                                 "wave_period_over_tau", "hold_over_wave_period")},
         })
     if check is None:
         check = pd.DataFrame({c: pd.Series(dtype=float) for c in CHECK_COLUMNS})

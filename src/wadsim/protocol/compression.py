@@ -28,7 +28,7 @@ from ..lammps import deck as deckmod
 from ..lammps.dumps import PAIR_COLUMNS, TANGENTIAL_COLUMNS
 from ..model.beamtheory import critical_damping_time
 from ..model.hertz import BEAD_PAIR_RADIUS, hertz_stiffness, wall_stiffness
-from .parameters import Frame, ProtocolParameters
+from .parameters import WAVE_MODULUS_OVER_STRESS, Frame, ProtocolParameters
 
 #: Variable holding the top punch's work before the current setup: the punch-work fix
 #: starts from zero at each setup, and ``clear`` keeps variables, so each setup adds the
@@ -176,7 +176,8 @@ def viscous_damping_time(protocol: ProtocolParameters, coeffs, side: float) -> f
 
 
 def relaxation_lines(protocol: ProtocolParameters, coeffs, side: float) -> list[str]:
-    """The force residual (:func:`residual_lines`), then the damping of the scene's
+    """The force residual (:func:`residual_lines`; with ``stall_wave_periods`` the wave
+    period its gate needs, :func:`wave_period_lines`), then the damping of the scene's
     ``relaxation``; both after the wall fixes, so that wall forces count and are damped.
 
     ``cundall``: Cundall damping removes a fraction γ of each force component that
@@ -190,6 +191,8 @@ def relaxation_lines(protocol: ProtocolParameters, coeffs, side: float) -> list[
     """
     p = protocol
     lines = residual_lines()
+    if p.stall_wave_periods > 0:
+        lines += wave_period_lines(coeffs.mass_per_length)
     if p.relaxation == "viscous":
         tau_t = viscous_damping_time(p, coeffs, side)
         spin = 0.1 * coeffs.bead_mass / p.rotation_damping_time     # I/τ_r, d = 1
@@ -294,8 +297,16 @@ def checkpoint_lines(k: int) -> list[str]:
     return lines
 
 
+def wave_period_lines(mass_per_length: float) -> list[str]:
+    """``v_wadsim_wave_period``: the wad's slowest wave period as it holds [τ]
+    (:func:`wadsim.protocol.frames.wave_periods` with the tangent modulus estimated as
+    :data:`~.parameters.WAVE_MODULUS_OVER_STRESS` times the top punch's stress)."""
+    return [f'variable wadsim_wave_period equal "2*v_gap*sqrt(v_rho_d2*{mass_per_length:.17g}'
+            f'/({WAVE_MODULUS_OVER_STRESS:.17g}*abs(v_s_top)+1e-300))"']
+
+
 def settle_lines(label: str, steps: int, protocol: ProtocolParameters,
-                 walls: bool = False) -> list[str]:
+                 walls: bool = False, wave_gate: bool = False) -> list[str]:
     """Hold for at most ``steps``, ending on evidence (``label`` names the hold, unique in
     the deck). The hold ends
 
@@ -306,7 +317,9 @@ def settle_lines(label: str, steps: int, protocol: ProtocolParameters,
       ``residual_tolerance`` (checked every 100 steps by ``fix halt``);
     - stalled, when ``stall_fraction`` < 1 and the best residual of the checks made every
       ``stall_fraction·steps/STALL_CHECKS`` steps has not fallen by :data:`STALL_FACTOR`
-      in :data:`STALL_CHECKS` checks;
+      in :data:`STALL_CHECKS` checks and, with ``wave_gate``, the hold has lasted
+      ``stall_wave_periods`` of the wad's wave periods (``v_wadsim_wave_period``,
+      :func:`wave_period_lines`; the deck defines it where the scene needs it);
     - at ``steps``.
 
     ``wadsim_hold_start`` and ``wadsim_hold_end`` (:data:`HOLD_ENDS`) tell the record
@@ -335,6 +348,10 @@ def settle_lines(label: str, steps: int, protocol: ProtocolParameters,
             "unfix wadsim_settle",
         ]
     every = max(100, int(round(p.stall_fraction * steps / STALL_CHECKS / 100.0)) * 100)
+    gate = ""
+    if wave_gate and p.stall_wave_periods > 0:
+        gate = (f" && $((step-v_wadsim_hold_start)*dt) >= "
+                f"$({p.stall_wave_periods:.17g}*v_wadsim_wave_period)")
     # A loop of runs between checks: the residual is evaluated where thermo has just
     # printed (the last step of a run), so every compute it uses is current.
     return lines + [
@@ -352,7 +369,7 @@ def settle_lines(label: str, steps: int, protocol: ProtocolParameters,
         '"variable wadsim_best equal $(v_wadsim_residual:%.17g)" '
         '"variable wadsim_since equal 0" '
         'else "variable wadsim_since equal $(v_wadsim_since+1:%.0f)"',
-        f'if "${{wadsim_since}} >= {STALL_CHECKS}" then '
+        f'if "${{wadsim_since}} >= {STALL_CHECKS}{gate}" then '
         f'"variable wadsim_hold_end equal {codes["stalled"]}" "jump SELF {done}"',
         f"jump SELF {label}",
         f"label {done}",
@@ -453,7 +470,8 @@ def frame_lines(frame, speed: float, timestep: float, protocol: ProtocolParamete
     contacts)."""
     return [
         *drive_lines(frame, speed, timestep),
-        *settle_lines(f"wadsim_hold_{frame.index}", frame.hold_steps, protocol, walls),
+        *settle_lines(f"wadsim_hold_{frame.index}", frame.hold_steps, protocol, walls,
+                      wave_gate=frame.stage != "compaction"),
         *record_lines(frame.index, STAGE_CODES[frame.stage], forces=protocol.dump_forces,
                       friction=friction),
     ]
@@ -583,7 +601,7 @@ def _restart_blocks(protocol: ProtocolParameters, coeffs, side: float, total_len
             *setup(check, "protocol check", CHECK_THERMO_FILE),
             ("protocol check: hold", [
                 *settle_lines(f"wadsim_hold_{k}_check", frame.hold_steps, check,
-                              coeffs.wall_friction > 0),
+                              coeffs.wall_friction > 0, wave_gate=True),
                 *record_lines(k, STAGE_CODES[frame.stage], check=True,
                               work="v_wadsim_ramp_work", forces=protocol.dump_forces,
                               friction=coeffs.friction > 0),
@@ -636,7 +654,7 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
             blocks += _restart_blocks(p, coeffs, side, total_length, frame, energy_floor)
             blocks.append((name + ": hold", [
                 *settle_lines(f"wadsim_hold_{k}", frame.hold_steps, p,
-                              coeffs.wall_friction > 0),
+                              coeffs.wall_friction > 0, wave_gate=True),
                 *record_lines(k, STAGE_CODES[frame.stage], work="v_wadsim_ramp_work",
                               forces=p.dump_forces, friction=coeffs.friction > 0),
                 f"shell rm {PREHOLD_RESTART}"], ""))

@@ -4,7 +4,8 @@ The deck appends one raw row per recorded frame (:data:`.compression.FRAME_COLUM
 :func:`frames_table` adds what follows from the rows alone: the stage names, the punch
 force mismatch and the stored elastic energy. :func:`transmission` and the two warnings
 judge whether a frame is a loaded, settled state — the premise of every number the
-analysis derives from it.
+analysis derives from it. :func:`wave_periods` says how long a hold must be for the wad as
+a whole to come to rest: the period of its slowest compression wave.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..model.calibration import FIBRE_DENSITY, FIBRE_DIAMETER
 from .compression import FRAME_COLUMNS, HOLD_ENDS, STAGE_CODES
 
 _STAGES = {code: name for name, code in STAGE_CODES.items()}
@@ -23,15 +25,17 @@ _LATER_COLUMNS = ("force_residual", "hold_steps", "hold_end")
 FRAMES_TABLE_COLUMNS = ("frame", "stage", "cycle", "step", "t_over_tau", "h_over_d",
                         "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef", "ke_over_Efd3",
                         "work_over_Efd3", "elastic_energy_over_Efd3", "settled",
-                        "force_mismatch", "force_residual", "hold_steps", "hold_end")
+                        "force_mismatch", "force_residual", "hold_steps", "hold_end",
+                        "wave_period_over_tau", "hold_over_wave_period")
 #: A frame is load-bearing when the bottom punch carries at least this fraction of the top
 #: punch's force: the wad then transmits the load rather than being pushed into as a pile.
 LOAD_BEARING_TRANSMISSION = 0.5
 
 
-def frames_table(raw: pd.DataFrame, side: float) -> pd.DataFrame:
+def frames_table(raw: pd.DataFrame, side: float,
+                 timestep: float | None = None) -> pd.DataFrame:
     """The recorded frames as a tidy table (one row per frame, :data:`FRAMES_TABLE_COLUMNS`)
-    from the raw rows the deck wrote and the box side L [d].
+    from the raw rows the deck wrote, the box side L [d] and the run's timestep [τ].
 
     Added: ``stage`` (name of the stage code); ``cycle``, the unload–reload cycle a frame
     belongs to (0 for the monotonic loading, 1 from the first unloading on);
@@ -40,7 +44,10 @@ def frames_table(raw: pd.DataFrame, side: float) -> pd.DataFrame:
     ``elastic_energy_over_Efd3``, the stored energy as the quasi-static punch work ∫F dh
     between frames (trapezoidal, from the first frame or, for a relaxed reference, from
     the relaxed frame; bpm bonds and Hertz contacts tally no energy in LAMMPS). ``work``
-    includes what damping took, so it is not that energy.
+    includes what damping took, so it is not that energy. ``wave_period_over_tau``:
+    the period of the wad's slowest compression wave (:func:`wave_periods`);
+    ``hold_over_wave_period``: the hold's length in such periods (NaN without
+    ``timestep``).
     """
     missing = set(FRAME_COLUMNS) - set(raw.columns) - set(_LATER_COLUMNS)
     if missing:
@@ -65,7 +72,58 @@ def frames_table(raw: pd.DataFrame, side: float) -> pd.DataFrame:
     if len(start):
         steps[: start[0] + 1] = 0.0
     table["elastic_energy_over_Efd3"] = np.cumsum(steps)
+    stress = 0.5 * (top + bottom).to_numpy()
+    modulus = tangent_modulus(table["rho_d2"].to_numpy(), stress,
+                              table["stage"].to_numpy())
+    period = wave_periods(table["rho_d2"].to_numpy(), gap, modulus)
+    table["wave_period_over_tau"] = period
+    hold_time = table["hold_steps"].to_numpy(dtype=float) * (
+        np.nan if timestep is None else timestep)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        table["hold_over_wave_period"] = hold_time / period
     return table[list(FRAMES_TABLE_COLUMNS)]
+
+
+def tangent_modulus(rho: np.ndarray, stress: np.ndarray, stages: np.ndarray) -> np.ndarray:
+    """The wad's constrained (uniaxial-strain) modulus M = dS/dε at each frame [E_f], with
+    ε = ln ρ the compressive strain of a wad squeezed between punches at a fixed
+    section: the secant from the frame before where both are on one loading branch (the
+    later one denser, of stage ``compaction``, ``reference``, ``compression`` or
+    ``reload``; a branch may start at the ``relaxed`` frame), else the secant to the
+    frame after. NaN where the frame has no such neighbour (unloading frames) or where
+    the secant is not positive (a wad that softens has no restoring wave to wait for).
+    """
+    rho = np.asarray(rho, dtype=float)
+    stress = np.asarray(stress, dtype=float)
+    stages = np.asarray(stages)
+    if len(rho) < 2:
+        return np.full(len(rho), np.nan)
+    loading = np.isin(stages, ("compaction", "reference", "compression", "reload"))
+    joins = (loading[:-1] | (stages[:-1] == "relaxed")) & loading[1:] & (np.diff(rho) > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        secant = np.where(joins, np.diff(stress) / np.diff(np.log(rho)), np.nan)
+    backward, forward = np.r_[np.nan, secant], np.r_[secant, np.nan]
+    modulus = np.where(np.isfinite(backward), backward, forward)
+    with np.errstate(invalid="ignore"):
+        return np.where(modulus > 0, modulus, np.nan)
+
+
+def wave_periods(rho: np.ndarray, gap: np.ndarray, modulus: np.ndarray,
+                 mass_per_length: float = FIBRE_DENSITY * np.pi * FIBRE_DIAMETER**2 / 4
+                 ) -> np.ndarray:
+    """Period of the wad's slowest compression wave [τ]: T = 2h/c, c = √(M/ρ_m).
+
+    The wad between two still punches a gap h apart is an elastic column held at both
+    ends; its fundamental mode has wavelength 2h. Its mass density is ρ_m = ρ·μ (fibre
+    length per volume times mass per length), its stiffness the tangent modulus M
+    (:func:`tangent_modulus`). Near the load-bearing onset M is tiny and T exceeds the
+    holds that settle a dense wad many times: damping removes a fraction of the wave's
+    energy per period, so a hold shorter than a period cannot bring the wad as a whole
+    to rest, whatever its bead-level residual says.
+    """
+    rho, gap, modulus = (np.asarray(a, dtype=float) for a in (rho, gap, modulus))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 2.0 * gap * np.sqrt(rho * mass_per_length / modulus)
 
 
 def cycle_numbers(stages: np.ndarray) -> np.ndarray:
@@ -115,10 +173,20 @@ def unsettled_warning(table: pd.DataFrame) -> str | None:
         return None
     mismatch = bad["force_mismatch"]
     worst = np.nanmax(mismatch.to_numpy()) if mismatch.notna().any() else np.nan
-    return (f"{len(bad)} of {len(loaded)} frames from rho0 on did not settle (frames "
-            f"{', '.join(str(int(k)) for k in bad['frame'])}; punch forces up to "
-            f"{worst:.0%} apart): they are not quasi-static; raise relax_steps (or "
-            "relax_time) or lower punch_speed")
+    message = (f"{len(bad)} of {len(loaded)} frames from rho0 on did not settle (frames "
+               f"{', '.join(str(int(k)) for k in bad['frame'])}; punch forces up to "
+               f"{worst:.0%} apart): they are not quasi-static; raise relax_steps (or "
+               "relax_time) or lower punch_speed")
+    periods = bad["hold_over_wave_period"] if "hold_over_wave_period" in bad else None
+    if periods is not None and (periods < 1).any():
+        short = bad[periods < 1]
+        return message + (
+            f"; {len(short)} of them held less than the wad's slowest wave period "
+            f"(holds {np.nanmin(short['hold_over_wave_period']):.2g}-"
+            f"{np.nanmax(short['hold_over_wave_period']):.2g} periods, the longest period "
+            f"{np.nanmax(short['wave_period_over_tau']):.3g} tau), too short for the wad as "
+            "a whole to come to rest")
+    return message
 
 
 def unloaded_reference_warning(table: pd.DataFrame) -> str | None:

@@ -35,6 +35,13 @@ DRIVES = ("punch", "affine")
 #: b = d, and bonds are strained by as much; the increment's steps relax it before the
 #: next.
 AFFINE_STRAIN_STEP = 1e-3
+#: The tangent modulus over the top punch's stress that the deck assumes to estimate the
+#: wad's slowest wave period while it holds (``stall_wave_periods``): the measured ratio
+#: M/S_top on the fair scene's frames (docs/study_fair/dt04, wadsim.protocol.frames.
+#: tangent_modulus) is 0.7-2.5 (median 1.6) in the unrelaxed run and 1.6-5 in the
+#: relaxed one, so the estimate is within a factor 1.7 of the measured period on either
+#: side; a gate of one period is then at least 0.6 of one.
+WAVE_MODULUS_OVER_STRESS = 2.0
 
 
 @dataclass(frozen=True)
@@ -83,6 +90,16 @@ class ProtocolParameters:
         this fraction of its longest hold. Such a frame creeps rather than converges, and
         more steps would not settle it; the frame records how its hold ended. 1 keeps
         every hold to its cap. Range (0, 1].
+    stall_wave_periods : float
+        From ρ0 on, a hold may end as stalled only once it has lasted this many periods
+        of the wad's slowest compression wave, T = 2h·√(ρ·μ/M), estimated in the deck
+        from the top punch's stress as it is then (tangent modulus M ≈ 2·S_top). The
+        residual, a bead-level measure, can stall while the wad as a whole
+        still flows towards balance, which takes about a period: on the fair scene at
+        ρ0 (box 100 d, S ≈ 8e-7 E_f) T is 23,000 τ, and holds that stalled after
+        0.1-0.4 T left punch forces 20-36 % apart (docs/relaxation.md). 0 (the default)
+        lets the residual alone decide; the holds before ρ0, which bear no load, and the
+        rest-shape resets are never gated. Range [0, 100].
     relaxation : str
         How holds remove kinetic energy: ``"cundall"`` or ``"viscous"``. Cundall damping
         (``damping``) removes a fraction of each force component; ``viscous`` drags every
@@ -170,6 +187,7 @@ class ProtocolParameters:
     ke_tolerance: float = 1e-3
     residual_tolerance: float = 0.05
     stall_fraction: float = 0.25
+    stall_wave_periods: float = 0.0
     relaxation: str = "cundall"
     damping: float = 0.5
     viscous_time: float | None = None
@@ -208,6 +226,8 @@ class ProtocolParameters:
             "residual_tolerance", self.residual_tolerance, 0.0, 1e3, lo_open=True))
         object.__setattr__(self, "stall_fraction", check_range(
             "stall_fraction", self.stall_fraction, 0.0, 1.0, lo_open=True))
+        object.__setattr__(self, "stall_wave_periods", check_range(
+            "stall_wave_periods", self.stall_wave_periods, 0.0, 100.0))
         check_choice("relaxation", self.relaxation, RELAXATIONS)
         object.__setattr__(self, "damping", check_range("damping", self.damping, 0.0, 0.99))
         if self.viscous_time is not None:
