@@ -270,3 +270,37 @@ def test_from_rho0_on_a_hold_stalls_only_after_its_wave_periods(tmp_path):
     comp_plain = plain[plain["stage"] == "compaction"]["hold_steps"].to_numpy()
     comp_gated = gated[gated["stage"] == "compaction"]["hold_steps"].to_numpy()
     np.testing.assert_array_equal(comp_plain, comp_gated)
+
+
+def _blocks(lines: list[str]) -> dict[str, list[str]]:
+    """The deck's blocks by their headers (``# --- NAME``), in order."""
+    blocks, name = {}, None
+    for ln in lines:
+        if ln.startswith("# --- "):
+            name = ln[len("# --- "):]
+            blocks[name] = []
+        elif name is not None:
+            blocks[name].append(ln)
+    return blocks
+
+
+def test_ramps_can_relax_otherwise_than_holds(tmp_path):
+    """ramp_relaxation="cundall" with viscous holds: every unit's own setup (its ramp, and
+    the compaction hold that shares it) damps by Cundall; every hold's setup drags."""
+    blocks = _blocks(_deck(tmp_path, 'relaxation="viscous"', 'ramp_relaxation="cundall"'))
+    ramp = [b for name, b in blocks.items() if name.startswith("relaxation (frame")]
+    hold = [b for name, b in blocks.items() if name.startswith("relaxation (hold)")]
+    assert len(ramp) == TINY.protocol.n_compaction_frames + TINY.protocol.n_frames
+    assert len(hold) == TINY.protocol.n_frames
+    for b in ramp:
+        assert any(ln.startswith("fix wadsim_damping all damping/cundall 0.5 0.5") for ln in b)
+        assert not any("viscous" in ln for ln in b)
+    for b in hold:
+        assert any(ln.startswith("fix wadsim_drag all viscous") for ln in b)
+        assert not any("damping/cundall" in ln for ln in b)
+    # Without it the ramps relax as the holds do.
+    same = _blocks(_deck(tmp_path / "same", 'relaxation="viscous"'))
+    assert all(any(ln.startswith("fix wadsim_drag all viscous") for ln in b)
+               for name, b in same.items() if name.startswith("relaxation ("))
+    with pytest.raises(InputError, match="ramp_relaxation"):
+        TINY.with_settings(['ramp_relaxation="fire"'])

@@ -629,15 +629,18 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
     relax_hold = p.hold_steps("reference", coeffs.timestep)
     units: list[_Unit] = []
 
+    # A unit's first setup carries its ramp (and the holds before rho0, which share it).
+    ramp = protocol.ramp_protocol
+
     def start(k: int, gap: float) -> list[tuple[str, list[str], str]]:
         account = carry_work_lines(work_before if k == first else None)
         if k == 0:
             return [("energy account", account, "")] + _setup_blocks(
-                protocol, coeffs, side, gap, total_length, energy_floor=energy_floor,
+                ramp, coeffs, side, gap, total_length, energy_floor=energy_floor,
                 data_file=DATA_FILE, first=True)
         return [("reload", account + ["clear"],
                  f"start over from the checkpoint of frame {k - 1}")] + \
-            _setup_blocks(protocol, coeffs, side, gap, total_length, energy_floor=energy_floor,
+            _setup_blocks(ramp, coeffs, side, gap, total_length, energy_floor=energy_floor,
                           restart_file=CHECKPOINT.format(k - 1))
 
     gap = top_start

@@ -15,7 +15,7 @@ whose quasi-staticity is checked from its two punch forces and kinetic energy.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -106,6 +106,14 @@ class ProtocolParameters:
         bead's velocity (damping time ``viscous_time``) and spin
         (``rotation_damping_time``). Both vanish at rest; near the load-bearing onset they
         reach different states (docs/relaxation.md).
+    ramp_relaxation : str or None
+        How the ramps remove kinetic energy, if not as the holds do (``None``: as
+        ``relaxation``). The holds before ρ0 share their ramp's setup and so this method.
+        A drag critical for the wad's slowest modes barely acts at the bead scale, so
+        the overlaps that each affine increment imposes pile up in the ramp (measured at
+        dt = 0.4·b on the fair scene: viscous ramps blew up at ρ·d² 0.056, where Cundall
+        ramps kept Fmax at 0.001-0.003); ``"cundall"`` ramps with ``"viscous"`` holds damp
+        the bead scale while moving and the slow wave while holding (docs/relaxation.md).
     damping : float
         Cundall damping coefficient γ (force fraction removed against the motion).
         Range [0, 1).
@@ -189,6 +197,7 @@ class ProtocolParameters:
     stall_fraction: float = 0.25
     stall_wave_periods: float = 0.0
     relaxation: str = "cundall"
+    ramp_relaxation: str | None = None
     damping: float = 0.5
     viscous_time: float | None = None
     rotation_damping_time: float = 1.0
@@ -229,6 +238,8 @@ class ProtocolParameters:
         object.__setattr__(self, "stall_wave_periods", check_range(
             "stall_wave_periods", self.stall_wave_periods, 0.0, 100.0))
         check_choice("relaxation", self.relaxation, RELAXATIONS)
+        if self.ramp_relaxation is not None:
+            check_choice("ramp_relaxation", self.ramp_relaxation, RELAXATIONS)
         object.__setattr__(self, "damping", check_range("damping", self.damping, 0.0, 0.99))
         if self.viscous_time is not None:
             object.__setattr__(self, "viscous_time", check_range(
@@ -260,6 +271,14 @@ class ProtocolParameters:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def ramp_protocol(self) -> "ProtocolParameters":
+        """The protocol of the ramps' setups: this one, with ``ramp_relaxation`` as its
+        relaxation where one is given."""
+        if self.ramp_relaxation in (None, self.relaxation):
+            return self
+        return replace(self, relaxation=self.ramp_relaxation, ramp_relaxation=None)
 
     @property
     def other_relaxation(self) -> str:
