@@ -304,3 +304,6 @@ def test_ramps_can_relax_otherwise_than_holds(tmp_path):
                for name, b in same.items() if name.startswith("relaxation ("))
     with pytest.raises(InputError, match="ramp_relaxation"):
         TINY.with_settings(['ramp_relaxation="fire"'])
+    # The extra drag belongs to Cundall damping: viscous ramps cannot carry it.
+    with pytest.raises(InputError, match="ramp_relaxation 'viscous'"):
+        TINY.with_settings(['ramp_relaxation="viscous"', "drag_time=500.0"])

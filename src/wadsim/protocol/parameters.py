@@ -260,6 +260,10 @@ class ProtocolParameters:
             raise InputError("drag_time is the extra drag of relaxation 'cundall'; with "
                              "relaxation 'viscous' give viscous_time instead, got drag_time "
                              f"{drag:g}")
+        if self.ramp_relaxation == "viscous" and drag > 0:
+            raise InputError("drag_time is the extra drag of relaxation 'cundall'; with "
+                             "ramp_relaxation 'viscous' the ramps drag by viscous_time, "
+                             f"got drag_time {drag:g}")
         check_int("relax_iterations", self.relax_iterations, 1, 100)
         check_int("thermo_every", self.thermo_every, 1, 10**7)
         check_int("n_cycles", self.n_cycles, 0, 100)
