@@ -467,11 +467,11 @@ def frame_lines(frame, speed: float, timestep: float, protocol: ProtocolParamete
                 friction: bool = False, walls: bool = False) -> list[str]:
     """Ramp to the frame's gap (:func:`drive_lines`); hold it until the frame settles, or
     for ``frame.hold_steps`` (:func:`settle_lines`); then record the frame (row, atoms,
-    contacts)."""
+    contacts). The frames before ρ0 take this path; their holds bear no load, so no wave
+    gate."""
     return [
         *drive_lines(frame, speed, timestep),
-        *settle_lines(f"wadsim_hold_{frame.index}", frame.hold_steps, protocol, walls,
-                      wave_gate=frame.stage != "compaction"),
+        *settle_lines(f"wadsim_hold_{frame.index}", frame.hold_steps, protocol, walls),
         *record_lines(frame.index, STAGE_CODES[frame.stage], forces=protocol.dump_forces,
                       friction=friction),
     ]
