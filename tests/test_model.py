@@ -160,3 +160,70 @@ def test_a_frictionless_scene_adds_no_friction_command(tmp_path):
         assert marker not in plain
         assert marker in rough
     assert "xplane 0 20.0 contacts" not in plain and "xplane 0 20.0 contacts" in rough
+
+
+def test_bond_damping_coefficients_follow_the_calibration():
+    # Off by default (the deck of before bond_damping), refused outside its range and for
+    # the angle representation, and each constant linear in zeta.
+    assert calibrate(0.5).bond_gn == calibrate(0.5).bond_gt == 0.0
+    with pytest.raises(InputError, match=r"bond_damping must be in \[0, 0.2\]"):
+        ModelParameters(bond_damping=0.3)
+    with pytest.raises(InputError, match="bond_damping needs representation = 'bpm'"):
+        ModelParameters(representation="angle", bond_damping=0.05)
+    one, two = (calibrate(0.5, ModelParameters(bond_damping=z)) for z in (0.05, 0.1))
+    for name in ("bond_gn", "bond_gs", "bond_gr", "bond_gt"):
+        assert getattr(two, name) == pytest.approx(2 * getattr(one, name), rel=1e-12)
+
+
+def _damping_ratio(t: np.ndarray, signal: np.ndarray) -> tuple[float, float]:
+    """Damping ratio and natural frequency of a free damped oscillation, fitted by scipy
+    (no formula of the calibration involved); the start guess of the frequency from the
+    signal's zero crossings."""
+    from scipy.optimize import curve_fit
+
+    def model(t, a, zeta, omega, phase):
+        return a * np.exp(-zeta * omega * t) * np.cos(omega * np.sqrt(1 - zeta**2) * t + phase)
+
+    crossings = t[1:][np.diff(np.sign(signal)) != 0]
+    omega = np.pi / np.mean(np.diff(crossings))
+    params, _ = curve_fit(model, t, signal, p0=(signal[0], 0.1, omega, 0.0),
+                          bounds=([-np.inf, 0.0, 0.5 * omega, -np.pi],
+                                  [np.inf, 0.9, 2.0 * omega, np.pi]))
+    return float(params[1]), float(params[2])
+
+
+@pytest.mark.lammps
+@pytest.mark.parametrize("mode", ["stretch", "twist"])
+def test_a_damped_bond_rings_down_at_its_damping_ratio(tmp_path, mode):
+    """Two beads joined by one bpm bond, set oscillating against each other (along the
+    bond, or spinning oppositely about it), ring down with the damping ratio the scene
+    asked for, at the frequency of the spring and the reduced mass (or inertia).
+
+    Tolerance 5 %: at ω·dt ≈ 0.57 (stretch, b = 1, dt = 0.4) the discrete integration
+    shifts the frequency by (ω·dt)²/24 ≈ 1.3 % in theory; measured 2.9 % (stretch) and
+    1.7 % (twist), with ζ within 0.4 %. A factor 2 wrong in a constant (the ½ of the
+    torques, the reduced mass) moves ζ by 30-100 %."""
+    from wadsim.verify.scenes import _run, _straight
+
+    zeta = 0.05
+    coeffs = calibrate(1.0, ModelParameters(bond_damping=zeta, timestep_fraction=0.4))
+    mass, inertia = coeffs.bead_mass, 0.1 * coeffs.bead_mass
+    if mode == "stretch":
+        omega = math.sqrt(coeffs.bond_kr / (mass / 2))
+        kick = ["velocity all set 0 0 0", "set atom 1 vx 1e-4", "set atom 2 vx -1e-4"]
+        column = {"signal": "v_vx1"}
+        kick.append("variable vx1 equal vx[1]")
+    else:
+        omega = math.sqrt(coeffs.bond_kt / (inertia / 2))
+        kick = ["velocity all set 0 0 0", "set atom 1 omega 1e-4 0 0",
+                "set atom 2 omega -1e-4 0 0", "group first id 1",
+                "compute wadsim_spin first property/atom omegax",
+                "compute wadsim_spin1 first reduce sum c_wadsim_spin"]
+        column = {"signal": "c_wadsim_spin1"}
+    steps = int(15 * 2 * math.pi / (omega * coeffs.timestep))
+    thermo = _run(tmp_path, mode, [_straight(2, 1.0)], coeffs, kick, column, steps,
+                  thermo_every=1)
+    t = thermo["step"].to_numpy() * coeffs.timestep
+    measured_zeta, measured_omega = _damping_ratio(t, thermo["signal"].to_numpy())
+    assert measured_omega == pytest.approx(omega, rel=0.05)
+    assert measured_zeta == pytest.approx(zeta, rel=0.05)

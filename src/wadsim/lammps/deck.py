@@ -273,7 +273,9 @@ def model_lines(coeffs, data_file: str | None = None, *, boundary: str = "f f f"
     elif coeffs.representation == "bpm":
         topology = template_lines("model_bpm", boundary=boundary, data_file=data_file,
                                   kr=coeffs.bond_kr, ks=coeffs.bond_ks, kt=coeffs.bond_kt,
-                                  kb=coeffs.bond_kb, never=_NEVER_BREAK)
+                                  kb=coeffs.bond_kb, never=_NEVER_BREAK,
+                                  gn=coeffs.bond_gn, gs=coeffs.bond_gs, gr=coeffs.bond_gr,
+                                  gt=coeffs.bond_gt)
     else:
         topology = template_lines("model_angle", boundary=boundary, data_file=data_file)
     return topology + template_lines(

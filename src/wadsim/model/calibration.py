@@ -64,6 +64,8 @@ TIMESTEP_FRACTION = 0.1
 #: the contacts approach the limit of a sound Hertz overlap). It costs 1.3× per run.
 FRICTION_TIMESTEP_FACTOR = 0.5
 MIN_BEAD_SPACING = 0.3
+#: Largest bond damping ratio ζ allowed (see ``ModelParameters.bond_damping``).
+MAX_BOND_DAMPING = 0.2
 MAX_BEAD_SPACING = 1.0
 
 
@@ -96,6 +98,17 @@ class ModelParameters:
         μ·N, with its contact history; the default timestep is then halved. Range [0, 10].
     wall_friction : float
         The same between fibres and the punches and lateral walls. Range [0, 10].
+    bond_damping : float
+        Damping ratio ζ of each bpm bond's four springs (stretch, shear, bend, twist):
+        a drag on the relative motion of the two beads it joins, which vanishes at rest
+        and leaves a fibre's rigid motion and its slow bending free. The bead chain's
+        fastest modes, a zig-zag of neighbouring beads, are otherwise damped only by the
+        relaxation; a drag weak enough for the wad's slowest wave leaves them free, and
+        on the fair scene one of them grew within a hold until its beads were driven
+        into each other (ρ·d² 0.164, viscous holds, at dt 0.4·b and at 0.2·b alike;
+        ζ ≈ 0.05 damped it, docs/relaxation.md). 0 (the default) adds none. ``bpm``
+        only. Range [0, 0.2]: at ζ ≈ 0.5 a bond's damping itself went unstable at
+        dt = 0.4·b within ten steps.
     """
 
     representation: str = "bpm"
@@ -107,6 +120,7 @@ class ModelParameters:
     allow_inexact: bool = False
     friction: float = 0.0
     wall_friction: float = 0.0
+    bond_damping: float = 0.0
 
     def __post_init__(self) -> None:
         if self.representation not in REPRESENTATIONS:
@@ -124,7 +138,12 @@ class ModelParameters:
             raise InputError(f"allow_inexact must be true or false, got {self.allow_inexact!r}")
         mu = _check_range("friction", self.friction, 0.0, 10.0)
         mu_wall = _check_range("wall_friction", self.wall_friction, 0.0, 10.0)
+        zeta = _check_range("bond_damping", self.bond_damping, 0.0, MAX_BOND_DAMPING)
+        if zeta > 0 and self.representation != "bpm":
+            raise InputError("bond_damping needs representation = 'bpm' (the angle "
+                             f"representation's bonds have no damping), got {zeta}")
         for name, value in [("friction", mu), ("wall_friction", mu_wall),
+                            ("bond_damping", zeta),
                             ("poisson_ratio", nu), ("axial_stiffness_scale", scale),
                             ("contact_modulus_scale", cscale), ("timestep_fraction", frac),
                             ("timestep", dt)]:
@@ -162,6 +181,12 @@ class Coefficients:
     # Coulomb μ of bead pairs and of walls; build records written before friction lack them.
     friction: float = 0.0
     wall_friction: float = 0.0
+    # bpm bond damping (bond_coeff's gamma_n, gamma_s, gamma_r, gamma_t); records written
+    # before bond_damping lack them.
+    bond_gn: float = 0.0
+    bond_gs: float = 0.0
+    bond_gr: float = 0.0
+    bond_gt: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -189,7 +214,8 @@ def calibrate(bead_spacing: float, params: ModelParameters | None = None) -> Coe
     contacts: E_pair = √2·s_c·E_f (bead pair, R_eff = d/4, corrected to the crossed-cylinder
     R = d/2), E_wall = s_c·E_f (sphere on flat, R_eff = d/2);
     timestep dt = f·b unless given (f/2 with friction);
-    friction μ and μ_wall as given (Mindlin's k_t comes from E and ν inside LAMMPS).
+    friction μ and μ_wall as given (Mindlin's k_t comes from E and ν inside LAMMPS);
+    bond damping (:func:`bond_damping_coefficients`).
     """
     p = params or ModelParameters()
     b = check_bead_spacing(bead_spacing)
@@ -211,4 +237,25 @@ def calibrate(bead_spacing: float, params: ModelParameters | None = None) -> Coe
         wall_modulus=p.contact_modulus_scale * e, poisson_ratio=p.poisson_ratio,
         timestep=p.timestep if p.timestep is not None else p.timestep_fraction * b * (
             FRICTION_TIMESTEP_FACTOR if p.friction > 0 or p.wall_friction > 0 else 1.0),
-        friction=p.friction, wall_friction=p.wall_friction)
+        friction=p.friction, wall_friction=p.wall_friction,
+        **bond_damping_coefficients(p.bond_damping, b, mass, ea / b, 12 * ei / b**3,
+                                    ei / b, shear * polar / b))
+
+
+def bond_damping_coefficients(zeta: float, b: float, mass: float, kr: float, ks: float,
+                              kb: float, kt: float) -> dict[str, float]:
+    """bpm/rotational's damping constants for damping ratio ζ of each of a bond's springs.
+
+    Each spring joins two beads of mass m and moment of inertia I = m·d²/10 (d = 1), so
+    its relative coordinate has the reduced mass m/2 (I/2) and critical damping
+    2·√(k·m/2). LAMMPS (Wang, Alonso-Marroquin & Guo 2015) applies γ_n and γ_s to the
+    relative normal and sliding velocities as forces, γ_r as a torque ½·γ_r·b per unit
+    relative rolling rate and γ_t as a torque ½·γ_t per unit relative twisting rate,
+    hence γ_n = 2ζ√(K_r·m/2), γ_s = 2ζ√(K_s·m/2), γ_r = 4ζ√(K_b·I/2)/b and
+    γ_t = 4ζ√(K_t·I/2).
+    """
+    inertia = 0.1 * mass * FIBRE_DIAMETER**2
+    return {"bond_gn": 2 * zeta * math.sqrt(kr * mass / 2),
+            "bond_gs": 2 * zeta * math.sqrt(ks * mass / 2),
+            "bond_gr": 4 * zeta * math.sqrt(kb * inertia / 2) / b,
+            "bond_gt": 4 * zeta * math.sqrt(kt * inertia / 2)}
