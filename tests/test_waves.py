@@ -101,3 +101,22 @@ def test_the_unsettled_warning_says_when_holds_were_shorter_than_a_period():
            "periods, the longest period 2.3e+04 tau)" in message
     table["hold_over_wave_period"] = [1.2, 1.5, 0.5]
     assert "wave period" not in unsettled_warning(table)
+
+
+def test_the_relaxed_frame_is_settled_when_it_keeps_almost_none_of_the_reference_stress():
+    """The deck's test is relative to the frame's own load, which the relaxed frame has
+    removed; it is judged against the reference's stress instead. The fair run's relaxed
+    frame kept 4e-12 of a 7.7e-7 reference (5e-6 of it): settled; one that kept 2 % of it
+    is not, whatever the deck said; a relaxed frame without a reference before it cannot
+    be judged."""
+    from wadsim.protocol.frames import RELAXED_STRESS_FRACTION, relaxed_settled
+
+    table = pd.DataFrame({"stage": ["reference", "relaxed", "compression"],
+                          "settled": [True, False, True],
+                          "S_top_over_Ef": [7.7e-7, 4.0e-12, 3e-7],
+                          "S_bottom_over_Ef": [4.9e-7, 2.7e-13, 2e-7]})
+    assert relaxed_settled(table).tolist() == [True, True, True]
+    kept = 2 * RELAXED_STRESS_FRACTION * 0.5 * (7.7e-7 + 4.9e-7)
+    table.loc[1, ["settled", "S_bottom_over_Ef"]] = [True, kept]
+    assert relaxed_settled(table).tolist() == [True, False, True]
+    assert relaxed_settled(table.iloc[1:]).tolist() == [False, True]

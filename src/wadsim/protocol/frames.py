@@ -30,6 +30,13 @@ FRAMES_TABLE_COLUMNS = ("frame", "stage", "cycle", "step", "t_over_tau", "h_over
 #: A frame is load-bearing when the bottom punch carries at least this fraction of the top
 #: punch's force: the wad then transmits the load rather than being pushed into as a pile.
 LOAD_BEARING_TRANSMISSION = 0.5
+#: The relaxed frame (stress removed at ρ0) is settled when both punches feel at most this
+#: fraction of the reference frame's stress. The deck's test cannot judge it: its
+#: tolerances are relative to the frame's own load, which relaxation has brought to noise
+#: (~1e-5 of the reference's on the fair scene). What matters for the relaxed case is
+#: that the zero of ΔS is a stress-free state: what the frame keeps would bias every
+#: ΔS = S − S(ρ0) at the first frames by this fraction of S(ρ0) at most.
+RELAXED_STRESS_FRACTION = 0.01
 
 
 def frames_table(raw: pd.DataFrame, side: float,
@@ -40,7 +47,8 @@ def frames_table(raw: pd.DataFrame, side: float,
     Added: ``stage`` (name of the stage code); ``cycle``, the unload–reload cycle a frame
     belongs to (0 for the monotonic loading, 1 from the first unloading on);
     ``hold_end`` as a name (:data:`HOLD_ENDS`; missing, with ``force_residual`` and
-    ``hold_steps``, in folders written before they were recorded); ``force_mismatch`` |S_top − S_bottom|/|S_top|;
+    ``hold_steps``, in folders written before they were recorded); ``settled``, the
+    deck's test but for the relaxed frame (:func:`relaxed_settled`); ``force_mismatch`` |S_top − S_bottom|/|S_top|;
     ``elastic_energy_over_Efd3``, the stored energy as the quasi-static punch work ∫F dh
     between frames (trapezoidal, from the first frame or, for a relaxed reference, from
     the relaxed frame; bpm bonds and Hertz contacts tally no energy in LAMMPS). ``work``
@@ -60,7 +68,7 @@ def frames_table(raw: pd.DataFrame, side: float,
     table["stage"] = table.pop("stage_code").map(_STAGES)
     table["cycle"] = cycle_numbers(table["stage"].to_numpy())
     table["hold_end"] = table["hold_end"].map(_HOLD_ENDS)
-    table["settled"] = table["settled"].astype(bool)
+    table["settled"] = relaxed_settled(table)
     top, bottom = table["S_top_over_Ef"], table["S_bottom_over_Ef"]
     with np.errstate(divide="ignore", invalid="ignore"):
         table["force_mismatch"] = (top - bottom).abs() / top.abs()
@@ -82,6 +90,25 @@ def frames_table(raw: pd.DataFrame, side: float,
     with np.errstate(divide="ignore", invalid="ignore"):
         table["hold_over_wave_period"] = hold_time / period
     return table[list(FRAMES_TABLE_COLUMNS)]
+
+
+def relaxed_settled(table: pd.DataFrame) -> np.ndarray:
+    """The ``settled`` column with the relaxed frame judged by its own criterion: both its
+    punch stresses at most :data:`RELAXED_STRESS_FRACTION` of the reference frame's mean
+    stress (the reference is the frame just before it). Every other frame keeps the
+    deck's test. Takes a table with ``stage``, ``settled`` and the punch stresses."""
+    settled = table["settled"].to_numpy().astype(bool)
+    stages = table["stage"].to_numpy()
+    top = table["S_top_over_Ef"].to_numpy(dtype=float)
+    bottom = table["S_bottom_over_Ef"].to_numpy(dtype=float)
+    for k in np.flatnonzero(stages == "relaxed"):
+        if k == 0 or stages[k - 1] != "reference":
+            settled[k] = False       # no reference to measure against: cannot be judged
+            continue
+        scale = 0.5 * (top[k - 1] + bottom[k - 1])
+        left = max(abs(top[k]), abs(bottom[k]))
+        settled[k] = bool(scale > 0 and left <= RELAXED_STRESS_FRACTION * scale)
+    return settled
 
 
 def tangent_modulus(rho: np.ndarray, stress: np.ndarray, stages: np.ndarray) -> np.ndarray:
