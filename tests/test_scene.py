@@ -113,7 +113,7 @@ def test_a_hold_given_in_steps_replaces_a_presets_hold_in_time():
     assert both.hold_steps("compression", 0.1) == 3000
 
 
-@pytest.mark.parametrize("name", ["small", "paper", "paper_loaded"])
+@pytest.mark.parametrize("name", ["small", "paper", "paper_loaded", "fair"])
 def test_the_study_presets_squeeze_affinely_at_the_largest_measured_timestep(name):
     """docs/relaxation.md (iv): dt = 0.4·b and the affine drive, measured on study A; the
     build warns only above that timestep (builder.WARNED_TIMESTEP_SHARE)."""
@@ -130,6 +130,23 @@ def test_the_study_presets_squeeze_affinely_at_the_largest_measured_timestep(nam
     with warnings.catch_warnings():
         warnings.simplefilter("error", PhysicsWarning)
         _warn_about_timestep(coeffs)
+
+
+def test_the_fair_preset_is_the_scene_of_the_committed_fair_study():
+    """docs/results.md: the runs at rho0 in docs/study_fair/bd were made with the settings
+    the preset now holds; the preset must keep giving that scene (but for the seed and the
+    reference state, which reproduce_paper sets per run), or the committed tables stop
+    being its."""
+    from pathlib import Path
+
+    study = Path(__file__).parent.parent / "docs" / "study_fair" / "bd"
+    runs = sorted(study.glob("*_rho0/seed*/scene.toml"))
+    assert runs
+    preset = Scene.preset("fair").to_flat()
+    for path in runs:
+        committed = Scene.load(path).to_flat()
+        assert committed == {**preset, "seed": committed["seed"],
+                             "reference": committed["reference"]}, path
 
 
 def test_relaxation_holds_of_a_relaxed_build_follow_relax_time(tmp_path):
