@@ -33,7 +33,7 @@ from wadsim.errors import WadsimError
 from wadsim.onset import measure_onset, onset_summary
 from wadsim.protocol.onset import combined_onset
 from wadsim.study.report import SUMMARY_TXT, report
-from wadsim.scene import Scene
+from wadsim.scene import PRESETS, Scene
 
 #: (folder, reference state, ρ0 as a multiple of the preset's)
 CASES = (("unrelaxed_rho0", "unrelaxed", 1.0), ("relaxed_rho0", "relaxed", 1.0),
@@ -87,7 +87,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("-o", "--output", type=Path, required=True, help="study folder")
     parser.add_argument("--preset", default="paper",
-                        help="smoke, small, paper or paper_loaded")
+                        help=", ".join(PRESETS))
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="scene override for every run (repeatable)")
     parser.add_argument("--realizations", type=int, default=3)

@@ -142,8 +142,10 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _add_scene_arguments(parser: argparse.ArgumentParser) -> None:
+    from .scene import PRESETS
+
     parser.add_argument("scene", nargs="?", help="scene file (TOML)")
-    parser.add_argument("--preset", help="smoke, small, paper or paper_loaded")
+    parser.add_argument("--preset", help=", ".join(PRESETS))
     parser.add_argument("--set", action="append", metavar="KEY=VALUE",
                         help="override a scene key (repeatable), e.g. --set persistence_length=20")
     parser.add_argument("-o", "--output", required=True, help="output folder")
