@@ -78,10 +78,11 @@ PRESETS: dict[str, dict] = {
                   compaction_ratio=10.0, n_frames=16, punch_speed=0.01, relax_time=6000.0,
                   timestep_fraction=0.4, compaction_drive="affine",
                   compression_drive="affine"),
-    # The fair study's scene (docs/results.md): the box and fibre length of small with 5x
-    # its fibre (30,000 d; L = 5 L_p = 100 d) at b = d, rho0 at 1.5x the load-bearing
-    # onset measured on it (0.0262, the affine onset of seed 1), compressed to 5 rho0. Holds from rho0 on are viscous and may stall only after one period of the
-    # wad's slowest wave (23,000 tau at rho0), under a cap above it; the ramps are Cundall
+    # The fair study's scene (docs/results.md): small's box (L = 5 L_p = 100 d) with 5x
+    # its fibre (30,000 d) at b = d, rho0 at 1.5x the load-bearing onset measured on it
+    # (0.0262, the affine onset of seed 1), compressed to 5 rho0. Holds from rho0 on are
+    # viscous and may stall only after one period of the wad's slowest wave (23,000 tau
+    # at rho0), under a cap above it; the ramps are Cundall
     # (viscous ramps blew up at dt 0.4 b), and bond damping keeps the chains' zig-zag from
     # growing in the weakly damped holds (it blew a hold up at 4.2 rho0 without):
     # docs/relaxation.md (v), (vi).

@@ -64,9 +64,9 @@ TIMESTEP_FRACTION = 0.1
 #: the contacts approach the limit of a sound Hertz overlap). It costs 1.3× per run.
 FRICTION_TIMESTEP_FACTOR = 0.5
 MIN_BEAD_SPACING = 0.3
+MAX_BEAD_SPACING = 1.0
 #: Largest bond damping ratio ζ allowed (see ``ModelParameters.bond_damping``).
 MAX_BOND_DAMPING = 0.2
-MAX_BEAD_SPACING = 1.0
 
 
 @dataclass(frozen=True)

@@ -48,7 +48,8 @@ def frames_table(raw: pd.DataFrame, side: float,
     belongs to (0 for the monotonic loading, 1 from the first unloading on);
     ``hold_end`` as a name (:data:`HOLD_ENDS`; missing, with ``force_residual`` and
     ``hold_steps``, in folders written before they were recorded); ``settled``, the
-    deck's test but for the relaxed frame (:func:`relaxed_settled`); ``force_mismatch`` |S_top − S_bottom|/|S_top|;
+    deck's test but for the relaxed frame (:func:`relaxed_settled`); ``force_mismatch``
+    |S_top − S_bottom|/|S_top|;
     ``elastic_energy_over_Efd3``, the stored energy as the quasi-static punch work ∫F dh
     between frames (trapezoidal, from the first frame or, for a relaxed reference, from
     the relaxed frame; bpm bonds and Hertz contacts tally no energy in LAMMPS). ``work``
