@@ -103,6 +103,30 @@ def test_bad_relaxation_settings_are_refused_by_name(settings, key):
         TINY.with_settings(settings)
 
 
+@pytest.mark.parametrize("settings, key", [
+    (['relaxation="viscous"', "rotation_damping_time=0.2"], "rotation_damping_time"),
+    (['ramp_relaxation="viscous"', "viscous_time=1.0", "timestep=1.0"], None),
+    (['relaxation="viscous"', "rotation_damping_time=1.0", "viscous_time=1.0",
+      "timestep=1.0"], None),
+    (["protocol_check=true", "rotation_damping_time=0.3"], "rotation_damping_time"),
+    (["rotation_damping_time=0.2"], None),      # Cundall holds write no spin drag
+])
+def test_a_drag_shorter_than_the_timestep_is_refused_before_any_output(tmp_path, settings,
+                                                                       key):
+    """At dt = 0.4 (b = d), a spin drag of 0.1 τ lost a bond within ten steps: an explicit
+    drag of damping time τ < dt reverses the spin it damps. Such a drag is refused by name
+    where the deck would write it (and only there), with the folder left empty; a damping
+    time equal to the timestep is allowed."""
+    scene = TINY.with_settings(["timestep_fraction=0.4", *settings])
+    if key is None:
+        build(scene, tmp_path)
+        return
+    with pytest.raises(InputError, match=rf"{key} must be at least the timestep, 0.4 time "
+                                         r"units here .*, got 0\.[23]$"):
+        build(scene, tmp_path / "run")
+    assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())
+
+
 def test_the_protocol_check_holds_only_the_frames_from_rho0_on(tmp_path):
     lines = _deck(tmp_path, "protocol_check=true")
     record = RunDir(tmp_path).record()

@@ -125,7 +125,9 @@ class ProtocolParameters:
         ``viscous`` only: damping time I/γ_r of the drag on bead spin [time units].
         The bpm/rotational chains need it: too weak, and a spin mode grows under load
         until beads are driven through each other (measured on a smoke wad at ρ·d² = 0.3:
-        10 τ blew up within 2,700 steps of a hold, 1 τ settled). Range [0.1, 1e6].
+        10 τ blew up within 2,700 steps of a hold, 1 τ settled). Range [0.1, 1e6], and
+        at least the timestep where it is written (build refuses less: an explicit drag
+        shorter than a step reverses the spin it damps).
     protocol_check : bool
         Hold every frame from ρ0 on a second time, with the other relaxation method
         (viscous for cundall and the reverse). The second hold starts from the state the
