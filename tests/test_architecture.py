@@ -23,7 +23,7 @@ STAGES = {
     "study": 10,
     "api": 11, "cli": 12,
 }
-BASE = {"wadsim", "wadsim.errors", "wadsim.validation", "wadsim.fileio"}
+BASE = {"wadsim", "wadsim.errors", "wadsim.validation", "wadsim.fileio", "wadsim.presets"}
 
 
 def _module_name(path: Path) -> str:

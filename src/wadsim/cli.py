@@ -142,7 +142,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _add_scene_arguments(parser: argparse.ArgumentParser) -> None:
-    from .scene import PRESETS
+    from .presets import PRESETS
 
     parser.add_argument("scene", nargs="?", help="scene file (TOML)")
     parser.add_argument("--preset", help=", ".join(PRESETS))
