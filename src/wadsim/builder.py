@@ -50,7 +50,7 @@ def expected_steps(frames: list[Frame] | tuple[Frame, ...], total_steps: int,
     return int(round(ramps + hold_fraction * (total_steps - ramps)))
 
 
-def check_drag_times(protocol, timestep: float) -> None:
+def check_spin_drag(protocol, timestep: float) -> None:
     """Refuse a spin drag whose damping time is shorter than the timestep, by name.
 
     LAMMPS applies a drag −I·ω/τ (``fix viscous/sphere``) as an explicit torque, so each
@@ -171,7 +171,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
         raise InputError("the wad has no fibre: raise total_length")
     coeffs = calibrate(g.bead_spacing, scene.model)
     _warn_about_timestep(coeffs)
-    check_drag_times(scene.protocol, coeffs.timestep)
+    check_spin_drag(scene.protocol, coeffs.timestep)
     side = float(wad.box[0])
     top_start = float(wad.positions[:, 2].max()) + 0.5 + PUNCH_CLEARANCE
     total_length = wad.total_length

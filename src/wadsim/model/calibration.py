@@ -227,26 +227,35 @@ def calibrate(bead_spacing: float, params: ModelParameters | None = None) -> Coe
     ea = p.axial_stiffness_scale * e * area
     ei = e * inertia
     mass = rho * area * b
+    springs = {"bond_kr": ea / b, "bond_ks": 12 * ei / b**3, "bond_kt": shear * polar / b,
+               "bond_kb": ei / b}
     return Coefficients(
         bead_spacing=b, representation=p.representation, area=area, second_moment=inertia,
         polar_moment=polar, shear_modulus=shear, axial_rigidity=ea, bending_rigidity=ei,
         mass_per_length=rho * area, bead_mass=mass, bead_density=mass / (math.pi * d**3 / 6),
-        bond_kr=ea / b, bond_ks=12 * ei / b**3, bond_kt=shear * polar / b, bond_kb=ei / b,
-        harmonic_k=ea / (2 * b), cosine_shift_u=2 * ei / b,
+        **springs, harmonic_k=ea / (2 * b), cosine_shift_u=2 * ei / b,
         contact_modulus=math.sqrt(2) * p.contact_modulus_scale * e,
         wall_modulus=p.contact_modulus_scale * e, poisson_ratio=p.poisson_ratio,
         timestep=p.timestep if p.timestep is not None else p.timestep_fraction * b * (
             FRICTION_TIMESTEP_FACTOR if p.friction > 0 or p.wall_friction > 0 else 1.0),
         friction=p.friction, wall_friction=p.wall_friction,
-        **bond_damping_coefficients(p.bond_damping, b, mass, ea / b, 12 * ei / b**3,
-                                    ei / b, shear * polar / b))
+        **bond_damping_coefficients(p.bond_damping, b, mass, springs["bond_kr"],
+                                    springs["bond_ks"], springs["bond_kb"],
+                                    springs["bond_kt"]))
+
+
+def bead_moment_of_inertia(mass: float) -> float:
+    """Moment of inertia of a bead of ``mass`` about its centre: a solid sphere of
+    diameter d, I = m·d²/10 (LAMMPS' own for a bpm/sphere atom)."""
+    return 0.1 * mass * FIBRE_DIAMETER**2
 
 
 def bond_damping_coefficients(zeta: float, b: float, mass: float, kr: float, ks: float,
                               kb: float, kt: float) -> dict[str, float]:
     """bpm/rotational's damping constants for damping ratio ζ of each of a bond's springs.
 
-    Each spring joins two beads of mass m and moment of inertia I = m·d²/10 (d = 1), so
+    Each spring joins two beads of mass m and moment of inertia I
+    (:func:`bead_moment_of_inertia`), so
     its relative coordinate has the reduced mass m/2 (I/2) and critical damping
     2·√(k·m/2). LAMMPS (Wang, Alonso-Marroquin & Guo 2015) applies γ_n and γ_s to the
     relative normal and sliding velocities as forces, γ_r as a torque ½·γ_r·b per unit
@@ -254,7 +263,7 @@ def bond_damping_coefficients(zeta: float, b: float, mass: float, kr: float, ks:
     hence γ_n = 2ζ√(K_r·m/2), γ_s = 2ζ√(K_s·m/2), γ_r = 4ζ√(K_b·I/2)/b and
     γ_t = 4ζ√(K_t·I/2).
     """
-    inertia = 0.1 * mass * FIBRE_DIAMETER**2
+    inertia = bead_moment_of_inertia(mass)
     return {"bond_gn": 2 * zeta * math.sqrt(kr * mass / 2),
             "bond_gs": 2 * zeta * math.sqrt(ks * mass / 2),
             "bond_gr": 4 * zeta * math.sqrt(kb * inertia / 2) / b,

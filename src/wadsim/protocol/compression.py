@@ -27,6 +27,7 @@ from ..errors import InputError
 from ..lammps import deck as deckmod
 from ..lammps.dumps import PAIR_COLUMNS, TANGENTIAL_COLUMNS
 from ..model.beamtheory import critical_damping_time
+from ..model.calibration import bead_moment_of_inertia
 from ..model.hertz import BEAD_PAIR_RADIUS, hertz_stiffness, wall_stiffness
 from .parameters import WAVE_MODULUS_OVER_STRESS, Frame, ProtocolParameters
 
@@ -195,7 +196,7 @@ def relaxation_lines(protocol: ProtocolParameters, coeffs, side: float) -> list[
         lines += wave_period_lines(coeffs.mass_per_length)
     if p.relaxation == "viscous":
         tau_t = viscous_damping_time(p, coeffs, side)
-        spin = 0.1 * coeffs.bead_mass / p.rotation_damping_time     # I/τ_r, d = 1
+        spin = bead_moment_of_inertia(coeffs.bead_mass) / p.rotation_damping_time
         return lines + [f"fix wadsim_drag all viscous {coeffs.bead_mass / tau_t:.17g}",
                         f"fix wadsim_spin all viscous/sphere {spin:.17g}"]
     if p.drag_time > 0:
