@@ -102,8 +102,9 @@ def main() -> int:
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--onset-only", action="store_true",
                         help="only measure the onset the runs share (before --task jobs)")
-    parser.add_argument("--settled-only", action="store_true",
-                        help="report only frames that settled in every realization")
+    parser.add_argument("--include-unsettled", action="store_true",
+                        help="also report the frames that did not settle in every "
+                             "realization (left out by default)")
     parser.add_argument("--load-bearing-only", action="store_true",
                         help="report only frames from the load-bearing density on")
     parser.add_argument("--quiet", action="store_true")
@@ -126,7 +127,7 @@ def main() -> int:
                 print(f"{out}: done ({time.monotonic() - start:.0f} s)", flush=True)
         if args.task is None:
             report([out for out, _ in todo], args.output / "report",
-                   settled_only=args.settled_only, load_bearing_only=args.load_bearing_only)
+                   include_unsettled=args.include_unsettled, load_bearing_only=args.load_bearing_only)
             print((args.output / "report" / SUMMARY_TXT).read_text(), end="")
     except WadsimError as exc:
         print(f"reproduce_paper: {exc}", file=sys.stderr)

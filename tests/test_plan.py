@@ -4,6 +4,7 @@ measured ratio to the random-contact spacing, its choice the longest segments in
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -26,6 +27,27 @@ def test_run_steps_is_the_build_estimate(tmp_path):
     gap = scene.generation.height + 0.6 - record.top_start
     per_d = 1 / (scene.protocol.punch_speed * record.timestep)
     assert run_steps(scene) == pytest.approx(record.expected_steps, abs=gap * per_d + 2)
+
+
+@pytest.mark.parametrize("reference, runs", [
+    ("unrelaxed", ["unrelaxed_rho0/seed1", "unrelaxed_rho0/seed2"]),
+    ("relaxed", ["relaxed_rho0/seed1"])])
+def test_the_fair_estimate_is_within_the_spread_of_its_committed_runs(reference, runs):
+    """Wave-gated viscous holds end far inside their caps: the estimate for the fair
+    preset uses their measured fraction. Checked against the steps the committed runs
+    took (their last frame's step). 15 %: the estimate rests on these runs' mean
+    fraction, and the two unrelaxed seeds already differ by 6 %."""
+    import pandas as pd
+
+    from wadsim.builder import HOLD_FRACTION, hold_fraction
+
+    scene = Scene.preset("fair").with_settings([f'reference="{reference}"'])
+    assert hold_fraction(scene.protocol) < HOLD_FRACTION
+    assert hold_fraction(Scene.preset("small").protocol) == HOLD_FRACTION   # Cundall
+    root = Path(__file__).parent.parent / "docs" / "study_fair" / "bd"
+    for run in runs:
+        taken = int(pd.read_csv(root / run / "frames.csv")["step"].iloc[-1])
+        assert run_steps(scene) == pytest.approx(taken, rel=0.15), run
 
 
 def test_plan_rows_follow_the_dimensionless_groups():

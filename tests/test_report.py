@@ -144,7 +144,7 @@ def test_report_cli_errors_are_one_line(study, tmp_path):
     assert proc.returncode == 2 and "build.json is missing" in proc.stderr
 
 
-def test_settled_only_keeps_rho0_and_the_frames_settled_in_every_realization(study):
+def test_unsettled_frames_are_left_out_unless_included_and_rho0_stays(study):
     from wadsim.errors import FileFormatError
 
     tmp, outs = study
@@ -152,20 +152,29 @@ def test_settled_only_keeps_rho0_and_the_frames_settled_in_every_realization(stu
     first = pd.read_csv(unrelaxed[0] / "results.csv")
     first.drop(columns="settled").to_csv(unrelaxed[0] / "results.csv", index=False)
     with pytest.raises(FileFormatError, match=r"lacks columns \['settled'\]"):
-        report(unrelaxed, tmp / "none", settled_only=True)   # results of another wadsim
+        report(unrelaxed, tmp / "none")   # results of another wadsim
     for k, out in enumerate(unrelaxed):
         table = pd.read_csv(out / "results.csv")
         settled = np.ones(len(table), bool)
         settled[[0, 1 + k]] = False        # ρ0 never settles; one other frame per seed
         table.assign(settled=settled).to_csv(out / "results.csv", index=False)
-    every = report(unrelaxed, tmp / "all")
-    kept = report(unrelaxed, tmp / "settled", settled_only=True)
+    kept = report(unrelaxed, tmp / "settled")
+    every = report(unrelaxed, tmp / "all", include_unsettled=True)
 
     def points(fits):
         return fits[(fits["quantity"] == "lc") & (fits["regime"] == "all")]["n_points"].iloc[0]
 
     # Frames 1, 2 and 3 each failed in one realization: 3 of 16 frames go, ρ0 stays.
     assert points(every) == len(RHO) and points(kept) == len(RHO) - 3
+    assert len(pd.read_csv(tmp / "settled" / "curves.csv")) == len(RHO) - 3
+    assert "12 of 15 frames after rho0 settled" in (tmp / "settled" / "summary.txt").read_text()
+    assert "3 unsettled frame(s) are left out" in (tmp / "settled" / "summary.txt").read_text()
+    assert "are included in the fits" in (tmp / "all" / "summary.txt").read_text()
+    proc = subprocess.run([sys.executable, "-m", "wadsim", "report", *map(str, unrelaxed),
+                           "-o", str(tmp / "cli"), "--include-unsettled"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert len(pd.read_csv(tmp / "cli" / "curves.csv")) == len(RHO)
 
 
 #: Bottom punch force / top punch force of the unrelaxed runs: rising through 1/2 between
@@ -266,3 +275,25 @@ def test_cycles_are_reported_apart_from_the_loading_that_is_fitted(tmp_path):
     report(plain, tmp_path)
     assert not (tmp_path / "cycles.csv").exists()
     assert not (tmp_path / "figc_cycles.png").exists()
+
+
+@pytest.mark.parametrize("cases", ["one", "every"])
+def test_a_case_with_no_settled_frame_is_reported_not_fitted(study, cases):
+    """Nothing after ρ0 settled: the report still writes its tables and figures, with the
+    case's fits empty (NaN) and the summary saying why, instead of failing on a figure
+    (also when no case has a frame to draw)."""
+    tmp, outs = study
+    unrelaxed = [o for o in outs if o.name.startswith("unrelaxed")]
+    for out in unrelaxed if cases == "one" else outs:
+        table = pd.read_csv(out / "results.csv")
+        table.assign(settled=False).to_csv(out / "results.csv", index=False)
+    fits = report(outs, tmp / "figs")
+    un = fits[fits["case"].str.startswith("unrelaxed")]
+    assert len(un) and un["slope"].isna().all() and un["n"].isna().all()
+    rel = fits[fits["case"].str.startswith("relaxed") & (fits["quantity"] == "lc")]
+    if cases == "one":
+        assert rel["slope"].notna().all()              # the other case is fitted as before
+    text = (tmp / "figs" / "summary.txt").read_text()
+    assert "0 of 15 frames after rho0 settled" in text
+    for name in ("fig2_lc", "fig4_stress", "fig4_delta_stress"):
+        assert (tmp / "figs" / f"{name}.png").stat().st_size > 1000

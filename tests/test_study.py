@@ -34,7 +34,9 @@ def _study(out, *extra, preset="smoke", settings=TINY):
 
 
 def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
-    proc = _study(tmp_path)
+    # 3,000-step holds settle none of these frames (the report leaves unsettled frames
+    # out by default): the pipeline, not the physics, is under test here.
+    proc = _study(tmp_path, "--include-unsettled")
     assert proc.returncode == 0, proc.stderr
     fits = pd.read_csv(tmp_path / "report" / "fits.csv")
     assert tuple(fits.columns) == FIT_COLUMNS

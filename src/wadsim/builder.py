@@ -34,6 +34,12 @@ ATOM_STEPS_PER_S = {"bpm": 3.0e6, "angle": 7.5e6}
 #: Fraction of the hold steps a run takes on average (holds end once the frame settles):
 #: 0.41-0.78 over the smoke preset and the nine runs of the README's reduced study.
 HOLD_FRACTION = 0.6
+#: The same for viscous holds gated at the slowest wave period (``relaxation =
+#: "viscous"``, ``stall_wave_periods`` > 0): 0.18 and 0.20 (unrelaxed, two seeds) and 0.24
+#: (relaxed) on the fair preset's runs (docs/study_fair/bd). Their caps (``relax_time``)
+#: must exceed the wave period at ρ0, which shortens as the wad stiffens, so the denser
+#: frames settle far inside them.
+GATED_HOLD_FRACTION = 0.21
 #: LAMMPS memory per bead (bpm/sphere, neighbour lists, wall-contact arrays), measured by
 #: scripts/bench_throughput.py: 284 MiB at 50k beads, 1096 MiB at 200k (one rank).
 BYTES_PER_BEAD = 5700
@@ -42,12 +48,20 @@ BYTES_PER_BEAD = 5700
 ENERGY_ALLOWANCE_OVERLAP = 1e-3
 
 
+def hold_fraction(protocol) -> float:
+    """Fraction of its hold steps a run of ``protocol`` is expected to take: measured
+    separately for wave-gated viscous holds (:data:`GATED_HOLD_FRACTION`) and for the
+    others (:data:`HOLD_FRACTION`)."""
+    gated = protocol.relaxation == "viscous" and protocol.stall_wave_periods > 0
+    return GATED_HOLD_FRACTION if gated else HOLD_FRACTION
+
+
 def expected_steps(frames: list[Frame] | tuple[Frame, ...], total_steps: int,
-                   hold_fraction: float = HOLD_FRACTION) -> int:
-    """Steps a run is expected to take: every ramp, and ``hold_fraction`` of the hold
-    steps (``total_steps`` minus the ramps: frame holds and relaxation holds)."""
+                   fraction: float = HOLD_FRACTION) -> int:
+    """Steps a run is expected to take: every ramp, and ``fraction`` of the hold steps
+    (``total_steps`` minus the ramps: frame holds and relaxation holds)."""
     ramps = sum(f.ramp_steps for f in frames)
-    return int(round(ramps + hold_fraction * (total_steps - ramps)))
+    return int(round(ramps + fraction * (total_steps - ramps)))
 
 
 def check_spin_drag(protocol, timestep: float) -> None:
@@ -183,7 +197,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
     deck = compression_deck(scene.protocol, coeffs, side, top_start, total_length, frames,
                             energy_floor=energy_floor)
     rate = ATOM_STEPS_PER_S[coeffs.representation]
-    expected = expected_steps(frames, deck.total_steps)
+    expected = expected_steps(frames, deck.total_steps, hold_fraction(scene.protocol))
     record = BuildRecord(
         n_fibres=wad.n_fibres, n_beads=wad.n_beads, side=side, top_start=top_start,
         total_length=total_length, reference_density=g.reference_density,

@@ -134,7 +134,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     ranges = [tuple(r) for r in args.experiment_range or []]
     report(args.runs, args.output, experiment=args.experiment, experiment_ranges=ranges,
-           settled_only=args.settled_only, load_bearing_only=args.load_bearing_only)
+           include_unsettled=args.include_unsettled, load_bearing_only=args.load_bearing_only)
     print((Path(args.output) / SUMMARY_TXT).read_text(), end="")
     cycles = ", the cycles (cycles.csv)" if (Path(args.output) / CYCLES_CSV).is_file() else ""
     print(f"fits, figures{cycles} and the runs used (runs.csv) written to {args.output}")
@@ -225,8 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--experiment-range", nargs=2, type=float, action="append",
                      metavar=("LO", "HI"), help="fit the experiment's n over this range of "
                                                 "rho/rho0 (repeatable)")
-    rep.add_argument("--settled-only", action="store_true",
-                     help="fit and draw only the frames that settled in every realization")
+    rep.add_argument("--include-unsettled", action="store_true",
+                     help="also fit and draw the frames that did not settle in every "
+                          "realization (drawn hollow; by default they are left out)")
     rep.add_argument("--load-bearing-only", action="store_true",
                      help="fit and draw only the frames from the density on where the bottom "
                           "punch carries at least half of the top punch's force")

@@ -22,7 +22,7 @@ from dataclasses import replace
 
 import pandas as pd
 
-from ..builder import ATOM_STEPS_PER_S, BYTES_PER_BEAD, HOLD_FRACTION, expected_steps
+from ..builder import ATOM_STEPS_PER_S, BYTES_PER_BEAD, expected_steps, hold_fraction
 from ..errors import InputError
 from ..fibres.generate import generate_wad
 from ..fibres.parameters import GenerationParameters
@@ -63,9 +63,10 @@ def mean_fibre_length(persistence_length: float, bead_spacing: float, seed: int 
     return wad.total_length / wad.n_fibres
 
 
-def run_steps(scene: Scene, hold_fraction: float = HOLD_FRACTION) -> int:
-    """Steps ``scene``'s run is expected to take (every ramp, ``hold_fraction`` of every
-    hold; :func:`wadsim.builder.expected_steps`), from its schedule and deck alone: the
+def run_steps(scene: Scene, fraction: float | None = None) -> int:
+    """Steps ``scene``'s run is expected to take (every ramp, ``fraction`` of every hold,
+    by default the protocol's :func:`wadsim.builder.hold_fraction`;
+    :func:`wadsim.builder.expected_steps`), from its schedule and deck alone: the
     generated wad is as high as its generation density makes it."""
     g = scene.generation
     coeffs = calibrate(g.bead_spacing, scene.model)
@@ -74,7 +75,8 @@ def run_steps(scene: Scene, hold_fraction: float = HOLD_FRACTION) -> int:
                       coeffs.timestep)
     deck = compression_deck(scene.protocol, coeffs, g.box_side, top, g.total_length, frames,
                             energy_floor=0.0)
-    return expected_steps(frames, deck.total_steps, hold_fraction)
+    return expected_steps(frames, deck.total_steps,
+                          hold_fraction(scene.protocol) if fraction is None else fraction)
 
 
 #: The paper's study: (reference, ρ0 as a multiple of the base ρ0) of each case.

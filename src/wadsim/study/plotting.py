@@ -117,7 +117,16 @@ def _log_log(ax, ylabel: str, xlabel: str = r"$\rho d^2$", fontsize=None,
     if rho0 is not None:
         ax.axvline(rho0, color="0.6", linewidth=0.8, linestyle=":", label=r"$\rho_0$")
     ax.set_xscale("log")
-    ax.set_yscale("log")
+    # Marks (axvline) are in axes coordinates along y: only the data's lines count.
+    ys = [np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines()
+          if line.get_transform() == ax.transData]
+    if any((np.isfinite(y) & (y > 0)).any() for y in ys):
+        ax.set_yscale("log")
+    else:
+        # A log axis with nothing positive on it cannot be drawn: say so instead (a
+        # report whose frames all failed to settle, ΔS of ρ0 alone).
+        ax.text(0.5, 0.5, "no positive value to draw\n(no frame past rho0 kept)",
+                transform=ax.transAxes, ha="center", va="center", color="0.4")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     # A study's legend (cases, fits, marks) would cover its data: beside the axes.

@@ -64,6 +64,10 @@ class Case:
     paths: list[pd.DataFrame] = field(default_factory=list)
     cycles: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(
         columns=["run", *CYCLE_COLUMNS]))
+    #: Frames after ρ0 that did not settle in every realization, and whether ``table``
+    #: keeps them (``include_unsettled``) or left them out.
+    unsettled: int = 0
+    unsettled_included: bool = False
 
 
 #: Columns of results.csv the report reads.
@@ -88,12 +92,15 @@ def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
                                               "area_d2": record.side ** 2}
 
 
-def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
+def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False,
                load_bearing_only: bool = False) -> list[Case]:
     """Group run folders into cases (same scene but the seed) and combine each. The
-    combined table has ``settled`` (the fraction of realizations whose frame settled)
-    when the results have it; ``settled_only`` keeps only the first frame (ρ0, the zero
-    of ΔS) and the frames that settled in every realization. ``load_bearing_only`` keeps
+    combined table has ``settled`` (the fraction of realizations whose frame settled).
+    It keeps the first frame (ρ0, the zero of ΔS) and the frames that settled in every
+    realization: an unsettled frame's punch force still carries drag and inertia (up to
+    2.6× the balanced stress, docs/relaxation.md), so it is not a state of the network.
+    ``include_unsettled`` keeps them too (drawn hollow). ``Case.unsettled`` counts the
+    frames that did not settle, left out or not. ``load_bearing_only`` keeps
     the first frame and the frames from the case's load-bearing density on
     (:func:`load_bearing_from`); below it the first frame keeps its S (the zero of ΔS)
     but not its l_c, which is a pile's."""
@@ -139,7 +146,8 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
                                                  *MECHANISM_COLUMNS])
         combined = with_protocol_uncertainty(combined, tables)
         keep = np.ones(len(combined), bool)
-        if settled_only:
+        unsettled = int((combined["settled"].to_numpy()[1:] < 1.0).sum())
+        if not include_unsettled:
             keep &= combined["settled"].to_numpy() == 1.0
         if load_bearing_only:
             onset = load_bearing_from(combined)
@@ -157,7 +165,8 @@ def load_cases(outs: list[str | os.PathLike], *, settled_only: bool = False,
         cycles = pd.concat(cycles, ignore_index=True)[["run", *CYCLE_COLUMNS]] if cycles \
             else pd.DataFrame(columns=["run", *CYCLE_COLUMNS])
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
-                          [m[3] for m in members], onset, paths, cycles))
+                          [m[3] for m in members], onset, paths, cycles, unsettled,
+                          include_unsettled))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
 
 
@@ -333,10 +342,16 @@ def experiment_fits(path: str | os.PathLike, ranges: list[tuple[float, float]]) 
 def summary(cases: list[Case], fits: pd.DataFrame) -> str:
     lines = []
     for case in cases:
-        done = int((case.table["settled"] == 1.0).sum())
-        lines.append(f"{case.label}: {len(case.runs)} realization(s), {done} of "
-                     f"{len(case.table)} frames settled in every realization; paper: "
+        frames = len(case.table) + (0 if case.unsettled_included else case.unsettled)
+        lines.append(f"{case.label}: {len(case.runs)} realization(s), "
+                     f"{frames - 1 - case.unsettled} of {frames - 1} frames after rho0 "
+                     f"settled in every realization; paper: "
                      f"{PAPER_CLAIMS.get(case.reference, '')}")
+        if case.unsettled:
+            lines.append(f"  the {case.unsettled} unsettled frame(s) are "
+                         + ("included in the fits and drawn hollow" if case.unsettled_included
+                            else "left out of the fits and figures (include_unsettled, "
+                                 "--include-unsettled, keeps them)"))
         for value, what in (("S_over_Ef", "S"), ("lc_over_d", "l_c")):
             flag = case.table.get(f"{value}_protocol_exceeds_scatter")
             if flag is not None:
@@ -377,7 +392,7 @@ def summary(cases: list[Case], fits: pd.DataFrame) -> str:
 def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
            experiment: str | os.PathLike | None = None,
            experiment_ranges: list[tuple[float, float]] | None = None,
-           settled_only: bool = False, load_bearing_only: bool = False) -> pd.DataFrame:
+           include_unsettled: bool = False, load_bearing_only: bool = False) -> pd.DataFrame:
     """Fits, figures and summary of the runs ``outs``; writes ``figdir/fits.csv``,
     ``curves.csv``, ``runs.csv`` (the runs used and their provenance), ``summary.txt``,
     ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}``, ``fig4_delta_stress.{png,pdf}``
@@ -386,9 +401,9 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     unload–reload cycles ``cycles.csv`` (dissipated energy and set density of every
     cycle) and ``figc_cycles`` (the S(ρ) loops), and, with ``experiment``,
     ``fig5_experiment``; returns the fits table. Fits and Figs. 2 and 4 use the
-    monotonic loading only. ``settled_only``,
-    ``load_bearing_only``: fit and draw only the frames that settled in every
-    realization, or those from the load-bearing density on (see :func:`load_cases`)."""
+    monotonic loading only, and only its frames that settled in every realization
+    (``include_unsettled`` keeps the others); ``load_bearing_only`` only those from the
+    load-bearing density on (see :func:`load_cases`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -401,7 +416,8 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
         raise InputError("report needs at least one run folder")
     figdir = Path(figdir)
     # Everything that can fail on input first: the runs, the experiment and its ranges.
-    cases = load_cases(outs, settled_only=settled_only, load_bearing_only=load_bearing_only)
+    cases = load_cases(outs, include_unsettled=include_unsettled,
+                       load_bearing_only=load_bearing_only)
     fits = pd.concat([case_fits(c) for c in cases], ignore_index=True)
     figures = [("fig2_lc", lambda: plot_study_lc(cases, fits=fits)),
                ("fig4_stress", lambda: plot_study_stress(cases, fits=fits)),
