@@ -127,7 +127,8 @@ def main() -> int:
                 print(f"{out}: done ({time.monotonic() - start:.0f} s)", flush=True)
         if args.task is None:
             report([out for out, _ in todo], args.output / "report",
-                   include_unsettled=args.include_unsettled, load_bearing_only=args.load_bearing_only)
+                   include_unsettled=args.include_unsettled,
+                   load_bearing_only=args.load_bearing_only)
             print((args.output / "report" / SUMMARY_TXT).read_text(), end="")
     except WadsimError as exc:
         print(f"reproduce_paper: {exc}", file=sys.stderr)

@@ -170,6 +170,12 @@ def test_unsettled_frames_are_left_out_unless_included_and_rho0_stays(study):
     assert "12 of 15 frames after rho0 settled" in (tmp / "settled" / "summary.txt").read_text()
     assert "3 unsettled frame(s) are left out" in (tmp / "settled" / "summary.txt").read_text()
     assert "are included in the fits" in (tmp / "all" / "summary.txt").read_text()
+    # The count is of the loading's frames, whatever else a report leaves out (here the
+    # frames before the load-bearing onset, frame 5).
+    _with_punch_stresses(unrelaxed)
+    report(unrelaxed, tmp / "lb", load_bearing_only=True)
+    assert len(pd.read_csv(tmp / "lb" / "curves.csv")) == 1 + len(RHO) - 5
+    assert "12 of 15 frames after rho0 settled" in (tmp / "lb" / "summary.txt").read_text()
     proc = subprocess.run([sys.executable, "-m", "wadsim", "report", *map(str, unrelaxed),
                            "-o", str(tmp / "cli"), "--include-unsettled"],
                           capture_output=True, text=True)

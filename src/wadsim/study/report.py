@@ -64,8 +64,9 @@ class Case:
     paths: list[pd.DataFrame] = field(default_factory=list)
     cycles: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(
         columns=["run", *CYCLE_COLUMNS]))
-    #: Frames after ρ0 that did not settle in every realization, and whether ``table``
-    #: keeps them (``include_unsettled``) or left them out.
+    #: The monotonic loading's frames after ρ0, those of them that did not settle in
+    #: every realization, and whether ``table`` keeps these (``include_unsettled``).
+    frames_after_rho0: int = 0
     unsettled: int = 0
     unsettled_included: bool = False
 
@@ -146,6 +147,7 @@ def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False
                                                  *MECHANISM_COLUMNS])
         combined = with_protocol_uncertainty(combined, tables)
         keep = np.ones(len(combined), bool)
+        after_rho0 = len(combined) - 1
         unsettled = int((combined["settled"].to_numpy()[1:] < 1.0).sum())
         if not include_unsettled:
             keep &= combined["settled"].to_numpy() == 1.0
@@ -165,8 +167,8 @@ def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False
         cycles = pd.concat(cycles, ignore_index=True)[["run", *CYCLE_COLUMNS]] if cycles \
             else pd.DataFrame(columns=["run", *CYCLE_COLUMNS])
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
-                          [m[3] for m in members], onset, paths, cycles, unsettled,
-                          include_unsettled))
+                          [m[3] for m in members], onset, paths, cycles, after_rho0,
+                          unsettled, include_unsettled))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
 
 
@@ -342,10 +344,10 @@ def experiment_fits(path: str | os.PathLike, ranges: list[tuple[float, float]]) 
 def summary(cases: list[Case], fits: pd.DataFrame) -> str:
     lines = []
     for case in cases:
-        frames = len(case.table) + (0 if case.unsettled_included else case.unsettled)
         lines.append(f"{case.label}: {len(case.runs)} realization(s), "
-                     f"{frames - 1 - case.unsettled} of {frames - 1} frames after rho0 "
-                     f"settled in every realization; paper: "
+                     f"{case.frames_after_rho0 - case.unsettled} of "
+                     f"{case.frames_after_rho0} frames after rho0 settled in every "
+                     f"realization; paper: "
                      f"{PAPER_CLAIMS.get(case.reference, '')}")
         if case.unsettled:
             lines.append(f"  the {case.unsettled} unsettled frame(s) are "
