@@ -30,13 +30,14 @@ def test_run_steps_is_the_build_estimate(tmp_path):
 
 
 @pytest.mark.parametrize("reference, runs", [
-    ("unrelaxed", ["unrelaxed_rho0/seed1", "unrelaxed_rho0/seed2"]),
-    ("relaxed", ["relaxed_rho0/seed1"])])
+    ("unrelaxed", ["unrelaxed_rho0/seed1", "unrelaxed_rho0/seed2", "unrelaxed_rho0/seed3"]),
+    ("relaxed", ["relaxed_rho0/seed1", "relaxed_rho0/seed2"])])
 def test_the_fair_estimate_is_within_the_spread_of_its_committed_runs(reference, runs):
     """Wave-gated viscous holds end far inside their caps: the estimate for the fair
     preset uses their measured fraction. Checked against the steps the committed runs
     took (their last frame's step). 15 %: the estimate rests on these runs' mean
-    fraction, and the two unrelaxed seeds already differ by 6 %."""
+    fraction, around which they spread by −13 % to +12 % (the relaxed runs' rest-shape
+    resets take a larger share of their caps than the frames' holds)."""
     import pandas as pd
 
     from wadsim.builder import HOLD_FRACTION, hold_fraction

@@ -35,8 +35,9 @@ ATOM_STEPS_PER_S = {"bpm": 3.0e6, "angle": 7.5e6}
 #: 0.41-0.78 over the smoke preset and the nine runs of the README's reduced study.
 HOLD_FRACTION = 0.6
 #: The same for viscous holds gated at the slowest wave period (``relaxation =
-#: "viscous"``, ``stall_wave_periods`` > 0): 0.18 and 0.20 (unrelaxed, two seeds) and 0.24
-#: (relaxed) on the fair preset's runs (docs/study_fair/bd). Their caps (``relax_time``)
+#: "viscous"``, ``stall_wave_periods`` > 0): 0.18-0.20 (unrelaxed, three seeds) and
+#: 0.24-0.25 (relaxed, two seeds, whose rest-shape resets stall at about a third of their
+#: caps) on the fair preset's runs (docs/study_fair/bd). Their caps (``relax_time``)
 #: must exceed the wave period at ρ0, which shortens as the wad stiffens, so the denser
 #: frames settle far inside them.
 GATED_HOLD_FRACTION = 0.21
