@@ -127,6 +127,18 @@ def test_relaxed_reference_carries_no_load(unrelaxed, relaxed):
     assert results.loc["relaxed", "n_load_contacts"] == 0
     assert results.loc["reference", "n_load_contacts"] > 10
     assert np.isnan(results.loc["relaxed", "lc_over_d"])
+    # Each rest-shape reset's hold is tabulated; the last one ends where the relaxed
+    # frame is recorded, in the same state.
+    resets = pd.read_csv(out / "resets.csv")
+    assert resets["reset"].tolist() == list(range(1, SMOKE.protocol.relax_iterations + 1))
+    assert np.all(np.diff(resets["step"]) > 0)
+    last, frame = resets.iloc[-1], table[table["stage"] == "relaxed"].iloc[0]
+    assert last["step"] == frame["step"]
+    assert last["S_top_over_Ef"] == pytest.approx(frame["S_top_over_Ef"], rel=1e-12, abs=1e-30)
+    reference = table[table["stage"] == "reference"].iloc[0]["S_top_over_Ef"]
+    assert last["stress_fraction"] == pytest.approx(
+        max(abs(frame["S_top_over_Ef"]), abs(frame["S_bottom_over_Ef"])) / reference,
+        rel=1e-9)
 
 
 #: The smoke preset made small (300 d of fibre, 12 d box, 5 frames): a few seconds a run.

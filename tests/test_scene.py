@@ -182,6 +182,11 @@ def test_build_writes_a_complete_run_folder(tmp_path):
     # One record per frame plus the relaxed reference; resets re-read the written state.
     assert deck.count(f"append {compression.FRAMES_FILE}") == len(result.frames) + 1
     assert deck.count(f"read_data {compression.RELAX_DATA}") == scene.protocol.relax_iterations
+    # Each reset's hold is tabulated, after a header; an unrelaxed deck has neither.
+    assert deck.count(f"append {compression.RESETS_FILE}") == scene.protocol.relax_iterations
+    assert deck.count(f"file {compression.RESETS_FILE}") == 1
+    build(Scene.preset("smoke"), tmp_path / "unrelaxed")
+    assert compression.RESETS_FILE not in (tmp_path / "unrelaxed" / "in.wad").read_text()
     assert "label wadsim_end" in deck.splitlines()[-1]
     # The wad's fibre between the punches at the start; the generator cuts the last fibre
     # to total_length within one bead spacing.

@@ -120,3 +120,19 @@ def test_the_relaxed_frame_is_settled_when_it_keeps_almost_none_of_the_reference
     table.loc[1, ["settled", "S_bottom_over_Ef"]] = [True, kept]
     assert relaxed_settled(table).tolist() == [True, False, True]
     assert relaxed_settled(table.iloc[1:]).tolist() == [False, True]
+
+
+def test_the_resets_table_names_hold_ends_and_compares_with_the_reference_stress():
+    from wadsim.protocol.compression import HOLD_ENDS, RESET_COLUMNS
+    from wadsim.protocol.frames import resets_table
+
+    raw = pd.DataFrame([[1, 1, 100, 40.0, 1e-7, 5e-8, 2e-9, -4e-9, 3.0, 90, HOLD_ENDS["stalled"]],
+                        [1, 2, 200, 80.0, 1e-9, 4e-8, 0.0, 1e-12, 9.0, 100, HOLD_ENDS["cap"]]],
+                       columns=RESET_COLUMNS)
+    table = resets_table(raw, reference_stress=2e-7)
+    assert table["hold_end"].tolist() == ["stalled", "cap"]
+    # The larger punch, in magnitude: 4e-9 / 2e-7 and 1e-12 / 2e-7.
+    np.testing.assert_allclose(table["stress_fraction"], [0.02, 5e-6])
+    assert resets_table(raw)["stress_fraction"].isna().all()
+    with pytest.raises(KeyError, match="fmax_over_Efd2"):
+        resets_table(raw.drop(columns="fmax_over_Efd2"))

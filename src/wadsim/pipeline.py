@@ -25,7 +25,7 @@ from .fileio import atomic_write_text
 from .lammps.runner import ENV_LMP, default_ranks, mpi_command, run_deck
 from .protocol.frames import physics_warnings
 from .protocol.onset import Onset, onset_from_frames
-from .rundir import FRAMES_CSV, BuildRecord, RunDir
+from .rundir import FRAMES_CSV, RESETS_CSV, BuildRecord, RunDir
 from .validation import check_int
 from .scene import Scene
 
@@ -113,6 +113,9 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, r
                                   f"{record.n_records} frames")
     table = run_dir.frames()
     run_dir.write_table(FRAMES_CSV, table)
+    resets = run_dir.resets()
+    if resets is not None:
+        run_dir.write_table(RESETS_CSV, resets)
     if warn:
         for message in physics_warnings(table):
             warnings.warn(message, PhysicsWarning, stacklevel=3)

@@ -21,6 +21,8 @@ and the runner (:mod:`wadsim.lammps.runner`); this module joins them to a folder
 ``log.lammps``        LAMMPS log (``log.killed.N.lammps``: the log of the N-th killed run)
 ``wadsim.lock``       held by the process running or analysing the folder
 ``frames.csv``        the frames table (:func:`wadsim.protocol.frames.frames_table`)
+``resets.dat``, ``resets.csv``  a relaxed reference's rest-shape resets, one row each
+                      (:func:`wadsim.protocol.frames.resets_table`)
 ``results.csv``       one row per frame: ρ, S, l_c, ... (:mod:`wadsim.analysis`)
 ``segments.csv``, ``crossings.csv``, ``thresholds.csv``  the analysis' detail tables
 ====================  ====================================================================
@@ -54,7 +56,7 @@ from .lammps.runner import LOG_FILE, SCREEN_FILE
 from .lammps.thermo import read_thermo
 from .model.calibration import Coefficients
 from .protocol import compression
-from .protocol.frames import frames_table
+from .protocol.frames import frames_table, resets_table
 from .protocol.parameters import Frame
 from .scene import Scene
 
@@ -64,6 +66,7 @@ WAD_FILE = "wad.npz"
 SCENE_FILE = "scene.toml"
 BUILD_FILE = "build.json"
 FRAMES_CSV = "frames.csv"
+RESETS_CSV = "resets.csv"
 RESULTS_CSV = "results.csv"
 SEGMENTS_CSV = "segments.csv"
 CROSSINGS_CSV = "crossings.csv"
@@ -404,6 +407,21 @@ class RunDir:
             raise FileFormatError(f"frames table {self.check_frames_file}: {exc.args[0]}") \
                 from exc
 
+    def resets(self) -> pd.DataFrame | None:
+        """The rest-shape resets of a relaxed reference
+        (:func:`wadsim.protocol.frames.resets_table`, with the reference frame's stress),
+        or None for a run without them (or written before wadsim recorded them)."""
+        path = self.path / compression.RESETS_FILE
+        if not path.is_file():
+            return None
+        frames = self.frames()
+        reference = frames.loc[frames["stage"] == "reference", "S_top_over_Ef"]
+        try:
+            return resets_table(read_thermo(path),
+                                float(reference.iloc[0]) if len(reference) else None)
+        except KeyError as exc:
+            raise FileFormatError(f"resets table {path}: {exc.args[0]}") from exc
+
     def is_complete(self) -> bool:
         """True if the run recorded every frame, with its snapshots: what is on disk, not
         whether the deck got as far as its final restart."""
@@ -501,7 +519,7 @@ class RunDir:
                  compression.REFERENCE_RESTART, compression.FINAL_RESTART, INTERRUPT_RESTART,
                  STOP_FILE, LOG_FILE, SCREEN_FILE, RUNNER_DECK_FILE,
                  compression.CHECK_FRAMES_FILE, compression.CHECK_THERMO_FILE,
-                 compression.PREHOLD_RESTART]
+                 compression.PREHOLD_RESTART, compression.RESETS_FILE, RESETS_CSV]
         for name in names:
             (self.path / name).unlink(missing_ok=True)
         patterns = [compression.CHECKPOINT.replace("{:04d}", "*"),

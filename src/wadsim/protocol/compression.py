@@ -14,6 +14,8 @@ Contract between the deck and the run folder (paths relative to it):
     One row per recorded frame, columns :data:`FRAME_COLUMNS` (full precision).
 ``FRAMES_DIR``/``atoms.NNNN.dump``, ``contacts.NNNN.dump``
     The snapshots of frame NNNN (:func:`record_lines`).
+``RESETS_FILE``
+    ``relaxed`` references: one row per rest-shape reset, columns :data:`RESET_COLUMNS`.
 ``CHECKPOINT``
     The restart of the newest recorded frame; every frame starts over from its
     predecessor's, so a run resumed from one repeats the uninterrupted run exactly.
@@ -81,6 +83,13 @@ MIN_HOLD_STEPS = 200
 STAGE_CODES = {"compaction": 0, "reference": 1, "compression": 2, "relaxed": 3,
                "unload": 4, "reload": 5}
 RELAX_DATA = "relaxed.data"
+#: ``relaxed`` references: one row per rest-shape reset, the state its hold ended in
+#: (names as in FRAME_COLUMNS; ``fmax_over_Efd2`` the largest force on a bead). Written
+#: afresh each time the relaxed frame is made, so a resumed run repeats it whole.
+RESETS_FILE = "resets.dat"
+RESET_COLUMNS = ("frame", "reset", "step", "t_over_tau", "ke_over_Efd3", "fmax_over_Efd2",
+                 "S_top_over_Ef", "S_bottom_over_Ef", "force_residual", "hold_steps",
+                 "hold_end")
 #: Every frame from ρ0 on is held from the state its ramp ended in, kept in
 #: PREHOLD_RESTART while the frame is made. With ``protocol_check`` it is held a second
 #: time, with the other relaxation method, from that state; that hold's rows
@@ -285,6 +294,16 @@ def record_lines(k: int, code: int, *, check: bool = False, work: str = "v_work"
         + " modify format float %.17g "
         + " ".join(f"colname {n} {name}" for n, name in enumerate(columns, start=1)),
     ]
+
+
+def reset_record_lines(k: int, reset: int) -> list[str]:
+    """Append the state the hold after rest-shape reset ``reset`` of frame ``k`` ended in
+    to :data:`RESETS_FILE` (its header is written before the first reset)."""
+    row = " ".join([str(k), str(reset), "$(step)", "$(time:%.17g)", "$(ke:%.17g)",
+                    "$(fmax:%.17g)", "$(v_s_top:%.17g)", "$(v_s_bottom:%.17g)",
+                    "$(v_wadsim_residual:%.17g)", "$(step-v_wadsim_hold_start:%.0f)",
+                    "${wadsim_hold_end}"])
+    return [f'print "{row}" append {RESETS_FILE} screen no']
 
 
 def checkpoint_lines(k: int) -> list[str]:
@@ -678,14 +697,17 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
             continue
         k = len(units)
         blocks = start(k, gap)
+        blocks.append(("rest-shape resets table", [
+            f'print "# {" ".join(RESET_COLUMNS)}" file {RESETS_FILE} screen no'], ""))
         for it in range(p.relax_iterations):
             blocks.append((f"rest-shape reset {it + 1}", reset_lines(), ""))
             blocks += [(f"{name} (reset {it + 1})", lines, why) for name, lines, why in
                        _setup_blocks(protocol, coeffs, side, gap, total_length,
                                      energy_floor=energy_floor, data_file=RELAX_DATA)]
-            blocks.append((f"relax {it + 1}", settle_lines(
-                f"wadsim_hold_{k}_relax{it + 1}", relax_hold, p,
-                coeffs.wall_friction > 0), ""))
+            blocks.append((f"relax {it + 1}", [
+                *settle_lines(f"wadsim_hold_{k}_relax{it + 1}", relax_hold, p,
+                              coeffs.wall_friction > 0),
+                *reset_record_lines(k, it + 1)], ""))
         blocks.append(("relaxed reference", record_lines(
             k, STAGE_CODES["relaxed"], forces=p.dump_forces,
             friction=coeffs.friction > 0), ""))

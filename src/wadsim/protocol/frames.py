@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from ..model.calibration import FIBRE_DENSITY, FIBRE_DIAMETER
-from .compression import FRAME_COLUMNS, HOLD_ENDS, STAGE_CODES
+from .compression import FRAME_COLUMNS, HOLD_ENDS, RESET_COLUMNS, STAGE_CODES
 
 _STAGES = {code: name for name, code in STAGE_CODES.items()}
 _HOLD_ENDS = {code: name for name, code in HOLD_ENDS.items()}
@@ -91,6 +91,24 @@ def frames_table(raw: pd.DataFrame, side: float,
     with np.errstate(divide="ignore", invalid="ignore"):
         table["hold_over_wave_period"] = hold_time / period
     return table[list(FRAMES_TABLE_COLUMNS)]
+
+
+def resets_table(raw: pd.DataFrame, reference_stress: float | None = None) -> pd.DataFrame:
+    """The rest-shape resets of a relaxed reference as a tidy table (one row per reset,
+    :data:`~.compression.RESET_COLUMNS`, ``hold_end`` by name) from the rows the deck
+    wrote; with the reference frame's stress S(ρ0), ``stress_fraction``: the larger punch
+    stress over it, what the relaxed frame's test (:data:`RELAXED_STRESS_FRACTION`)
+    compares."""
+    missing = set(RESET_COLUMNS) - set(raw.columns)
+    if missing:
+        raise KeyError(f"reset rows lack columns {sorted(missing)}")
+    table = raw[list(RESET_COLUMNS)].copy()
+    for name in ("frame", "reset", "step", "hold_steps"):
+        table[name] = table[name].astype(int)
+    table["hold_end"] = table["hold_end"].map(_HOLD_ENDS)
+    stress = np.maximum(table["S_top_over_Ef"].abs(), table["S_bottom_over_Ef"].abs())
+    table["stress_fraction"] = stress / abs(reference_stress) if reference_stress else np.nan
+    return table
 
 
 def relaxed_settled(table: pd.DataFrame) -> np.ndarray:
