@@ -99,7 +99,8 @@ def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False
     combined table has ``settled`` (the fraction of realizations whose frame settled).
     It keeps the first frame (ρ0, the zero of ΔS) and the frames that settled in every
     realization: an unsettled frame's punch force still carries drag and inertia (up to
-    2.6× the balanced stress, docs/relaxation.md), so it is not a state of the network.
+    2.6× the balanced stress near the onset, docs/results.md), so it is not a state of the
+    network.
     ``include_unsettled`` keeps them too (drawn hollow). ``Case.unsettled`` counts the
     frames that did not settle, left out or not. ``load_bearing_only`` keeps
     the first frame and the frames from the case's load-bearing density on
