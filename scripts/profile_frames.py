@@ -14,11 +14,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from wadsim.analysis.profile import profile_table
+from wadsim.archive import frame_profiles
 from wadsim.errors import WadsimError
 from wadsim.fileio import atomic_write_text
-from wadsim.lammps.dumps import read_atoms_dump
-from wadsim.rundir import RunDir
 
 
 def main(argv=None) -> int:
@@ -30,12 +28,7 @@ def main(argv=None) -> int:
     try:
         if args.slabs < 1:
             raise WadsimError(f"--slabs must be >= 1, got {args.slabs}")
-        run = RunDir(args.run)
-        record, frames = run.record(), run.frames()
-        heights = [read_atoms_dump(run.snapshot("atoms", int(k))).positions[:, 2]
-                   for k in frames["frame"]]
-        table = profile_table(frames, heights, record.side,
-                              record.total_length / record.n_beads, args.slabs)
+        table = frame_profiles(args.run, args.slabs)
     except (WadsimError, OSError) as exc:
         print(f"profile_frames: {exc}", file=sys.stderr)
         return 2

@@ -91,6 +91,12 @@ def stop_after_checkpoint(out: Path, k: int, timeout: float = 300.0) -> None:
     while not checkpoint.is_file() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
     (out / STOP_FILE).touch()
-    proc.wait(timeout=timeout)
+    _, stderr = proc.communicate(timeout=timeout)
     assert not RunDir(out).is_complete(), "the run ended before it could be stopped"
+    # A stop asked for through the file is reported as one, with how to resume, and exits
+    # with the interrupted code (it once read as a run that lost its frames).
+    from wadsim.cli import EXIT_INTERRUPTED
+    message = stderr.decode()
+    assert proc.returncode == EXIT_INTERRUPTED, message
+    assert "stopped on request" in message and "resumes it" in message, message
     assert RunDir(out).resume_point() >= k

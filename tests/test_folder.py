@@ -100,6 +100,44 @@ def test_a_run_kept_as_its_tables_can_be_reported_but_not_changed(finished, tmp_
 
 
 @pytest.mark.lammps
+def test_archive_keeps_what_report_reads_and_only_a_finished_run(finished, tmp_path):
+    """`wadsim archive` is the kept-as-tables folder above made by a command: the report
+    of the archive is the report of the run, byte for byte in its fits and curves."""
+    from wadsim.analysis.profile import profile_table
+    from wadsim.archive import ARCHIVED_TABLES, PROFILE_CSV
+
+    kept = tmp_path / "kept"
+    proc = _cli("archive", finished, "-o", kept)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in kept.iterdir()) == sorted([*ARCHIVED_TABLES, PROFILE_CSV])
+    wadsim.report([finished], tmp_path / "from_run")
+    wadsim.report([kept], tmp_path / "from_archive")
+    for name in ("fits.csv", "curves.csv"):
+        assert (tmp_path / "from_run" / name).read_text() == \
+            (tmp_path / "from_archive" / name).read_text()
+    # The profile has a row per frame and slab, and the frames' densities.
+    profile = pd.read_csv(kept / PROFILE_CSV)
+    frames = pd.read_csv(finished / "frames.csv")
+    assert len(profile) == 10 * len(frames)
+    assert set(profile["rho_d2"].round(12)) == set(frames["rho_d2"].round(12))
+    # Archiving the same build again replaces the tables; another folder's files are kept.
+    assert _cli("archive", finished, "-o", kept).returncode == 0
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert "already holds other files" in _one_line_error(_cli("archive", finished,
+                                                               "-o", other))
+    assert [p.name for p in other.iterdir()] == ["notes.txt"]
+    # An archive is not a run: archiving it again is refused (it is not complete), as is
+    # a run that has not finished.
+    assert "not complete" in _one_line_error(_cli("archive", kept, "-o", tmp_path / "k2"))
+    built = tmp_path / "built"
+    wadsim.build(TINY, built)
+    assert "not complete" in _one_line_error(_cli("archive", built, "-o", tmp_path / "k3"))
+    assert not (tmp_path / "k2").exists() and not (tmp_path / "k3").exists()
+
+
+@pytest.mark.lammps
 def test_a_build_over_a_finished_run_is_refused_unless_forced(finished, tmp_path):
     out = _copy(finished, tmp_path / "run")
     results = (out / "results.csv").read_bytes()

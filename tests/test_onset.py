@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 import tomllib
 
 import numpy as np
@@ -147,6 +149,20 @@ def test_the_scan_compacts_the_same_wad():
     assert p.relax_steps == scene.protocol.relax_steps
 
 
+def test_the_scan_can_end_early():
+    scene = BASE.with_settings(["reference_over_onset=1.5"])
+    full, short = scene.onset_scan(), scene.onset_scan(max_density=0.1)
+    rho = lambda scan: scan.generation.reference_density * \
+        scan.protocol.compaction_ratio ** (np.arange(scan.protocol.n_frames)
+                                           / (scan.protocol.n_frames - 1))
+    # The same frames as the full scan's, those up to 0.1 (0.055 x 2^(k/4): k = 0-3).
+    np.testing.assert_allclose(rho(short), rho(full)[:4], rtol=1e-12)
+    assert rho(short)[-1] <= 0.1 < rho(full)[4]
+    # Two frames at least, the onset's bracket; the message names the key and its range.
+    with pytest.raises(InputError, match=r"max_density must be in \(0.0654"):
+        scene.onset_scan(max_density=0.06)
+
+
 def test_an_older_build_record_reads_without_onset(tmp_path):
     record = wadsim.build(BASE.with_settings(["n_frames=2", "n_compaction_frames=0"]),
                           tmp_path / "a")
@@ -248,3 +264,12 @@ def test_build_of_the_paper_preset_says_its_reference_is_a_pile(tmp_path):
     n = contacts_per_fibre(2.93e-3, record.total_length / record.n_fibres)
     assert f"reference: {n:.3g} contacts per fibre at rho0" in proc.stdout
     assert "not expected to carry load there" in proc.stdout
+
+
+def test_onset_refuses_a_max_density_below_two_frames(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "wadsim", "onset", "--preset", "smoke",
+                           "--max-density", "0.01", "-o", str(tmp_path / "scan")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("wadsim: error: max_density must be in (")
+    assert not (tmp_path / "scan").exists()

@@ -121,7 +121,8 @@ def _cmd_onset(args: argparse.Namespace) -> int:
     from .onset import ONSET_CSV, measure_onset, onset_summary
 
     table = measure_onset(_scene_from_args(args), args.output, seeds=args.seeds,
-                          ranks=args.ranks, quiet=args.quiet)
+                          max_density=args.max_density, ranks=args.ranks,
+                          quiet=args.quiet)
     print(table.drop(columns=["run"]).to_string(index=False,
                                                  float_format=lambda v: f"{v:.4g}"))
     print(onset_summary(table))
@@ -138,6 +139,15 @@ def _cmd_report(args: argparse.Namespace) -> int:
     print((Path(args.output) / SUMMARY_TXT).read_text(), end="")
     cycles = ", the cycles (cycles.csv)" if (Path(args.output) / CYCLES_CSV).is_file() else ""
     print(f"fits, figures{cycles} and the runs used (runs.csv) written to {args.output}")
+    return EXIT_OK
+
+
+def _cmd_archive(args: argparse.Namespace) -> int:
+    from .archive import archive_run
+
+    written = archive_run(args.run, args.output)
+    print(f"{args.run} kept as {len(written)} tables in {args.output} "
+          f"({', '.join(p.name for p in written)}); `python -m wadsim report` reads it")
     return EXIT_OK
 
 
@@ -200,6 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
     onset.add_argument("--seeds", type=int, nargs="+",
                        help="realizations to measure (default: the scene's seed)")
     onset.add_argument("--ranks", type=int, help="MPI ranks, as for run")
+    onset.add_argument("--max-density", type=float, metavar="RHO_D2",
+                       help="end the scan at this rho·d² (default: 8x the generation "
+                            "density): frames cost, and an onset expected low needs no "
+                            "dense ones")
     onset.set_defaults(func=_cmd_onset)
     analyze = sub.add_parser("analyze", parents=[common],
                              help="load-bearing contacts, segment lengths l_c and stress of "
@@ -232,6 +246,14 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fit and draw only the frames from the density on where the bottom "
                           "punch carries at least half of the top punch's force")
     rep.set_defaults(func=_cmd_report)
+    keep = sub.add_parser("archive", parents=[common],
+                          help="keep a finished, analysed run as its tables (scene, build "
+                               "record, frames, results, segments, thresholds, profile): "
+                               "what report needs, without snapshots or restarts")
+    keep.add_argument("run", help="run folder (complete and analysed)")
+    keep.add_argument("-o", "--output", required=True,
+                      help="folder for the tables (new, or an archive of this build)")
+    keep.set_defaults(func=_cmd_archive)
     return parser
 
 

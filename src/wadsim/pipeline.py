@@ -105,12 +105,19 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, r
             run_deck(deck, run_dir.path, backend=backend, lmp_command=lmp_command,
                      quiet=quiet, total_steps=expected, append_thermo=after is not None)
         except RunInterrupted as exc:
+            if run_dir.is_complete():  # the stop came after the last frame was recorded
+                return _finish(run_dir, warn)
             raise RunInterrupted(f"{exc}; `python -m wadsim run -o {out}` resumes it from "
                                  "its last recorded frame",
                                  restart_path=exc.restart_path) from exc
         if not run_dir.is_complete():
             raise FileFormatError(f"the run in {out} ended without recording all "
                                   f"{record.n_records} frames")
+    return _finish(run_dir, warn)
+
+
+def _finish(run_dir: RunDir, warn: bool) -> pd.DataFrame:
+    """The frames table of a complete run, written beside it with its resets."""
     table = run_dir.frames()
     run_dir.write_table(FRAMES_CSV, table)
     resets = run_dir.resets()
@@ -118,18 +125,20 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, r
         run_dir.write_table(RESETS_CSV, resets)
     if warn:
         for message in physics_warnings(table):
-            warnings.warn(message, PhysicsWarning, stacklevel=3)
+            warnings.warn(message, PhysicsWarning, stacklevel=4)
     return table
 
 
 def scan_onset(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
+               max_density: float | None = None,
                backend: str | None = None, lmp_command: str | None = None,
                ranks: int | None = None, quiet: bool = True) -> Onset | None:
-    """Run ``scene``'s onset scan (:meth:`~wadsim.scene.Scene.onset_scan`) in the run
-    folder ``out``, on ``wad`` if given (else on the wad the scene generates; a complete
-    scan there is read, not run again), and return its onset, or None when the wad is
-    not load-bearing at the scan's densest frame."""
-    scan = scene.onset_scan()
+    """Run ``scene``'s onset scan (:meth:`~wadsim.scene.Scene.onset_scan`, up to
+    ``max_density`` if given) in the run folder ``out``, on ``wad`` if given (else on
+    the wad the scene generates; a complete scan there is read, not run again), and
+    return its onset, or None when the wad is not load-bearing at the scan's densest
+    frame."""
+    scan = scene.onset_scan(max_density)
     run_dir = RunDir(out)
     if not run_dir.is_built():
         build(scan, out, wad=wad)

@@ -17,9 +17,10 @@ from .errors import FileFormatError, InputError
 from .presets import PRESETS
 from .fibres.parameters import GenerationParameters, derived_defaults
 from .model.calibration import ModelParameters
-from .protocol.onset import ONSET_STALL_FRACTION, scan_densities
+from .protocol.onset import (ONSET_SPACING, ONSET_STALL_FRACTION, ONSET_START_FACTOR,
+                             scan_densities)
 from .protocol.parameters import ProtocolParameters
-from .validation import reject_unknown
+from .validation import check_range, reject_unknown
 
 # -- the whole scene -----------------------------------------------------------------------
 
@@ -137,7 +138,7 @@ class Scene:
             return self
         return self.with_onset(None)
 
-    def onset_scan(self) -> "Scene":
+    def onset_scan(self, max_density: float | None = None) -> "Scene":
         """The scene of this scene's onset scan (:mod:`wadsim.protocol.onset`): the same
         generation (seed and generation density included, so that the wad is the same),
         then frames at :func:`~wadsim.protocol.onset.scan_densities`, each held
@@ -145,9 +146,19 @@ class Scene:
         :data:`~wadsim.protocol.onset.ONSET_STALL_FRACTION` of the cap, or sooner), with
         no protocol check and no unload–reload cycles. Every ramp of the scan is driven
         as this scene drives the wad to ρ0 (``compaction_drive``): the onset belongs to
-        the way the reference is made."""
+        the way the reference is made.
+
+        ``max_density`` [d⁻²] ends the scan earlier than its default end (a scan costs
+        in proportion to its frames, and an onset expected low needs no dense frames);
+        the onset is then the one up to that density."""
         g = self.generation
-        densities = scan_densities(g.generation_density, MAX_VOLUME_FRACTION * 4 / math.pi)
+        densest = MAX_VOLUME_FRACTION * 4 / math.pi
+        if max_density is not None:
+            first = ONSET_START_FACTOR * g.generation_density
+            # At least two frames: the onset's bracket needs a frame before it.
+            densest = check_range("max_density", max_density, first * ONSET_SPACING,
+                                  densest, lo_open=True, unit=" d^-2")
+        densities = scan_densities(g.generation_density, densest)
         generation = replace(g, reference_over_onset=None, onset_density=None,
                              reference_density=float(densities[0]))
         protocol = replace(self.protocol, reference="unrelaxed", n_compaction_frames=0,

@@ -274,6 +274,9 @@ class LammpsRunner(ABC):
                 stopped = True
                 failure = None
         wall = time.monotonic() - start
+        # A stop file that outlived the run is a user's request (``touch RUN/wadsim.stop``):
+        # the deck saw it, wrote its restart and jumped to its end without an error.
+        stopped = stopped or (failure is None and stop_path.is_file())
         stop_path.unlink(missing_ok=True)
 
         if stopped:

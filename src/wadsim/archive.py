@@ -1,0 +1,91 @@
+"""``wadsim archive``: keep a finished run as the tables a report reads.
+
+A run folder holds gigabytes of snapshots and restarts; what a study needs to be reported
+again, by anyone, is a few tables: the resolved scene, the build record, the frames table,
+the analysis' results, segments and thresholds, the relaxed reference's resets where there
+are any, and the density profile of each frame between the punches (computed here from
+the snapshots, which the archive leaves behind). :func:`archive_run` copies them into a
+folder of their own, all at once or not at all; ``wadsim report`` reads that folder as it
+reads the run (:meth:`wadsim.rundir.RunDir.check_inputs` with ``archived``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import pandas as pd
+
+from .analysis.profile import profile_table
+from .errors import InputError
+from .fileio import atomic_write_set
+from .lammps.dumps import read_atoms_dump
+from .rundir import (BUILD_FILE, FRAMES_CSV, RESETS_CSV, RESULTS_CSV, SCENE_FILE,
+                     SEGMENTS_CSV, THRESHOLDS_CSV, RunDir)
+
+log = logging.getLogger(__name__)
+
+#: The tables every archive holds: what ``wadsim report`` reads, and what identifies the run.
+ARCHIVED_TABLES = (SCENE_FILE, BUILD_FILE, FRAMES_CSV, RESULTS_CSV, SEGMENTS_CSV,
+                   THRESHOLDS_CSV)
+#: Tables a run writes only in some scenes (a relaxed reference's resets).
+OPTIONAL_TABLES = (RESETS_CSV,)
+#: Each frame's density profile (:func:`frame_profiles`).
+PROFILE_CSV = "profile.csv"
+#: Slabs of the gap in the archived profile (scripts/profile_frames.py's default).
+PROFILE_SLABS = 10
+
+
+def frame_profiles(run: str | os.PathLike, n_slabs: int = PROFILE_SLABS) -> pd.DataFrame:
+    """Each recorded frame's density in ``n_slabs`` slabs between the punches, and its
+    centre of mass (:func:`wadsim.analysis.profile.profile_table`), read from the run's
+    atom snapshots: whether the wad was compressed homogeneously (docs/onset.md)."""
+    if isinstance(n_slabs, bool) or not isinstance(n_slabs, int) or n_slabs < 1:
+        raise InputError(f"n_slabs must be an integer >= 1, got {n_slabs!r}")
+    run_dir = RunDir(run)
+    record, frames = run_dir.record(), run_dir.frames()
+    heights = [read_atoms_dump(run_dir.snapshot("atoms", int(k))).positions[:, 2]
+               for k in frames["frame"]]
+    return profile_table(frames, heights, record.side, record.total_length / record.n_beads,
+                         n_slabs)
+
+
+def archive_run(run: str | os.PathLike, dest: str | os.PathLike) -> list[Path]:
+    """Copy the tables of the complete, analysed run ``run`` into ``dest``
+    (:data:`ARCHIVED_TABLES`, the :data:`OPTIONAL_TABLES` it has, and
+    :data:`PROFILE_CSV`), every file renamed into place only once all are written.
+    ``dest`` must be new, empty, or an archive of this very build (same build record):
+    re-archiving after a new analysis replaces its tables. Returns the files written."""
+    run_dir, dest = RunDir(run), Path(dest)
+    if not run_dir.is_built():
+        raise InputError(f"{run_dir.path} holds no build: archive a finished run folder")
+    if not run_dir.is_complete():
+        raise InputError(f"the run in {run_dir.path} is not complete: finish it "
+                         f"(`python -m wadsim run -o {run_dir.path}`) before archiving it")
+    run_dir.check_inputs()
+    missing = [name for name in ARCHIVED_TABLES if not (run_dir.path / name).is_file()]
+    if missing:
+        raise InputError(f"{run_dir.path} lacks {', '.join(missing)}: analyse it first "
+                         f"(`python -m wadsim analyze {run_dir.path}`)")
+    _check_destination(run_dir, dest)
+    names = list(ARCHIVED_TABLES) + [n for n in OPTIONAL_TABLES
+                                     if (run_dir.path / n).is_file()]
+    texts = {dest / name: (run_dir.path / name).read_text() for name in names}
+    texts[dest / PROFILE_CSV] = frame_profiles(run_dir.path).to_csv(index=False)
+    written = atomic_write_set(texts)
+    log.info("archived %s in %s (%d tables)", run_dir.path, dest, len(written))
+    return written
+
+
+def _check_destination(run_dir: RunDir, dest: Path) -> None:
+    if dest.resolve() == run_dir.path.resolve():
+        raise InputError(f"the archive of {run_dir.path} must be another folder")
+    if dest.exists() and not dest.is_dir():
+        raise InputError(f"{dest} is a file: the archive needs a folder")
+    if not dest.is_dir() or not any(dest.iterdir()):
+        return
+    record = dest / BUILD_FILE
+    if not record.is_file() or record.read_text() != run_dir.record_file.read_text():
+        raise InputError(f"{dest} already holds other files: archive into a new folder "
+                         "(it may only replace an archive of this very build)")
