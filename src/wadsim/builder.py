@@ -28,8 +28,9 @@ from .scene import Scene
 
 #: Throughput on the project's 2-core machine, one MPI rank, whole compression runs: bpm
 #: 2.4-2.9 M atom-steps/s at 10k-200k beads (scripts/bench_throughput.py), 3.4-3.8 M at
-#: 1.7k beads (scripts/bench_accuracy.py), where angle chains ran 2.6x faster. Used only
-#: for the time estimate.
+#: 1.7k beads (scripts/bench_accuracy.py), where angle chains ran 2.6x faster; with the
+#: other core idle (beside a second run, 1.8-2.2 M: docs/benchmarks.md). Used only for
+#: the time estimate.
 ATOM_STEPS_PER_S = {"bpm": 3.0e6, "angle": 7.5e6}
 #: Fraction of the hold steps a run takes on average (holds end once the frame settles):
 #: 0.41-0.78 over the smoke preset and the nine runs of the README's reduced study.
