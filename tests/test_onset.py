@@ -17,7 +17,7 @@ import pytest
 
 import wadsim
 from wadsim.errors import InputError
-from wadsim.onset import measure_onset
+from wadsim.onset import measure_onset, onset_summary
 from wadsim.protocol.frames import load_bearing_from, transmission
 from wadsim.protocol.onset import (ONSET_SPACING, ONSET_STALL_FRACTION, combined_onset,
                                    contacts_per_fibre, onset_from_frames, scan_densities)
@@ -64,6 +64,21 @@ def test_onset_edges():
     t = _frames(rho, [0.2, 0.8, 0.9]).assign(stage="compression")
     assert load_bearing_from(t.assign(transmission=transmission(t))) == \
         onset_from_frames(t, 10.0).density
+
+
+def test_the_onset_says_whether_its_frame_settled():
+    rho = [0.1, 0.12, 0.14]
+    frames = _frames(rho, [0.2, 1.7, 1.0])
+    assert onset_from_frames(frames, 10.0).settled is None       # no settle test recorded
+    creeping = onset_from_frames(frames.assign(settled=[False, False, True]), 10.0)
+    assert creeping.density == 0.12 and creeping.settled is False
+    assert onset_from_frames(frames.assign(settled=[False, True, True]), 10.0).settled
+    # The summary names the seed whose onset frame crept; a settled one is not named.
+    table = pd.DataFrame({"seed": [1, 2], "onset_density": [0.12, 0.12],
+                          "onset_lower": [0.1, 0.1], "settled": [False, True],
+                          "contacts_per_fibre": [2.0, 2.0]})
+    lines = [ln for ln in onset_summary(table).splitlines() if "did not settle" in ln]
+    assert len(lines) == 1 and lines[0].startswith("seeds [1]:")
 
 
 def test_scan_densities():

@@ -50,8 +50,8 @@ def measure_onset(scene: Scene, out: str | os.PathLike, seeds: list[int] | None 
         rows.append({"seed": seed, "onset_density": values.get("density", math.nan),
                      "onset_lower": values.get("lower", math.nan),
                      **{k: values.get(k, math.nan) for k in
-                        ("transmission", "contacts_per_fibre", "mean_fibre_length",
-                         "n_frames")},
+                        ("transmission", "settled", "contacts_per_fibre",
+                         "mean_fibre_length", "n_frames")},
                      "run": str(folder)})
     table = pd.DataFrame(rows, columns=list(ONSET_COLUMNS))
     out.mkdir(parents=True, exist_ok=True)
@@ -74,6 +74,15 @@ def onset_summary(table: pd.DataFrame) -> str:
         lines.append(f"seeds {unbracketed}: load-bearing from the scan's first frame, so "
                      "their onset lies at or below it (generate the wad looser, a lower "
                      "generation_density, to bracket it)")
+    # NaN (a table without the test) is neither settled nor unsettled.
+    unsettled = found["settled"].astype("boolean").eq(False).fillna(False) \
+        if "settled" in found else pd.Series(False, index=found.index)
+    creeping = found[unsettled]["seed"].tolist()
+    if creeping:
+        lines.append(f"seeds {creeping}: the hold at the onset frame did not settle (it "
+                     "stalled or ran to its cap): the wad moved there, and may be a pile "
+                     "losing its load; a run's reference built on this onset must settle "
+                     "with load for itself (its first frame: docs/onset.md)")
     c = combined_onset(found)
     spread = f" ± {c['se']:.2g} (standard error over {len(found)} seeds)" \
         if len(found) > 1 else " (one seed: its bracket is the uncertainty)"

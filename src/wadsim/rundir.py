@@ -216,6 +216,9 @@ class BuildRecord:
         bracket = "" if "lower" not in onset else " (at or below it: the scan carried load " \
             "from its first frame)" if onset["lower"] is None else \
             f" (in ({onset['lower']:.4g}, {onset['density']:.4g}])"
+        if onset.get("settled") is False:
+            bracket += ", where the scan's hold did not settle (the wad crept: this reference " \
+                "must settle with load for itself)"
         return (f"rho0 = {self.reference_density / onset['density']:.3g} x the load-bearing "
                 f"onset {onset['density']:.4g}{bracket}, {onset['source']} (the density "
                 "from which the wad carried load from punch to punch at every denser "

@@ -99,7 +99,11 @@ class Onset:
     was load-bearing from its first frame, when the onset lies at or below ``density``:
     a looser wad, a lower generation density, brackets it). ``transmission`` is
     S_bottom/S_top at ``density``; ``contacts_per_fibre`` there by the random-contact
-    law."""
+    law. ``settled``: whether the hold at ``density`` passed the deck's settle test (None
+    for a table without it). A stalled or capped hold's transmission says how the wad
+    moved, not that it bears load at rest: a wad that creeps there may be a pile losing
+    its load (docs/onset.md), so a reference built on such an onset must settle for
+    itself."""
 
     density: float
     lower: float
@@ -107,6 +111,7 @@ class Onset:
     contacts_per_fibre: float
     mean_fibre_length: float
     n_frames: int
+    settled: bool | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -123,14 +128,16 @@ def onset_from_frames(frames: pd.DataFrame, mean_fibre_length: float,
     if first is None:
         return None
     lower = rho[first - 1] if first else math.nan
+    settled = bool(frames["settled"].iloc[first]) if "settled" in frames else None
     return Onset(density=float(rho[first]), lower=float(lower),
                  transmission=float(share[first]),
                  contacts_per_fibre=contacts_per_fibre(float(rho[first]), mean_fibre_length),
-                 n_frames=len(rho), mean_fibre_length=float(mean_fibre_length))
+                 n_frames=len(rho), mean_fibre_length=float(mean_fibre_length),
+                 settled=settled)
 
 
 #: Columns of ``onset.csv`` (:func:`wadsim.onset.measure_onset`), one row per seed.
-ONSET_COLUMNS = ("seed", "onset_density", "onset_lower", "transmission",
+ONSET_COLUMNS = ("seed", "onset_density", "onset_lower", "transmission", "settled",
                  "contacts_per_fibre", "mean_fibre_length", "n_frames", "run")
 
 
