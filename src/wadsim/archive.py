@@ -74,7 +74,7 @@ def archive_run(run: str | os.PathLike, dest: str | os.PathLike) -> list[Path]:
     texts = {dest / name: (run_dir.path / name).read_text() for name in names}
     texts[dest / PROFILE_CSV] = frame_profiles(run_dir.path).to_csv(index=False)
     written = atomic_write_set(texts)
-    log.info("archived %s in %s (%d tables)", run_dir.path, dest, len(written))
+    log.debug("archived %s in %s (%d tables)", run_dir.path, dest, len(written))
     return written
 
 
