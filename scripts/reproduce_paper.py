@@ -14,11 +14,14 @@ one all runs share, so that their frames lie at the same densities.
     python scripts/reproduce_paper.py -o study --preset paper             # everything, here
     python scripts/reproduce_paper.py -o study --preset paper --task 4    # one run (0..8)
     python scripts/reproduce_paper.py -o study --preset paper --report-only
+    python scripts/reproduce_paper.py -o study --preset paper --report-only --archive kept
 
 Every run is a ``wadsim run`` folder (``study/<case>/seed<k>``): a complete one is skipped
 and a killed one resumes from its last checkpoint, so the study can be stopped and started
 again at will, or split into one cluster job per run (``--task``, e.g. a Slurm job array;
 ``--lmp "mpiexec -n 8 lmp"`` runs each under MPI). The report goes to ``study/report``.
+``--archive DIR`` keeps each finished run's tables in ``DIR/<case>/seed<k>`` (``wadsim
+archive``): what ``wadsim report`` needs, without snapshots or restarts, to commit.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import time
 from pathlib import Path
 
 from wadsim import run
+from wadsim.archive import archive_run
 from wadsim.errors import WadsimError
 from wadsim.onset import measure_onset, onset_summary
 from wadsim.protocol.onset import combined_onset
@@ -107,6 +111,10 @@ def main() -> int:
                              "realization (left out by default)")
     parser.add_argument("--load-bearing-only", action="store_true",
                         help="report only frames from the load-bearing density on")
+    parser.add_argument("--archive", type=Path, metavar="DIR",
+                        help="keep each finished run's tables (as `wadsim archive` does) in "
+                             "DIR/<case>/seed<k>, e.g. under docs/ to commit; with "
+                             "--report-only, every run of the study (all must be complete)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args()
     try:
@@ -120,11 +128,15 @@ def main() -> int:
             if not 0 <= args.task < len(todo):
                 raise WadsimError(f"--task must be in [0, {len(todo) - 1}], got {args.task}")
             todo = [todo[args.task]]
-        if not args.report_only:
-            for out, scene in todo:
+        for out, scene in todo:
+            if not args.report_only:
                 start = time.monotonic()
                 run(out, scene, lmp_command=args.lmp, quiet=args.quiet)
                 print(f"{out}: done ({time.monotonic() - start:.0f} s)", flush=True)
+            if args.archive is not None:
+                kept = args.archive / out.relative_to(args.output)
+                archive_run(out, kept)
+                print(f"{out}: tables kept in {kept}", flush=True)
         if args.task is None:
             report([out for out, _ in todo], args.output / "report",
                    include_unsettled=args.include_unsettled,

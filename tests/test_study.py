@@ -36,8 +36,9 @@ def _study(out, *extra, preset="smoke", settings=TINY):
 def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
     # 3,000-step holds settle none of these frames (the report leaves unsettled frames
     # out by default): the pipeline, not the physics, is under test here.
-    proc = _study(tmp_path, "--include-unsettled")
+    proc = _study(tmp_path / "study", "--include-unsettled", "--archive", tmp_path / "kept")
     assert proc.returncode == 0, proc.stderr
+    kept, tmp_path = tmp_path / "kept", tmp_path / "study"
     fits = pd.read_csv(tmp_path / "report" / "fits.csv")
     assert tuple(fits.columns) == FIT_COLUMNS
     assert fits["case"].nunique() == 3                      # the paper's three cases
@@ -57,6 +58,17 @@ def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
     again = _study(tmp_path, "--task", "4")
     assert again.returncode == 0, again.stderr
     assert log.stat().st_mtime == stamp
+    # Every run's tables were kept, and the report of the kept tables is the study's.
+    runs = sorted(p.parent for p in kept.glob("*/seed*/results.csv"))
+    assert sorted(str(p.relative_to(kept)) for p in runs) == \
+        sorted(f"{case}/seed{k}" for case in ("unrelaxed_rho0", "relaxed_rho0",
+                                              "relaxed_2rho0") for k in (1, 2, 3))
+    again = subprocess.run([sys.executable, "-m", "wadsim", "report", *map(str, runs),
+                            "-o", str(kept / "report"), "--include-unsettled"],
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert (kept / "report" / "fits.csv").read_text() == \
+        (tmp_path / "report" / "fits.csv").read_text()
 
 
 def test_a_study_from_the_onset_shares_the_largest_onset(tmp_path):
