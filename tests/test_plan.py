@@ -29,20 +29,24 @@ def test_run_steps_is_the_build_estimate(tmp_path):
     assert run_steps(scene) == pytest.approx(record.expected_steps, abs=gap * per_d + 2)
 
 
-@pytest.mark.parametrize("reference, runs", [
-    ("unrelaxed", ["unrelaxed_rho0/seed1", "unrelaxed_rho0/seed2", "unrelaxed_rho0/seed3"]),
-    ("relaxed", ["relaxed_rho0/seed1", "relaxed_rho0/seed2"])])
-def test_the_fair_estimate_is_within_the_spread_of_its_committed_runs(reference, runs):
+@pytest.mark.parametrize("settings, runs", [
+    (['reference="unrelaxed"'],
+     ["unrelaxed_rho0/seed1", "unrelaxed_rho0/seed2", "unrelaxed_rho0/seed3"]),
+    (['reference="relaxed"'], ["relaxed_rho0/seed1", "relaxed_rho0/seed2"]),
+    # Run after the fraction was set from the five above: an independent check (1.11x).
+    (['reference="relaxed"', "reference_over_onset=3.0", "compaction_ratio=2.5"],
+     ["relaxed_2rho0/seed1"])])
+def test_the_fair_estimate_is_within_the_spread_of_its_committed_runs(settings, runs):
     """Wave-gated viscous holds end far inside their caps: the estimate for the fair
     preset uses their measured fraction. Checked against the steps the committed runs
-    took (their last frame's step). 15 %: the estimate rests on these runs' mean
+    took (their last frame's step). 15 %: the estimate rests on the first five runs' mean
     fraction, around which they spread by −13 % to +12 % (the relaxed runs' rest-shape
     resets take a larger share of their caps than the frames' holds)."""
     import pandas as pd
 
     from wadsim.builder import HOLD_FRACTION, hold_fraction
 
-    scene = Scene.preset("fair").with_settings([f'reference="{reference}"'])
+    scene = Scene.preset("fair").with_settings(settings)
     assert hold_fraction(scene.protocol) < HOLD_FRACTION
     assert hold_fraction(Scene.preset("small").protocol) == HOLD_FRACTION   # Cundall
     root = Path(__file__).parent.parent / "docs" / "study_fair" / "bd"
