@@ -167,9 +167,11 @@ def test_the_scan_compacts_the_same_wad():
 def test_the_scan_can_end_early():
     scene = BASE.with_settings(["reference_over_onset=1.5"])
     full, short = scene.onset_scan(), scene.onset_scan(max_density=0.1)
-    rho = lambda scan: scan.generation.reference_density * \
-        scan.protocol.compaction_ratio ** (np.arange(scan.protocol.n_frames)
-                                           / (scan.protocol.n_frames - 1))
+
+    def rho(scan):
+        p = scan.protocol
+        return scan.generation.reference_density * \
+            p.compaction_ratio ** (np.arange(p.n_frames) / (p.n_frames - 1))
     # The same frames as the full scan's, those up to 0.1 (0.055 x 2^(k/4): k = 0-3).
     np.testing.assert_allclose(rho(short), rho(full)[:4], rtol=1e-12)
     assert rho(short)[-1] <= 0.1 < rho(full)[4]
