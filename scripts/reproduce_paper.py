@@ -22,6 +22,12 @@ again at will, or split into one cluster job per run (``--task``, e.g. a Slurm j
 ``--lmp "mpiexec -n 8 lmp"`` runs each under MPI). The report goes to ``study/report``.
 ``--archive DIR`` keeps each finished run's tables in ``DIR/<case>/seed<k>`` (``wadsim
 archive``): what ``wadsim report`` needs, without snapshots or restarts, to commit.
+
+``--share-reference`` lets each relaxed run at ρ0 start from the frames up to ρ0 of the
+unrelaxed run of its seed (the same wad, the same commands up to there) instead of
+compacting the wad again: the two cases then share their reference, as in the paper, and
+the relaxed run costs a third less at the fair scale. Its task may be started beside the
+unrelaxed one's: it waits until that run has recorded its reference.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from wadsim.archive import archive_run
 from wadsim.errors import WadsimError
 from wadsim.onset import measure_onset, onset_summary
 from wadsim.protocol.onset import combined_onset
+from wadsim.rundir import RunDir
 from wadsim.study.report import SUMMARY_TXT, report
 from wadsim.scene import PRESETS, Scene
 
@@ -87,6 +94,33 @@ def tasks(base: Scene, realizations: int, study: Path, same_final_density: bool 
             yield study / name / f"seed{seed}", scene
 
 
+def shared_reference(study: Path, out: Path) -> Path | None:
+    """The run whose frames up to ρ0 the run ``out`` can take (``--share-reference``): the
+    unrelaxed run of its seed for a relaxed run at ρ0 (they part only after ρ0, which
+    :meth:`~wadsim.rundir.RunDir.take_reference` checks); None for the other cases."""
+    if out.parent.name != "relaxed_rho0":
+        return None
+    return study / "unrelaxed_rho0" / out.name
+
+
+def wait_for_reference(source: Path, out: Path, poll_s: float = 60.0,
+                       quiet: bool = False) -> None:
+    """Wait while ``source`` is running towards its reference; a run that needs no
+    reference from it (it has one, or is complete) does not wait."""
+    here, there = RunDir(out), RunDir(source)
+    if here.is_built() and (here.is_complete() or here.reference_source() is not None):
+        return
+    told = False
+    while not (there.is_built() and there.has_reference()):
+        if not there.in_use():
+            raise WadsimError(f"{source} has not recorded its reference and is not "
+                              f"running: run its task first (--share-reference)")
+        if not quiet and not told:
+            print(f"{out}: waiting for {source} to record its reference", flush=True)
+            told = True
+        time.sleep(poll_s)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("-o", "--output", type=Path, required=True, help="study folder")
@@ -115,6 +149,10 @@ def main() -> int:
                         help="keep each finished run's tables (as `wadsim archive` does) in "
                              "DIR/<case>/seed<k>, e.g. under docs/ to commit; with "
                              "--report-only, every run of the study (all must be complete)")
+    parser.add_argument("--share-reference", action="store_true",
+                        help="each relaxed run at rho0 takes the frames up to rho0 from the "
+                             "unrelaxed run of its seed instead of compacting the same wad "
+                             "again (it waits while that run is still on its way there)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args()
     try:
@@ -130,8 +168,13 @@ def main() -> int:
             todo = [todo[args.task]]
         for out, scene in todo:
             if not args.report_only:
+                source = shared_reference(args.output, out) if args.share_reference \
+                    else None
+                if source is not None:
+                    wait_for_reference(source, out, quiet=args.quiet)
                 start = time.monotonic()
-                run(out, scene, lmp_command=args.lmp, quiet=args.quiet)
+                run(out, scene, lmp_command=args.lmp, quiet=args.quiet,
+                    reference_from=source)
                 print(f"{out}: done ({time.monotonic() - start:.0f} s)", flush=True)
             if args.archive is not None:
                 kept = args.archive / out.relative_to(args.output)

@@ -67,6 +67,18 @@ def smoke_run(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def smoke_relaxed_run(tmp_path_factory) -> Path:
+    """The smoke preset with a relaxed reference, run once per session (build, LAMMPS,
+    analysis)."""
+    from wadsim import run
+    from wadsim.scene import Scene
+
+    out = tmp_path_factory.mktemp("relaxed")
+    run(out, Scene.preset("smoke").with_settings(['reference="relaxed"']), quiet=True)
+    return out
+
+
 @pytest.fixture(autouse=True)
 def _no_external_lmp(monkeypatch):
     """Tests choose their backend explicitly; a user's WADSIM_LMP must not leak in."""

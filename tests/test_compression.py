@@ -37,10 +37,8 @@ def unrelaxed(smoke_run):
 
 
 @pytest.fixture(scope="module")
-def relaxed(tmp_path_factory):
-    out = tmp_path_factory.mktemp("relaxed")
-    run(out, SMOKE.with_settings(['reference="relaxed"']), quiet=True)
-    return out, RunDir(out).frames()
+def relaxed(smoke_relaxed_run):
+    return smoke_relaxed_run, RunDir(smoke_relaxed_run).frames()
 
 
 def _compression(table):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -36,9 +37,24 @@ def _study(out, *extra, preset="smoke", settings=TINY):
 def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
     # 3,000-step holds settle none of these frames (the report leaves unsettled frames
     # out by default): the pipeline, not the physics, is under test here.
-    proc = _study(tmp_path / "study", "--include-unsettled", "--archive", tmp_path / "kept")
+    proc = _study(tmp_path / "study", "--include-unsettled", "--archive", tmp_path / "kept",
+                  "--share-reference")
     assert proc.returncode == 0, proc.stderr
     kept, tmp_path = tmp_path / "kept", tmp_path / "study"
+    # The relaxed runs at ρ0 began from their seed's unrelaxed reference (frames 0-1: one
+    # compaction frame, then ρ0), and the archive says so; the 2ρ0 runs made their own.
+    for k in (1, 2, 3):
+        shared = tmp_path / "relaxed_rho0" / f"seed{k}"
+        source = json.loads((shared / "reference_from.json").read_text())
+        assert Path(source["source"]) == (tmp_path / "unrelaxed_rho0" / f"seed{k}").resolve()
+        # The deck's own rows, bit for bit (frames.csv derives a relaxed run's energies
+        # differently).
+        rows = [[ln for ln in (run / "frames.dat").read_text().splitlines()
+                 if not ln.startswith("#") and int(ln.split()[0]) <= 1]
+                for run in (shared, tmp_path / "unrelaxed_rho0" / f"seed{k}")]
+        assert len(rows[0]) == 2 and rows[0] == rows[1]
+        assert (kept / "relaxed_rho0" / f"seed{k}" / "reference_from.json").is_file()
+        assert not (tmp_path / "relaxed_2rho0" / f"seed{k}" / "reference_from.json").exists()
     fits = pd.read_csv(tmp_path / "report" / "fits.csv")
     assert tuple(fits.columns) == FIT_COLUMNS
     assert fits["case"].nunique() == 3                      # the paper's three cases
@@ -71,11 +87,19 @@ def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
         (tmp_path / "report" / "fits.csv").read_text()
 
 
+def test_a_shared_reference_needs_its_unrelaxed_run(tmp_path):
+    """A relaxed run at ρ0 told to share the reference neither waits for an unrelaxed run
+    that is not running nor makes its own: it says which task to run first."""
+    proc = _study(tmp_path, "--task", "3", "--share-reference")
+    assert proc.returncode == 2
+    assert "unrelaxed_rho0/seed1 has not recorded its reference and is not running" in \
+        proc.stderr, proc.stderr
+    assert not (tmp_path / "relaxed_rho0" / "seed1" / "frames.dat").exists()
+
+
 def test_a_study_from_the_onset_shares_the_largest_onset(tmp_path):
     """The onset the scene does not give is measured on every realization first; every
     run then starts at the same multiple of the largest, and says so in build.json."""
-    import json
-
     onset = _study(tmp_path, "--onset-only", "--realizations", "2", preset="paper_loaded",
                    settings=TINY_LOADED)
     assert onset.returncode == 0, onset.stderr

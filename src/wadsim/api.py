@@ -24,7 +24,8 @@ def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | No
         lmp_command: str | None = None, ranks: int | None = None, quiet: bool = False,
         analyse: bool = True,
         threshold: float = DEFAULT_THRESHOLD,
-        floor_fraction: float = DEFAULT_FLOOR_FRACTION) -> pd.DataFrame:
+        floor_fraction: float = DEFAULT_FLOOR_FRACTION,
+        reference_from: str | os.PathLike | None = None) -> pd.DataFrame:
     """Build ``scene`` into the folder ``out`` unless it is built, run its compression in
     LAMMPS unless it is complete (a killed run resumes from its last recorded frame), and
     analyse every frame (:func:`analyze`, with ``threshold`` and ``floor_fraction``).
@@ -36,9 +37,14 @@ def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | No
     module, in a child process) or ``"subprocess"`` (``lmp_command``, ``WADSIM_LMP`` or the
     ``lmp`` beside this Python, e.g. under ``mpiexec``). ``ranks``: MPI ranks; by default
     2 for wads of 10,000 beads or more where 2 cores are there (measured faster), else 1.
+    ``reference_from``: the run folder of the same wad's unrelaxed run (or another that
+    reaches ρ0 with the same commands), whose frames up to the reference a run not yet
+    started takes instead of compacting the wad again
+    (:func:`~wadsim.pipeline.run_compression`).
     """
     frames = run_compression(out, scene, backend=backend, lmp_command=lmp_command,
-                             ranks=ranks, quiet=quiet, warn=not analyse)
+                             ranks=ranks, quiet=quiet, warn=not analyse,
+                             reference_from=reference_from)
     if not analyse:
         return frames
     return analyze(out, threshold=threshold, floor_fraction=floor_fraction)

@@ -3,7 +3,7 @@
 A run folder holds gigabytes of snapshots and restarts; what a study needs to be reported
 again, by anyone, is a few tables: the resolved scene, the build record, the frames table,
 the analysis' results, segments and thresholds, the relaxed reference's resets where there
-are any, and the density profile of each frame between the punches (computed here from
+are any, where a run took its reference from another run which one it was, and the density profile of each frame between the punches (computed here from
 the snapshots, which the archive leaves behind). :func:`archive_run` copies them into a
 folder of their own, all at once or not at all; ``wadsim report`` reads that folder as it
 reads the run (:meth:`wadsim.rundir.RunDir.check_inputs` with ``archived``).
@@ -21,16 +21,17 @@ from .analysis.profile import profile_table
 from .errors import InputError
 from .fileio import atomic_write_set
 from .lammps.dumps import read_atoms_dump
-from .rundir import (BUILD_FILE, FRAMES_CSV, RESETS_CSV, RESULTS_CSV, SCENE_FILE,
-                     SEGMENTS_CSV, THRESHOLDS_CSV, RunDir)
+from .rundir import (BUILD_FILE, FRAMES_CSV, REFERENCE_SOURCE_FILE, RESETS_CSV,
+                     RESULTS_CSV, SCENE_FILE, SEGMENTS_CSV, THRESHOLDS_CSV, RunDir)
 
 log = logging.getLogger(__name__)
 
 #: The tables every archive holds: what ``wadsim report`` reads, and what identifies the run.
 ARCHIVED_TABLES = (SCENE_FILE, BUILD_FILE, FRAMES_CSV, RESULTS_CSV, SEGMENTS_CSV,
                    THRESHOLDS_CSV)
-#: Tables a run writes only in some scenes (a relaxed reference's resets).
-OPTIONAL_TABLES = (RESETS_CSV,)
+#: Files a run writes only in some scenes: a relaxed reference's resets, and the record of
+#: a reference taken from another run (which run it was).
+OPTIONAL_TABLES = (RESETS_CSV, REFERENCE_SOURCE_FILE)
 #: Each frame's density profile (:func:`frame_profiles`).
 PROFILE_CSV = "profile.csv"
 #: Slabs of the gap in the archived profile (scripts/profile_frames.py's default).

@@ -81,7 +81,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     given = args.scene or args.preset or args.set
     table = run(args.output, _scene_from_args(args) if given else None,
-                backend=args.backend, ranks=args.ranks, quiet=args.quiet)
+                backend=args.backend, ranks=args.ranks, quiet=args.quiet,
+                reference_from=args.reference_from)
     _print_results(table)
     print(f"frames table written to {args.output}/frames.csv, results to "
           f"{args.output}/results.csv")
@@ -202,6 +203,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--ranks", type=int,
                      help="MPI ranks (mpiexec -n RANKS lmp); default: 2 for wads of "
                           "10,000 beads or more where 2 cores are there, else 1")
+    run.add_argument("--reference-from", metavar="RUN",
+                     help="take the frames up to rho0 from RUN, a run of the same wad that "
+                          "reaches rho0 with the same commands (a relaxed run from the "
+                          "unrelaxed one), instead of compacting the wad again")
     run.set_defaults(func=_cmd_run)
     onset = sub.add_parser("onset", parents=[common],
                            help="measure the density from which the scene's wad carries "

@@ -14,6 +14,7 @@ import logging
 import math
 import os
 import warnings
+from pathlib import Path
 
 import pandas as pd
 
@@ -35,9 +36,15 @@ log = logging.getLogger(__name__)
 def run_compression(out: str | os.PathLike, scene: Scene | None = None, *,
                     backend: str | None = None, lmp_command: str | None = None,
                     ranks: int | None = None, quiet: bool = False,
-                    warn: bool = True) -> pd.DataFrame:
+                    warn: bool = True,
+                    reference_from: str | os.PathLike | None = None) -> pd.DataFrame:
     """Build ``scene`` into ``out`` unless already built, run it unless complete, write the
     frames table ``out/frames.csv`` and return it.
+
+    ``reference_from``: a run of the same wad that reaches ρ0 with the same commands (the
+    unrelaxed run beside a relaxed one): a run not yet started here takes its frames up to
+    the reference from it and goes on from there (:meth:`~wadsim.rundir.RunDir.take_reference`);
+    one that took them before resumes. Ignored by a complete run.
 
     ``ranks``: MPI ranks (``mpiexec -n ranks`` with the ``lmp`` beside this Python).
     ``None`` chooses :func:`~wadsim.lammps.runner.default_ranks` where no backend,
@@ -49,7 +56,8 @@ def run_compression(out: str | os.PathLike, scene: Scene | None = None, *,
     run_dir = RunDir(out)
     with run_dir.lock("wadsim run"):
         return _run_locked(run_dir, scene, backend=backend, lmp_command=lmp_command,
-                           ranks=ranks, quiet=quiet, warn=warn)
+                           ranks=ranks, quiet=quiet, warn=warn,
+                           reference_from=reference_from)
 
 
 def _launch(backend, lmp_command, ranks: int | None, n_beads: int):
@@ -71,7 +79,7 @@ def _launch(backend, lmp_command, ranks: int | None, n_beads: int):
 
 
 def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, ranks,
-                quiet, warn) -> pd.DataFrame:
+                quiet, warn, reference_from=None) -> pd.DataFrame:
     out = run_dir.path
     if run_dir.is_built():
         run_dir.check_inputs()
@@ -88,6 +96,8 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, r
                     quiet=quiet)
     record = run_dir.record()
     if not run_dir.is_complete():
+        if reference_from is not None:
+            _take_reference(run_dir, RunDir(reference_from))
         log.info(record.summary())
         after = run_dir.resume_point()
         if after is None:
@@ -114,6 +124,22 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, r
             raise FileFormatError(f"the run in {out} ended without recording all "
                                   f"{record.n_records} frames")
     return _finish(run_dir, warn)
+
+
+def _take_reference(run_dir: RunDir, source: RunDir) -> None:
+    """Seed ``run_dir`` with ``source``'s frames up to ρ0, unless it was seeded from that
+    run before (then it resumes)."""
+    taken = run_dir.reference_source()
+    if taken is not None:
+        if Path(taken["source"]) != source.path.resolve():
+            raise InputError(f"{run_dir.path} took its reference from {taken['source']}, "
+                             f"not from {source.path}")
+        return
+    if not source.is_built():
+        raise InputError(f"reference_from: {source.path} holds no build")
+    source.check_inputs()
+    last = run_dir.take_reference(source)
+    log.info("frames 0-%d (up to the reference) taken from %s", last, source.path)
 
 
 def _finish(run_dir: RunDir, warn: bool) -> pd.DataFrame:

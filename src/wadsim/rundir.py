@@ -23,6 +23,8 @@ and the runner (:mod:`wadsim.lammps.runner`); this module joins them to a folder
 ``frames.csv``        the frames table (:func:`wadsim.protocol.frames.frames_table`)
 ``resets.dat``, ``resets.csv``  a relaxed reference's rest-shape resets, one row each
                       (:func:`wadsim.protocol.frames.resets_table`)
+``reference_from.json``  where the frames up to ρ0 came from, if from another run's
+                      (:meth:`RunDir.take_reference`)
 ``results.csv``       one row per frame: ρ, S, l_c, ... (:mod:`wadsim.analysis`)
 ``segments.csv``, ``crossings.csv``, ``thresholds.csv``  the analysis' detail tables
 ====================  ====================================================================
@@ -36,6 +38,7 @@ import json
 import os
 import platform
 import shlex
+import shutil
 import socket
 import subprocess
 import sys
@@ -78,6 +81,9 @@ KILLED_LOG_FILE = "log.killed.{}.lammps"
 ONSET_DIR = "onset"
 #: Held by the process that runs or analyses the folder (pid, host, command, since).
 LOCK_FILE = "wadsim.lock"
+#: Where a run whose frames up to ρ0 were taken from another run's says so
+#: (:meth:`RunDir.take_reference`).
+REFERENCE_SOURCE_FILE = "reference_from.json"
 #: The inputs whose digests the build record keeps: a run's results are theirs alone.
 DIGESTED = (SCENE_FILE, compression.DATA_FILE, DECK_FILE)
 
@@ -522,7 +528,8 @@ class RunDir:
                  compression.REFERENCE_RESTART, compression.FINAL_RESTART, INTERRUPT_RESTART,
                  STOP_FILE, LOG_FILE, SCREEN_FILE, RUNNER_DECK_FILE,
                  compression.CHECK_FRAMES_FILE, compression.CHECK_THERMO_FILE,
-                 compression.PREHOLD_RESTART, compression.RESETS_FILE, RESETS_CSV]
+                 compression.PREHOLD_RESTART, compression.RESETS_FILE, RESETS_CSV,
+                 REFERENCE_SOURCE_FILE]
         for name in names:
             (self.path / name).unlink(missing_ok=True)
         patterns = [compression.CHECKPOINT.replace("{:04d}", "*"),
@@ -645,3 +652,106 @@ class RunDir:
             while (self.path / KILLED_LOG_FILE.format(n)).exists():
                 n += 1
             self.log.replace(self.path / KILLED_LOG_FILE.format(n))
+
+    # -- a reference shared by two runs ------------------------------------------------
+    @property
+    def reference_source_file(self) -> Path:
+        return self.path / REFERENCE_SOURCE_FILE
+
+    def reference_source(self) -> dict | None:
+        """What :meth:`take_reference` recorded (the source run and the frames taken from
+        it), or None for a run that made its own reference."""
+        path = self.reference_source_file
+        if not path.is_file():
+            return None
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise FileFormatError(f"cannot read {path}: {exc}") from exc
+
+    def reference_index(self) -> int:
+        """The index of the frame recorded at ρ0 before any relaxation (stage reference)."""
+        return next(f.index for f in self.record().frames if f.stage == "reference")
+
+    def has_reference(self) -> bool:
+        """True once the run has recorded its reference frame and written the checkpoint
+        after it (which comes after the frame's snapshots and the reference restart)."""
+        made = self.checkpoints()
+        try:
+            recorded = set(self.raw_frames()["frame"].astype(int))
+        except (FileFormatError, KeyError):
+            return False
+        return bool(made) and max(made) >= self.reference_index() and \
+            self.reference_index() in recorded
+
+    def in_use(self) -> bool:
+        """True while a live process holds the folder (:meth:`lock`)."""
+        path = self.path / LOCK_FILE
+        return path.is_file() and _lock_holder(path) is not None
+
+    def take_reference(self, source: "RunDir") -> int:
+        """Start this built, not yet run folder from the frames ``source`` recorded up to
+        and including its reference, instead of compacting the same wad again; returns the
+        reference's frame index, from whose checkpoint ``wadsim run`` then resumes.
+
+        Allowed only where the two runs reach the reference in the same state: the same
+        data file and the same deck commands up to its checkpoint
+        (:func:`~wadsim.protocol.compression.deck_through_frame`), which holds for the
+        unrelaxed and relaxed runs at ρ0 of one wad (they differ only after it). The
+        copied frames are then those this run would have made itself (a resumed run
+        repeats a run's frames to the last bit). ``source`` may still be running: what
+        it wrote after the reference is left out. :data:`REFERENCE_SOURCE_FILE`, written
+        last, records where the frames came from."""
+        if self.has_run():
+            raise InputError(f"{self.path} already holds a run of its own; a reference is "
+                             "taken only into a run not yet started")
+        if source.path.resolve() == self.path.resolve():
+            raise InputError(f"the reference source is the run itself ({self.path})")
+        record, theirs = self.record(), source.record()
+        last = self.reference_index()
+        if source.reference_index() != last:
+            raise InputError(f"{source.path} records its reference as frame "
+                             f"{source.reference_index()}, this run as frame {last}: not the "
+                             "same schedule up to ρ0")
+        data = compression.DATA_FILE
+        if record.inputs_digest.get(data) != theirs.inputs_digest.get(data):
+            raise InputError(f"{source.path} was built from another wad (its {data} "
+                             f"differs): a reference is shared only by runs of one wad")
+        ours = compression.deck_through_frame(self.deck.read_text(), last)
+        if compression.deck_through_frame(source.deck.read_text(), last) != ours:
+            raise InputError(f"{source.path} reaches its reference with other commands "
+                             f"than {self.path} (their {DECK_FILE} differ before frame "
+                             f"{last + 1}): only runs whose scenes differ after ρ0 share it")
+        # A checkpoint is renamed into place after its frame's snapshots, and the
+        # reference restart is written just before frame `last`'s checkpoint.
+        if not source.has_reference():
+            raise InputError(f"{source.path} has not yet recorded its reference (frame "
+                             f"{last}, with its checkpoint): run it that far first")
+        made = source.checkpoints()
+        state = source.path / (compression.CHECKPOINT.format(last) if last in made
+                               else compression.REFERENCE_RESTART)
+        self.frames_dir.mkdir(parents=True, exist_ok=True)
+        copied = [(source.frames_file, self.frames_file)]
+        for name in (THERMO_FILE, compression.CHECK_FRAMES_FILE,
+                     compression.CHECK_THERMO_FILE):
+            if (source.path / name).is_file():
+                copied.append((source.path / name, self.path / name))
+        for path in sorted(source.frames_dir.glob("*.dump")):
+            index = path.name.split(".")[1]
+            if index.isdigit() and int(index) <= last:
+                copied.append((path, self.frames_dir / path.name))
+        copied += [(state, self.path / compression.REFERENCE_RESTART),
+                   (state, self.path / compression.CHECKPOINT.format(last))]
+        for src, dst in copied:            # the checkpoint last: then the frames are whole
+            tmp = dst.with_name(f".{dst.name}.tmp")
+            shutil.copyfile(src, tmp)
+            os.replace(tmp, dst)
+        self.roll_back(last)
+        atomic_write_text(self.reference_source_file, json.dumps({
+            "source": str(source.path.resolve()), "frames": list(range(last + 1)),
+            "source_inputs_digest": theirs.inputs_digest,
+            "deck_digest": hashlib.sha256(ours.encode()).hexdigest(),
+            "taken_utc": datetime.datetime.now(datetime.timezone.utc)
+            .isoformat(timespec="seconds")}, indent=1) + "\n")
+        self._frames = None
+        return last

@@ -23,6 +23,7 @@ Contract between the deck and the run folder (paths relative to it):
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, replace
 
 from ..errors import InputError
@@ -714,6 +715,23 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
         blocks.append(("checkpoint", checkpoint_lines(k), ""))
         units.append(_Unit(k, blocks, p.relax_iterations * relax_hold))
     return units
+
+
+#: How :func:`compression_deck` names the frame a block belongs to.
+_FRAME_TAG = re.compile(r"\(frame (\d+)\)")
+
+
+def deck_through_frame(text: str, last: int) -> str:
+    """The commands of a :func:`compression_deck` text that take a run up to recording
+    frame ``last`` and writing its checkpoint: every block before the first of frame
+    ``last + 1``, without the title line (which names the reference, relaxed or not). Two
+    runs whose texts agree here reach frame ``last`` in the same state."""
+    lines = text.splitlines(keepends=True)[1:]
+    for n, line in enumerate(lines):
+        tag = _FRAME_TAG.search(line) if line.startswith("# --- ") else None
+        if tag and int(tag.group(1)) > last:
+            return "".join(lines[:n])
+    return "".join(lines)
 
 
 def compression_deck(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
