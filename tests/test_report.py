@@ -20,6 +20,10 @@ RHO0 = 2.93e-3
 RHO = RHO0 * np.geomspace(1.0, 10.0, 16)
 BREAK = 3 * RHO0
 NOISE = 0.03        # relative scatter of each realization (standard error 1.7 % per frame)
+#: Crossings per frame, and the sensitivity table's thresholds and their effect on l_c.
+N_CROSSINGS = 1000
+THRESHOLDS = (0.0, 0.5, 1.0)
+THRESHOLD_STEEPENING = 0.2
 #: The mechanism's columns, constant: the report combines and draws them as they are.
 MECHANISM = {"nonaffinity": 0.2, "nonaffinity_load": 0.1, "orientation_zz": 0.3,
              "orientation_max": 0.4, "formation_rate_d2": 100.0,
@@ -64,7 +68,16 @@ def _write_run(out, reference: str, seed: int, record):
     pd.DataFrame({"frame": np.arange(len(rho)), "stage": stages, "rho_d2": rho,
                   "lc_over_d": lc, "lc_geom_over_d": lc_geom,
                   "S_over_Ef": s, "S_top_over_Ef": s, "S_bottom_over_Ef": s,
-                  "settled": True, **MECHANISM}).to_csv(out / "results.csv", index=False)
+                  "settled": True, "n_geom_contacts": N_CROSSINGS,
+                  **MECHANISM}).to_csv(out / "results.csv", index=False)
+    # The sensitivity table: a higher threshold counts fewer crossings and, here, makes
+    # l_c steeper by THRESHOLD_STEEPENING per unit of threshold.
+    pd.concat([pd.DataFrame({
+        "frame": np.arange(len(rho)), "threshold": t,
+        "n_load_contacts": round(N_CROSSINGS * (1 - t / 2)),
+        "lc_over_d": lc * (rho / RHO0) ** (-THRESHOLD_STEEPENING * t),
+        "lc_count_over_d": lc}) for t in THRESHOLDS]).to_csv(out / "thresholds.csv",
+                                                              index=False)
 
 
 @pytest.fixture
@@ -116,6 +129,37 @@ def test_report_fits_recover_the_laws_with_their_uncertainties(study):
         err = half / stats.t.ppf(0.975, row.n_points - 2)
         assert abs(row.slope - truth) < 3 * err, (row.slope, truth, err)
     assert regimes.iloc[0]["rho_hi"] < BREAK < regimes.iloc[1]["rho_lo"]
+
+
+def test_the_slope_is_fitted_for_every_load_threshold(study):
+    """threshold_fits.csv: the unrelaxed l_c slope at threshold t is −1/2 − 0.2·t in the
+    synthetic runs, and all crossings follow −1/2; each within its 95 % interval (three
+    realizations, 3 % scatter), with the share of the crossings each threshold counts."""
+    from wadsim.study.report import THRESHOLD_FIT_COLUMNS, THRESHOLD_FITS_CSV
+
+    tmp, outs = study
+    fits = report(outs, tmp / "figs")
+    table = pd.read_csv(tmp / "figs" / THRESHOLD_FITS_CSV)
+    assert tuple(table.columns) == THRESHOLD_FIT_COLUMNS
+    un = table[table["case"].str.startswith("unrelaxed")]
+    load = un[un["network"] == "load"].sort_values("threshold")
+    assert load["threshold"].tolist() == list(THRESHOLDS)
+    for row in load.itertuples():
+        truth = -0.5 - THRESHOLD_STEEPENING * row.threshold
+        assert row.slope_lo < truth < row.slope_hi, (row.threshold, row.slope)
+        assert row.load_fraction_lo == row.load_fraction_hi == \
+            pytest.approx(round(N_CROSSINGS * (1 - row.threshold / 2)) / N_CROSSINGS)
+        assert row.n_points == len(RHO)
+    (geometric,) = un[un["network"] == "geometric"].itertuples()
+    assert geometric.slope_lo < -0.5 < geometric.slope_hi and np.isnan(geometric.threshold)
+    # The relaxed case's fits start at its first loaded frame, as its fits.csv rows do.
+    rel = table[table["case"].str.startswith("relaxed")]
+    rel_fits = fits[fits["case"].str.startswith("relaxed") & (fits["quantity"] == "lc") &
+                    (fits["regime"] == "all")]
+    assert (rel["n_points"] == rel_fits["n_points"].iloc[0]).all()
+    assert rel["rho_lo"].min() == rel_fits["rho_lo"].iloc[0] > RHO0
+    summary = (tmp / "figs" / "summary.txt").read_text()
+    assert "by load threshold" in summary and "all crossings (geometric)" in summary
 
 
 def test_experiment_overlay_fits_its_exponent(study, tmp_path):

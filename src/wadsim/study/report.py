@@ -27,7 +27,7 @@ from ..analysis.scaling import (combine_realizations, detect_regimes, fit_power_
 from ..errors import FileFormatError, InputError
 from ..fibres.parameters import derived_defaults
 from ..protocol.frames import LOAD_BEARING_TRANSMISSION, load_bearing_from, transmission
-from ..rundir import RESULTS_CSV, RunDir
+from ..rundir import RESULTS_CSV, THRESHOLDS_CSV, RunDir
 
 #: Local slopes are fitted over this many consecutive frames.
 SLOPE_WINDOW = 3
@@ -43,6 +43,12 @@ SUMMARY_TXT = "summary.txt"
 FIT_COLUMNS = ("case", "quantity", "regime", "model", "rho_lo", "rho_hi", "n_points",
                "slope", "slope_lo", "slope_hi", "prefactor", "n", "n_lo", "n_hi", "K",
                "K_err", "chi2_red")
+#: The l_c slope for each load-bearing threshold (the analysis' sensitivity table) and for
+#: all crossings: how much the claim depends on which contacts count as carrying load.
+THRESHOLD_FITS_CSV = "threshold_fits.csv"
+THRESHOLD_FIT_COLUMNS = ("case", "network", "threshold", "rho_lo", "rho_hi", "n_points",
+                         "slope", "slope_lo", "slope_hi", "load_fraction_lo",
+                         "load_fraction_hi")
 #: What the paper claims, for the summary: l_c slope by regime and the matching n.
 PAPER_CLAIMS = {"unrelaxed": "slope −1/2 (n = 2) at all strains",
                 "relaxed": "slope −1 (n = 3), then −1/2 (n = 2)"}
@@ -69,6 +75,9 @@ class Case:
     frames_after_rho0: int = 0
     unsettled: int = 0
     unsettled_included: bool = False
+    #: Each run's sensitivity table (thresholds.csv) over its monotonic loading, with the
+    #: frame's stage, ρ and crossing count; empty where a run has none.
+    thresholds: list[pd.DataFrame] = field(default_factory=list)
 
 
 #: Columns of results.csv the report reads.
@@ -91,6 +100,22 @@ def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
     return run_dir.scene().to_flat(), table, {**asdict(record.provenance),
                                               "onset_density": onset,
                                               "area_d2": record.side ** 2}
+
+
+def _read_thresholds(out: Path, loading: pd.DataFrame) -> pd.DataFrame | None:
+    """The run's thresholds.csv on the frames of ``loading`` (its monotonic loading's
+    results rows), with their stage, ρ and ``load_fraction``, the share of all crossings
+    above the threshold; None if the run has none (older or synthetic runs)."""
+    path = RunDir(out).table(THRESHOLDS_CSV)
+    if not path.is_file():
+        return None
+    table = RunDir(out).read_table(THRESHOLDS_CSV)
+    geom = loading["n_geom_contacts"] if "n_geom_contacts" in loading else np.nan
+    frames = loading[["frame", "stage", "rho_d2"]].assign(n_geom=geom)
+    merged = table.merge(frames, on="frame", how="inner")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        merged["load_fraction"] = merged["n_load_contacts"] / merged["n_geom"]
+    return merged.drop(columns="n_geom")
 
 
 def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False,
@@ -141,6 +166,8 @@ def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False
                 cycles.append(cycles_table(path, provenance["area_d2"]).assign(run=str(out)))
             # The fits and Figs. 2 and 4 are of the monotonic loading.
             tables.append(path[~path["stage"].isin(CYCLE_STAGES)].reset_index(drop=True))
+        sensitivity = [_read_thresholds(m[0], t) for m, t in zip(members, tables)]
+        sensitivity = [] if any(x is None for x in sensitivity) else sensitivity
         tables = [t.assign(transmission=transmission(t), settled=t["settled"].astype(float))
                   for t in tables]
         combined = combine_realizations(tables, ["lc_over_d", "lc_geom_over_d", "S_over_Ef",
@@ -169,7 +196,7 @@ def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False
             else pd.DataFrame(columns=["run", *CYCLE_COLUMNS])
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
                           [m[3] for m in members], onset, paths, cycles, after_rho0,
-                          unsettled, include_unsettled))
+                          unsettled, include_unsettled, sensitivity))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
 
 
@@ -309,6 +336,44 @@ def case_fits(case: Case) -> pd.DataFrame:
     return pd.DataFrame(rows).reindex(columns=list(FIT_COLUMNS))
 
 
+def threshold_fits(case: Case) -> pd.DataFrame:
+    """threshold_fits.csv rows of one case: l_c as a power law of ρ over the frames the
+    case's fits use (regime "all"), once for every threshold of the analysis' sensitivity
+    table (network "load") and once for all crossings (network "geometric", threshold
+    NaN), weighted as the fits are; with the range of the load-bearing share of the
+    crossings over those frames. Empty where the runs have no sensitivity table."""
+    t = case.table
+    lc = t["lc_over_d"].to_numpy(dtype=float)
+    frames = t["frame"].to_numpy()[np.isfinite(lc) & (lc > 0)]
+    rows = []
+
+    def row(network, threshold, table, column, fraction=None):
+        sel = table[table["frame"].isin(frames)].reset_index(drop=True)
+        err = _err(sel, column)
+        fit = fit_power_law(sel["rho_d2"], sel[column], err)
+        frac = sel[fraction].to_numpy(dtype=float) if fraction else np.array([np.nan])
+        rows.append({"case": case.label, "network": network, "threshold": threshold,
+                     "rho_lo": float(sel["rho_d2"].min()),
+                     "rho_hi": float(sel["rho_d2"].max()),
+                     **{k: fit[k] for k in ("n_points", "slope", "slope_lo", "slope_hi")},
+                     "load_fraction_lo": float(np.nanmin(frac)) if np.isfinite(frac).any()
+                     else np.nan,
+                     "load_fraction_hi": float(np.nanmax(frac)) if np.isfinite(frac).any()
+                     else np.nan})
+
+    if len(frames) == 0:
+        return pd.DataFrame(columns=list(THRESHOLD_FIT_COLUMNS))
+    row("geometric", np.nan, t, "lc_geom_over_d")
+    if case.thresholds:
+        for threshold in sorted(set(case.thresholds[0]["threshold"])):
+            per_run = [x[x["threshold"] == threshold].sort_values("frame")
+                       .reset_index(drop=True) for x in case.thresholds]
+            row("load", float(threshold),
+                combine_realizations(per_run, ["lc_over_d", "load_fraction"]),
+                "lc_over_d", "load_fraction")
+    return pd.DataFrame(rows).reindex(columns=list(THRESHOLD_FIT_COLUMNS))
+
+
 def experiment_fits(path: str | os.PathLike, ranges: list[tuple[float, float]]) \
         -> tuple[pd.DataFrame, pd.DataFrame]:
     """Read user data (columns ``rho_over_rho0``, ``S``, optional ``S_err``; the paper's
@@ -342,7 +407,8 @@ def experiment_fits(path: str | os.PathLike, ranges: list[tuple[float, float]]) 
     return data, pd.DataFrame(rows).reindex(columns=list(FIT_COLUMNS))
 
 
-def summary(cases: list[Case], fits: pd.DataFrame) -> str:
+def summary(cases: list[Case], fits: pd.DataFrame,
+            sensitivity: pd.DataFrame | None = None) -> str:
     lines = []
     for case in cases:
         lines.append(f"{case.label}: {len(case.runs)} realization(s), "
@@ -389,6 +455,19 @@ def summary(cases: list[Case], fits: pd.DataFrame) -> str:
                 f"  regime {regime}: rho·d² {lc['rho_lo']:.3g}-{lc['rho_hi']:.3g}, "
                 f"l_c slope {lc['slope']:.3g} [{lc['slope_lo']:.3g}, {lc['slope_hi']:.3g}], "
                 f"stress n {free['n']:.3g} [{free['n_lo']:.3g}, {free['n_hi']:.3g}]")
+        rows = sensitivity[sensitivity["case"] == case.label] if sensitivity is not None \
+            else pd.DataFrame()
+        load = rows[rows["network"] == "load"] if len(rows) else rows
+        if len(load):
+            lines.append("  l_c slope (all frames) by load threshold, x the mean crossing "
+                         "force (share of the crossings counted): " + ", ".join(
+                             f"{r.threshold:g}: {r.slope:.3g} ({r.load_fraction_lo:.0%}-"
+                             f"{r.load_fraction_hi:.0%})" for r in load.itertuples()))
+        geometric = rows[rows["network"] == "geometric"] if len(rows) else rows
+        if len(geometric):
+            g = geometric.iloc[0]
+            lines.append(f"  all crossings (geometric): l_c slope {g['slope']:.3g} "
+                         f"[{g['slope_lo']:.3g}, {g['slope_hi']:.3g}]")
     return "\n".join(lines)
 
 
@@ -397,7 +476,8 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
            experiment_ranges: list[tuple[float, float]] | None = None,
            include_unsettled: bool = False, load_bearing_only: bool = False) -> pd.DataFrame:
     """Fits, figures and summary of the runs ``outs``; writes ``figdir/fits.csv``,
-    ``curves.csv``, ``runs.csv`` (the runs used and their provenance), ``summary.txt``,
+    ``curves.csv``, ``runs.csv`` (the runs used and their provenance),
+    ``threshold_fits.csv`` (:func:`threshold_fits`), ``summary.txt``,
     ``fig2_lc.{png,pdf}``, ``fig4_stress.{png,pdf}``, ``fig4_delta_stress.{png,pdf}``
     (ΔS = S − S(ρ0), what the stress law fits), ``figm_mechanism.{png,pdf}``
     (nonaffinity, orientation and contact formation against ρ), for runs with
@@ -422,6 +502,9 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     cases = load_cases(outs, include_unsettled=include_unsettled,
                        load_bearing_only=load_bearing_only)
     fits = pd.concat([case_fits(c) for c in cases], ignore_index=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)   # concat of empty frames
+        sensitivity = pd.concat([threshold_fits(c) for c in cases], ignore_index=True)
     figures = [("fig2_lc", lambda: plot_study_lc(cases, fits=fits)),
                ("fig4_stress", lambda: plot_study_stress(cases, fits=fits)),
                ("fig4_delta_stress", lambda: plot_study_stress(cases, fits=fits,
@@ -448,7 +531,8 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
         tables = {FITS_CSV: fits.to_csv(index=False),
                   CURVES_CSV: curves(cases).to_csv(index=False),
                   RUNS_CSV: runs_table(cases).to_csv(index=False),
-                  SUMMARY_TXT: summary(cases, fits) + "\n"}
+                  THRESHOLD_FITS_CSV: sensitivity.to_csv(index=False),
+                  SUMMARY_TXT: summary(cases, fits, sensitivity) + "\n"}
         if cycles is not None:
             tables[CYCLES_CSV] = cycles[["case", "run", *CYCLE_COLUMNS]].to_csv(index=False)
         for name, text in tables.items():
