@@ -10,7 +10,7 @@ from wadsim.analysis.mechanism import (affine_displacement, bond_tangents, bonds
                                        match_crossings, material_points,
                                        nonaffine_displacements, nonaffinity,
                                        orientation_summary, orientation_tensor,
-                                       reference_rates)
+                                       random_contact_spacing, reference_rates)
 from wadsim.fibres.geometry import woodpile
 
 RNG = np.random.default_rng(5)
@@ -117,3 +117,55 @@ def test_reference_formation_rates():
                                            rho_d2=0.2)
     assert random_rate == pytest.approx(np.pi / 4 * 1000.0)
     assert lc_rate == pytest.approx(40 / (2 * 0.2))
+
+
+def test_random_contact_spacing_has_its_exact_limits():
+    # Isotropic rods: ⟨|sin γ|⟩ = π/4, so ρ·d·l = 2/π; rods in planes: 2/π, so π/4.
+    assert random_contact_spacing(1 / 3) == pytest.approx(2 / np.pi, abs=1e-5)
+    assert random_contact_spacing(0.0) == pytest.approx(np.pi / 4, abs=1e-5)
+    values = [random_contact_spacing(zz) for zz in (0.3, 0.2, 0.1, 0.05)]
+    assert values == sorted(values)         # flatter fibres cross less often
+    with pytest.raises(ValueError, match="orientation_zz"):
+        random_contact_spacing(0.5)
+
+
+def test_random_contact_spacing_agrees_with_sampled_pairs():
+    """An independent estimate: isotropic vectors flattened along z by a chosen factor,
+    ⟨t_z²⟩ and ⟨|sin γ|⟩ sampled over 200,000 pairs (standard error of the mean
+    |sin γ| ≈ 0.25/√2e5 ≈ 6e-4, so 3e-3 relative is 4 of them)."""
+    v = RNG.normal(size=(400_000, 3))
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    v *= [1.0, 1.0, 0.4]
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    zz = float(np.mean(v[:, 2] ** 2))
+    sin_gamma = np.linalg.norm(np.cross(v[:200_000], v[200_000:]), axis=1).mean()
+    assert random_contact_spacing(zz) == pytest.approx(1 / (2 * sin_gamma), rel=3e-3)
+
+
+def test_contact_spacing_script_on_a_committed_run(tmp_path):
+    """scripts/contact_spacing.py on the committed L_p = 25 d run: its columns follow from
+    results.csv and random_contact_spacing; runs of two cases are refused in one line."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).parent.parent
+    script = root / "scripts" / "contact_spacing.py"
+    run = root / "docs" / "study_fair25" / "unrelaxed_rho0" / "seed1"
+    proc = subprocess.run([sys.executable, str(script), str(run), "-o",
+                           str(tmp_path / "s.csv")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    table = pd.read_csv(tmp_path / "s.csv")
+    results = pd.read_csv(run / "results.csv")
+    assert len(table) == results["stage"].isin(["reference", "compression"]).sum()
+    first = table.iloc[0]
+    assert first["rho_lgeom_d"] == pytest.approx(results["rho_d2"].iloc[0] *
+                                                 results["lc_geom_over_d"].iloc[0])
+    assert first["crossing_excess"] == pytest.approx(
+        random_contact_spacing(results["orientation_zz"].iloc[0]) / first["rho_lgeom_d"])
+    assert (table["load_share"] <= 1).all()
+    other = root / "docs" / "study_fair" / "bd" / "unrelaxed_rho0" / "seed1"
+    proc = subprocess.run([sys.executable, str(script), str(run), str(other)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+    assert "do not share their frames' densities" in proc.stderr

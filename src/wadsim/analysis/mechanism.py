@@ -155,3 +155,44 @@ def reference_rates(total_length: float, n_crossings: float, rho_d2: float,
     random_contacts = np.pi / 4 * diameter * total_length
     lc_regime = n_crossings / (2 * rho_d2) if rho_d2 > 0 else float("nan")
     return float(random_contacts), float(lc_regime)
+
+
+def _flattened_cosines(u: np.ndarray, squeeze: float) -> np.ndarray:
+    """cos θ of isotropic unit vectors with cos θ₀ = ``u`` after z is scaled by ``squeeze``
+    and they are normalised again (the affine flattening of an isotropic wad)."""
+    return squeeze * u / np.sqrt(1.0 - u**2 + (squeeze * u) ** 2)
+
+
+def random_contact_spacing(orientation_zz: float, nodes: int = 64) -> float:
+    """ρ·d·l of random contacts between long straight fibres whose orientations are an
+    isotropic set flattened affinely along z to ⟨t_z²⟩ = ``orientation_zz``: the
+    excluded-volume count (Onsager; Philipse, the paper's ref. [6]) gives each unit length
+    of fibre 2·ρ·d·⟨|sin γ|⟩ crossings, γ the angle between two fibres, so the spacing is
+    l = 1/(2·ρ·d·⟨|sin γ|⟩): 2/π for isotropic fibres (⟨t_z²⟩ = 1/3), π/4 for fibres
+    lying in planes (0). It neglects the fibres' ends and thickness (segments much longer
+    than d) and any correlation between fibres: the baseline a measured contact spacing
+    departs from. ``nodes``: Gauss–Legendre nodes per polar integral (64: within 1e-5)."""
+    if not 0.0 <= orientation_zz <= 1.0 / 3.0 + 1e-12:
+        raise ValueError(f"orientation_zz must be in [0, 1/3] (flattened, not elongated "
+                         f"along z), got {orientation_zz!r}")
+    from scipy.optimize import brentq
+
+    u, w = np.polynomial.legendre.leggauss(nodes)
+    w = w / 2.0                                   # mean over cos θ₀ uniform on [−1, 1]
+
+    def zz(squeeze):
+        return float(np.sum(w * _flattened_cosines(u, squeeze) ** 2))
+
+    if orientation_zz >= 1.0 / 3.0 - 1e-12:
+        squeeze = 1.0
+    elif orientation_zz <= 1e-12:
+        squeeze = 0.0
+    else:
+        squeeze = brentq(lambda s: zz(s) - orientation_zz, 0.0, 1.0, xtol=1e-12)
+    c = _flattened_cosines(u, squeeze)
+    s = np.sqrt(1.0 - c**2)
+    # The azimuth difference φ is uniform on [0, π): midpoints integrate its cosine well.
+    phi = (np.arange(4 * nodes) + 0.5) * np.pi / (4 * nodes)
+    dot = s[:, None, None] * s[None, :, None] * np.cos(phi) + (c[:, None] * c[None, :])[..., None]
+    sin_gamma = np.sqrt(np.clip(1.0 - dot**2, 0.0, None)).mean(axis=2)
+    return float(1.0 / (2.0 * np.sum(w[:, None] * w[None, :] * sin_gamma)))

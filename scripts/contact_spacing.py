@@ -1,0 +1,85 @@
+"""The contact spacing frame by frame against random contacts of the frame's orientation:
+is the l_c slope the contact network's own, and how far is that from random contacts
+(docs/results.md, "What sets the slope")?
+
+    python scripts/contact_spacing.py RUN [RUN ...] [-o spacing.csv]
+
+Reads each run's results.csv (a run folder or its archive) and prints, for every frame of
+the monotonic loading from ρ0 on, ρ·d², the share of the crossings that carry load,
+ρ·d·l_c (load-bearing), ρ·d·l_geom (all crossings), ⟨t_z²⟩ of the bonds, the random-contact
+value of ρ·d·l for that orientation (:func:`wadsim.analysis.mechanism.random_contact_spacing`:
+an isotropic wad flattened affinely) and the crossings' excess over it
+(random spacing / measured spacing). With several runs of one case it prints their mean.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from wadsim.analysis.mechanism import random_contact_spacing
+from wadsim.errors import WadsimError
+from wadsim.fileio import atomic_write_text
+from wadsim.rundir import RESULTS_CSV, RunDir
+
+#: Stages of the monotonic loading from ρ0 on.
+LOADING = ("reference", "relaxed", "compression")
+
+
+def spacing_table(run: Path) -> pd.DataFrame:
+    """One row per frame of ``run``'s loading from ρ0 on (see the module docstring)."""
+    table = RunDir(run).read_table(RESULTS_CSV)
+    needed = {"stage", "rho_d2", "lc_over_d", "lc_geom_over_d", "n_load_contacts",
+              "n_geom_contacts", "orientation_zz"}
+    missing = needed - set(table.columns)
+    if missing:
+        raise WadsimError(f"{run}/{RESULTS_CSV} lacks {sorted(missing)}")
+    t = table[table["stage"].isin(LOADING)].reset_index(drop=True)
+    random = np.array([random_contact_spacing(min(float(zz), 1 / 3))
+                       for zz in t["orientation_zz"]])
+    rho = t["rho_d2"].to_numpy(dtype=float)
+    geom = rho * t["lc_geom_over_d"].to_numpy(dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = t["n_load_contacts"] / t["n_geom_contacts"]
+    return pd.DataFrame({
+        "run": str(run), "frame": t["frame"], "stage": t["stage"], "rho_d2": rho,
+        "load_share": share, "rho_lc_d": rho * t["lc_over_d"].to_numpy(dtype=float),
+        "rho_lgeom_d": geom, "orientation_zz": t["orientation_zz"],
+        "rho_lrandom_d": random, "crossing_excess": random / geom})
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("runs", type=Path, nargs="+",
+                        help="run folders or archives of one case (results.csv)")
+    parser.add_argument("-o", "--out", type=Path, help="CSV to write (default: none)")
+    args = parser.parse_args(argv)
+    try:
+        tables = [spacing_table(run) for run in args.runs]
+        if len({len(t) for t in tables}) != 1 or not all(
+                np.allclose(t["rho_d2"], tables[0]["rho_d2"], rtol=1e-9) for t in tables):
+            raise WadsimError("the runs do not share their frames' densities: give the "
+                              "realizations of one case")
+    except (WadsimError, OSError) as exc:
+        print(f"contact_spacing: {exc}", file=sys.stderr)
+        return 2
+    table = pd.concat(tables, ignore_index=True)
+    mean = table.drop(columns=["run", "stage"]).groupby("frame", sort=True).mean()
+    print(f"{len(tables)} run(s); means over them")
+    print("  rho_d2  load share  rho*lc*d  rho*lgeom*d  <tz^2>  random rho*l*d  excess")
+    for row in mean.itertuples():
+        print(f"  {row.rho_d2:.4f}  {row.load_share:10.3f}  {row.rho_lc_d:8.3f}  "
+              f"{row.rho_lgeom_d:11.3f}  {row.orientation_zz:6.3f}  {row.rho_lrandom_d:14.3f}"
+              f"  {row.crossing_excess:6.2f}")
+    if args.out:
+        atomic_write_text(args.out, table.to_csv(index=False))
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
