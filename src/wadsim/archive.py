@@ -3,8 +3,9 @@
 A run folder holds gigabytes of snapshots and restarts; what a study needs to be reported
 again, by anyone, is a few tables: the resolved scene, the build record, the frames table,
 the analysis' results, segments and thresholds, the relaxed reference's resets where there
-are any, where a run took its reference from another run which one it was, and the density profile of each frame between the punches (computed here from
-the snapshots, which the archive leaves behind). :func:`archive_run` copies them into a
+are any, the record of the run a reference was taken from where it was, and the density
+profile of each frame between the punches (computed here from the snapshots, which the
+archive leaves behind). :func:`archive_run` copies them into a
 folder of their own, all at once or not at all; ``wadsim report`` reads that folder as it
 reads the run (:meth:`wadsim.rundir.RunDir.check_inputs` with ``archived``).
 """

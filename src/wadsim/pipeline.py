@@ -43,8 +43,9 @@ def run_compression(out: str | os.PathLike, scene: Scene | None = None, *,
 
     ``reference_from``: a run of the same wad that reaches ρ0 with the same commands (the
     unrelaxed run beside a relaxed one): a run not yet started here takes its frames up to
-    the reference from it and goes on from there (:meth:`~wadsim.rundir.RunDir.take_reference`);
-    one that took them before resumes. Ignored by a complete run.
+    the reference from it and goes on from there
+    (:meth:`~wadsim.rundir.RunDir.take_reference`); one that took them before resumes.
+    Ignored by a complete run.
 
     ``ranks``: MPI ranks (``mpiexec -n ranks`` with the ``lmp`` beside this Python).
     ``None`` chooses :func:`~wadsim.lammps.runner.default_ranks` where no backend,

@@ -723,13 +723,16 @@ class RunDir:
                              f"than {self.path} (their {DECK_FILE} differ before frame "
                              f"{last + 1}): only runs whose scenes differ after ρ0 share it")
         # A checkpoint is renamed into place after its frame's snapshots, and the
-        # reference restart is written just before frame `last`'s checkpoint.
+        # reference restart is written just before frame `last`'s checkpoint: once that
+        # (or a later one) exists, the restart is whole, and a running source never
+        # removes it (it does remove older checkpoints).
         if not source.has_reference():
             raise InputError(f"{source.path} has not yet recorded its reference (frame "
                              f"{last}, with its checkpoint): run it that far first")
-        made = source.checkpoints()
-        state = source.path / (compression.CHECKPOINT.format(last) if last in made
-                               else compression.REFERENCE_RESTART)
+        state = source.path / compression.REFERENCE_RESTART
+        if not state.is_file():
+            raise InputError(f"{source.path} has no {compression.REFERENCE_RESTART}: its "
+                             "state at ρ0 is not kept")
         self.frames_dir.mkdir(parents=True, exist_ok=True)
         copied = [(source.frames_file, self.frames_file)]
         for name in (THERMO_FILE, compression.CHECK_FRAMES_FILE,

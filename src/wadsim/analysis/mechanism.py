@@ -193,6 +193,7 @@ def random_contact_spacing(orientation_zz: float, nodes: int = 64) -> float:
     s = np.sqrt(1.0 - c**2)
     # The azimuth difference φ is uniform on [0, π): midpoints integrate its cosine well.
     phi = (np.arange(4 * nodes) + 0.5) * np.pi / (4 * nodes)
-    dot = s[:, None, None] * s[None, :, None] * np.cos(phi) + (c[:, None] * c[None, :])[..., None]
+    dot = (s[:, None, None] * s[None, :, None] * np.cos(phi)
+           + (c[:, None] * c[None, :])[..., None])
     sin_gamma = np.sqrt(np.clip(1.0 - dot**2, 0.0, None)).mean(axis=2)
     return float(1.0 / (2.0 * np.sum(w[:, None] * w[None, :] * sin_gamma)))
