@@ -347,3 +347,18 @@ def test_a_case_with_no_settled_frame_is_reported_not_fitted(study, cases):
     assert "0 of 15 frames after rho0 settled" in text
     for name in ("fig2_lc", "fig4_stress", "fig4_delta_stress"):
         assert (tmp / "figs" / f"{name}.png").stat().st_size > 1000
+
+
+def test_an_unrelaxed_label_leaves_out_the_keys_only_relaxation_uses():
+    from wadsim.study.report import _case_labels
+
+    base = {"seed": 1, "reference_density": 0.03, "persistence_length": 25.0,
+            "bead_spacing": 1.0}
+    unrelaxed = {**base, "reference": "unrelaxed", "relax_iterations": 5}
+    relaxed = {**base, "reference": "relaxed", "relax_iterations": 2}
+    assert _case_labels([unrelaxed, relaxed]) == [
+        "unrelaxed, rho0·d² = 0.03", "relaxed, rho0·d² = 0.03, relax_iterations = 2"]
+    # Two unrelaxed cases that differ only there keep it: labels stay unique.
+    other = {**unrelaxed, "relax_iterations": 2}
+    labels = _case_labels([unrelaxed, other])
+    assert len(set(labels)) == 2 and all("relax_iterations" in x for x in labels)

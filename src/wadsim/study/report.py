@@ -238,6 +238,10 @@ def with_protocol_uncertainty(combined: pd.DataFrame,
     return out
 
 
+#: Scene keys only a relaxed reference uses: an unrelaxed case's label leaves them out.
+RELAXED_ONLY_KEYS = ("relax_iterations",)
+
+
 def _case_labels(scenes: list[dict]) -> list[str]:
     """A label per case: its reference state and ρ0, then every other scene key in which
     the cases differ (the seed aside, and values that only follow ρ0 as their defaults
@@ -250,8 +254,13 @@ def _case_labels(scenes: list[dict]) -> list[str]:
     keys = sorted(k for k in scenes[0] if k not in ("seed", "reference", "reference_density")
                   and len({repr(s.get(k)) for s in scenes}) > 1
                   and not all(derived(s, k) for s in scenes))
-    return [", ".join([f"{s['reference']}, rho0·d² = {float(s['reference_density']):.3g}"] +
-                      [f"{k} = {s[k]!r}" for k in keys]) for s in scenes]
+    def label(s: dict, short: bool) -> str:
+        return ", ".join([f"{s['reference']}, rho0·d² = {float(s['reference_density']):.3g}"]
+                         + [f"{k} = {s[k]!r}" for k in keys if not short
+                            or s["reference"] == "relaxed" or k not in RELAXED_ONLY_KEYS])
+
+    short = [label(s, True) for s in scenes]
+    return short if len(set(short)) == len(short) else [label(s, False) for s in scenes]
 
 
 def curves(cases: list[Case]) -> pd.DataFrame:
