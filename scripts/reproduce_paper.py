@@ -13,6 +13,7 @@ one all runs share, so that their frames lie at the same densities.
 
     python scripts/reproduce_paper.py -o study --preset paper             # everything, here
     python scripts/reproduce_paper.py -o study --preset paper --task 4    # one run (0..8)
+    python scripts/reproduce_paper.py -o study --preset paper --task 1 4 --share-reference
     python scripts/reproduce_paper.py -o study --preset paper --report-only
     python scripts/reproduce_paper.py -o study --preset paper --report-only --archive kept
 
@@ -134,7 +135,8 @@ def main() -> int:
                              "then compresses by half the ratio)")
     parser.add_argument("--cases", nargs="+", choices=[c[0] for c in CASES],
                         help="run only these cases (default: all three)")
-    parser.add_argument("--task", type=int, help="run only this run (0-based index)")
+    parser.add_argument("--task", type=int, nargs="+", metavar="N",
+                        help="run only these runs (0-based indices), one after the other")
     parser.add_argument("--lmp", help="LAMMPS command, e.g. 'mpiexec -n 8 lmp' (default: "
                                       "LAMMPS in-process)")
     parser.add_argument("--report-only", action="store_true")
@@ -163,9 +165,10 @@ def main() -> int:
         todo = list(tasks(base, args.realizations, args.output, args.same_final_density,
                           args.cases))
         if args.task is not None:
-            if not 0 <= args.task < len(todo):
-                raise WadsimError(f"--task must be in [0, {len(todo) - 1}], got {args.task}")
-            todo = [todo[args.task]]
+            wrong = [k for k in args.task if not 0 <= k < len(todo)]
+            if wrong:
+                raise WadsimError(f"--task must be in [0, {len(todo) - 1}], got {wrong[0]}")
+            todo = [todo[k] for k in args.task]
         for out, scene in todo:
             if not args.report_only:
                 source = shared_reference(args.output, out) if args.share_reference \

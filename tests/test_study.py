@@ -95,6 +95,10 @@ def test_a_shared_reference_needs_its_unrelaxed_run(tmp_path):
     assert "unrelaxed_rho0/seed1 has not recorded its reference and is not running" in \
         proc.stderr, proc.stderr
     assert not (tmp_path / "relaxed_rho0" / "seed1" / "frames.dat").exists()
+    # Tasks run in the order given; an index out of range is refused before any runs.
+    proc = _study(tmp_path, "--task", "0", "9")
+    assert proc.returncode == 2 and "--task must be in [0, 8], got 9" in proc.stderr
+    assert not (tmp_path / "unrelaxed_rho0").exists()
 
 
 def test_a_study_from_the_onset_shares_the_largest_onset(tmp_path):
