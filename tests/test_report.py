@@ -39,13 +39,14 @@ def build_record(tmp_path_factory):
     return out
 
 
-def _write_run(out, reference: str, seed: int, record):
+def _write_run(out, reference: str, seed: int, record, settings=()):
     """A run folder with scene.toml, a build record and a results.csv following the
     paper's claims: unrelaxed l_c ∝ ρ^{-1/2}, S = K(ρ² − ρ0²); relaxed l_c ∝ ρ^{-1} up
     to 3ρ0, then ρ^{-1/2}. Both punches carry S, and every frame settled."""
     rng = np.random.default_rng(seed)
     out.mkdir(parents=True)
-    scene = Scene.preset("paper").with_settings([f'reference="{reference}"', f"seed={seed}"])
+    scene = Scene.preset("paper").with_settings([f'reference="{reference}"', f"seed={seed}",
+                                                 *settings])
     (out / "scene.toml").write_text(scene.to_toml())
     for name in ("wad.data", "in.wad"):
         shutil.copy(record / name, out / name)
@@ -362,3 +363,19 @@ def test_an_unrelaxed_label_leaves_out_the_keys_only_relaxation_uses():
     other = {**unrelaxed, "relax_iterations": 2}
     labels = _case_labels([unrelaxed, other])
     assert len(set(labels)) == 2 and all("relax_iterations" in x for x in labels)
+
+
+def test_unrelaxed_runs_that_differ_only_in_relaxation_keys_are_one_case(tmp_path,
+                                                                         build_record):
+    from wadsim.study.report import load_cases
+
+    outs = [tmp_path / "u1", tmp_path / "u2", tmp_path / "r1", tmp_path / "r2"]
+    _write_run(outs[0], "unrelaxed", 1, build_record)
+    _write_run(outs[1], "unrelaxed", 2, build_record, ["relax_iterations=2"])
+    _write_run(outs[2], "relaxed", 1, build_record)
+    _write_run(outs[3], "relaxed", 2, build_record, ["relax_iterations=2"])
+    cases = load_cases(outs)
+    # The relaxed runs differ in how they were relaxed: two cases of one run each.
+    assert sorted(len(c.runs) for c in cases) == [1, 1, 2]
+    (unrelaxed,) = [c for c in cases if c.reference == "unrelaxed"]
+    assert sorted(unrelaxed.runs) == outs[:2] and "relax_iterations" not in unrelaxed.label

@@ -49,6 +49,9 @@ THRESHOLD_FITS_CSV = "threshold_fits.csv"
 THRESHOLD_FIT_COLUMNS = ("case", "network", "threshold", "rho_lo", "rho_hi", "n_points",
                          "slope", "slope_lo", "slope_hi", "load_fraction_lo",
                          "load_fraction_hi")
+#: Scene keys only a relaxed reference uses (an unrelaxed run's deck is the same whatever
+#: they are): unrelaxed runs that differ in them are one case, and its label leaves them out.
+RELAXED_ONLY_KEYS = ("relax_iterations",)
 #: What the paper claims, for the summary: l_c slope by regime and the matching n.
 PAPER_CLAIMS = {"unrelaxed": "slope −1/2 (n = 2) at all strains",
                 "relaxed": "slope −1 (n = 3), then −1/2 (n = 2)"}
@@ -140,7 +143,9 @@ def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False
     groups: dict[tuple, list[tuple[Path, dict, pd.DataFrame, dict]]] = {}
     for out in seen.values():
         scene, table, provenance = _read_run(out)
-        key = tuple(sorted((k, v) for k, v in scene.items() if k != "seed"))
+        # An unrelaxed run's deck does not depend on the keys only relaxation uses.
+        key = tuple(sorted((k, v) for k, v in scene.items() if k != "seed" and not (
+            scene["reference"] == "unrelaxed" and k in RELAXED_ONLY_KEYS)))
         groups.setdefault(key, []).append((out, scene, table, provenance))
     for members in groups.values():
         by_seed: dict[int, Path] = {}
@@ -236,10 +241,6 @@ def with_protocol_uncertainty(combined: pd.DataFrame,
         out[f"{value}_protocol_exceeds_scatter"] = np.isfinite(mean_u) & \
             ~(mean_u <= np.nan_to_num(sd, nan=0.0))
     return out
-
-
-#: Scene keys only a relaxed reference uses: an unrelaxed case's label leaves them out.
-RELAXED_ONLY_KEYS = ("relax_iterations",)
 
 
 def _case_labels(scenes: list[dict]) -> list[str]:
