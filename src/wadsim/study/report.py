@@ -255,6 +255,7 @@ def _case_labels(scenes: list[dict]) -> list[str]:
     keys = sorted(k for k in scenes[0] if k not in ("seed", "reference", "reference_density")
                   and len({repr(s.get(k)) for s in scenes}) > 1
                   and not all(derived(s, k) for s in scenes))
+
     def label(s: dict, short: bool) -> str:
         return ", ".join([f"{s['reference']}, rho0·d² = {float(s['reference_density']):.3g}"]
                          + [f"{k} = {s[k]!r}" for k in keys if not short
