@@ -453,6 +453,16 @@ class RunDir:
         return sorted(int(p.name.split(".")[1]) for p in self.path.glob(pattern)
                       if p.name.split(".")[1].isdigit())
 
+    def snapshots(self) -> list[tuple[int, Path]]:
+        """(frame index, path) of every snapshot in :attr:`frames_dir`, the protocol
+        check's included (``[check_]atoms|contacts.NNNN.dump``), sorted by path."""
+        found = []
+        for path in sorted(self.frames_dir.glob("*.dump")):
+            index = path.name.split(".")[1]
+            if index.isdigit():
+                found.append((int(index), path))
+        return found
+
     def resume_point(self) -> int | None:
         """The newest frame with both a complete checkpoint and its row in the frames
         table (checkpoints are renamed into place only once complete), or None."""
@@ -643,9 +653,8 @@ class RunDir:
             check_step = self._trim_frames(self.check_frames_file, after)
             if check_thermo.is_file():
                 self._trim_thermo(check_thermo, check_step)
-        for path in self.frames_dir.glob("*.dump"):
-            index = path.name.split(".")[1]
-            if index.isdigit() and int(index) > after:
+        for index, path in self.snapshots():
+            if index > after:
                 path.unlink()
         if self.log.is_file():
             n = 1
@@ -739,10 +748,8 @@ class RunDir:
                      compression.CHECK_THERMO_FILE):
             if (source.path / name).is_file():
                 copied.append((source.path / name, self.path / name))
-        for path in sorted(source.frames_dir.glob("*.dump")):
-            index = path.name.split(".")[1]
-            if index.isdigit() and int(index) <= last:
-                copied.append((path, self.frames_dir / path.name))
+        copied += [(path, self.frames_dir / path.name)
+                   for index, path in source.snapshots() if index <= last]
         copied += [(state, self.path / compression.REFERENCE_RESTART),
                    (state, self.path / compression.CHECKPOINT.format(last))]
         for src, dst in copied:            # the checkpoint last: then the frames are whole

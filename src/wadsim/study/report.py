@@ -109,10 +109,10 @@ def _read_thresholds(out: Path, loading: pd.DataFrame) -> pd.DataFrame | None:
     """The run's thresholds.csv on the frames of ``loading`` (its monotonic loading's
     results rows), with their stage, ρ and ``load_fraction``, the share of all crossings
     above the threshold; None if the run has none (older or synthetic runs)."""
-    path = RunDir(out).table(THRESHOLDS_CSV)
-    if not path.is_file():
+    run_dir = RunDir(out)
+    if not run_dir.table(THRESHOLDS_CSV).is_file():
         return None
-    table = RunDir(out).read_table(THRESHOLDS_CSV)
+    table = run_dir.read_table(THRESHOLDS_CSV)
     geom = loading["n_geom_contacts"] if "n_geom_contacts" in loading else np.nan
     frames = loading[["frame", "stage", "rho_d2"]].assign(n_geom=geom)
     merged = table.merge(frames, on="frame", how="inner")
