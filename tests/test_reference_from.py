@@ -5,6 +5,7 @@ steps at the fair scale), and must end exactly as if it had made them itself."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -76,7 +77,8 @@ def test_a_relaxed_run_from_the_unrelaxed_reference_is_the_relaxed_run(
     run(out, RELAXED, quiet=True, reference_from=smoke_run)
     taken = RunDir(out).reference_source()
     last = RunDir(out).reference_index()
-    assert taken["source"] == str(smoke_run.resolve())
+    assert RunDir(out).reference_source_path() == smoke_run.resolve()
+    assert not Path(taken["source"]).is_absolute()      # it travels with the study
     assert taken["frames"] == list(range(last + 1))
     # Only the frames after the reference ran here.
     assert (out / "in.resume").read_text().splitlines()[0].endswith(

@@ -64,6 +64,9 @@ def test_stress_exponent_is_recovered_with_its_interval(n_true):
     wrong = fit_stress(RHO, noisy, err, rho0=RHO0, n=5 - n_true)
     assert right["K"] == pytest.approx(k_true, rel=0.05)
     assert right["chi2_red"] < 3 < wrong["chi2_red"]
+    # One realization has no errors: its residuals are no χ², and the fit must not say 0.
+    unweighted = fit_stress(RHO, noisy, rho0=RHO0, n=n_true)
+    assert np.isnan(unweighted["chi2_red"]) and np.isfinite(unweighted["K"])
 
 
 def test_realizations_combine_to_mean_and_standard_error():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -46,7 +47,7 @@ def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
     for k in (1, 2, 3):
         shared = tmp_path / "relaxed_rho0" / f"seed{k}"
         source = json.loads((shared / "reference_from.json").read_text())
-        assert Path(source["source"]) == (tmp_path / "unrelaxed_rho0" / f"seed{k}").resolve()
+        assert source["source"] == os.path.join("..", "..", "unrelaxed_rho0", f"seed{k}")
         # The deck's own rows, bit for bit (frames.csv derives a relaxed run's energies
         # differently).
         rows = [[ln for ln in (run / "frames.dat").read_text().splitlines()

@@ -14,7 +14,6 @@ import logging
 import math
 import os
 import warnings
-from pathlib import Path
 
 import pandas as pd
 
@@ -130,10 +129,10 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, r
 def _take_reference(run_dir: RunDir, source: RunDir) -> None:
     """Seed ``run_dir`` with ``source``'s frames up to ρ0, unless it was seeded from that
     run before (then it resumes)."""
-    taken = run_dir.reference_source()
+    taken = run_dir.reference_source_path()
     if taken is not None:
-        if Path(taken["source"]) != source.path.resolve():
-            raise InputError(f"{run_dir.path} took its reference from {taken['source']}, "
+        if taken != source.path.resolve():
+            raise InputError(f"{run_dir.path} took its reference from {taken}, "
                              f"not from {source.path}")
         return
     if not source.is_built():

@@ -678,6 +678,12 @@ class RunDir:
         except (OSError, ValueError) as exc:
             raise FileFormatError(f"cannot read {path}: {exc}") from exc
 
+    def reference_source_path(self) -> Path | None:
+        """The folder :meth:`take_reference` took the frames up to ρ0 from (resolved; the
+        record keeps it relative to this folder), or None for a run that made its own."""
+        taken = self.reference_source()
+        return None if taken is None else (self.path / taken["source"]).resolve()
+
     def reference_index(self) -> int:
         """The index of the frame recorded at ρ0 before any relaxation (stage reference)."""
         return next(f.index for f in self.record().frames if f.stage == "reference")
@@ -758,7 +764,10 @@ class RunDir:
             os.replace(tmp, dst)
         self.roll_back(last)
         atomic_write_text(self.reference_source_file, json.dumps({
-            "source": str(source.path.resolve()), "frames": list(range(last + 1)),
+            # Relative to this folder, so that the record still points at the source when
+            # the study travels (an archive keeps the same case/seed layout).
+            "source": os.path.relpath(source.path.resolve(), self.path.resolve()),
+            "frames": list(range(last + 1)),
             "source_inputs_digest": theirs.inputs_digest,
             "deck_digest": hashlib.sha256(ours.encode()).hexdigest(),
             "taken_utc": datetime.datetime.now(datetime.timezone.utc)

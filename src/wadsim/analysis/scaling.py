@@ -180,7 +180,8 @@ def fit_stress(rho, delta_s, s_err=None, *, rho0: float, n: float | None = None)
     """Fit ΔS = K·(ρ^n − ρ0^n). ``n`` None: n and K free (``scipy.optimize.curve_fit``,
     started from n = 2.5); otherwise n fixed and K fitted. Weighted by ``s_err`` if given
     (absolute errors). Returns ``n``, ``n_err``, ``n_lo``, ``n_hi`` (:data:`CONFIDENCE`
-    interval; 0 width for a fixed n), ``K``, ``K_err``, ``chi2_red``, ``n_points``.
+    interval; 0 width for a fixed n), ``K``, ``K_err``, ``chi2_red`` (NaN without
+    ``s_err``), ``n_points``.
     ρ in d⁻², S in E_f: K is in E_f·d^{2n}."""
     rho, ds = np.asarray(rho, dtype=float), np.asarray(delta_s, dtype=float)
     ok = np.isfinite(rho) & np.isfinite(ds) & (rho > rho0)
@@ -235,4 +236,6 @@ def fit_stress(rho, delta_s, s_err=None, *, rho0: float, n: float | None = None)
     return {"n": float(m), "n_err": float(m_err), "n_lo": float(m - t * m_err),
             "n_hi": float(m + t * m_err), "K": float(k * scale * to_rho),
             "K_err": float(k_err * scale * to_rho),
-            "chi2_red": float(np.sum(w * resid**2) / dof), "n_points": int(len(x))}
+            # Without errors (one realization) the residuals have no scale to be a χ² in.
+            "chi2_red": (np.nan if sigma is None else float(np.sum(w * resid**2) / dof)),
+            "n_points": int(len(x))}
