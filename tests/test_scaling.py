@@ -67,6 +67,11 @@ def test_stress_exponent_is_recovered_with_its_interval(n_true):
     # One realization has no errors: its residuals are no χ², and the fit must not say 0.
     unweighted = fit_stress(RHO, noisy, rho0=RHO0, n=n_true)
     assert np.isnan(unweighted["chi2_red"]) and np.isfinite(unweighted["K"])
+    # ... but its misfit still tells the right law from the wrong one: 2 % noise on ΔS
+    # gives an RMS of a few % of the largest ΔS; the wrong n misses by far more.
+    assert unweighted["rms_residual"] < 0.05
+    assert fit_stress(RHO, noisy, rho0=RHO0, n=5 - n_true)["rms_residual"] > \
+        3 * unweighted["rms_residual"]
 
 
 def test_realizations_combine_to_mean_and_standard_error():

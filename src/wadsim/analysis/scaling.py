@@ -181,7 +181,7 @@ def fit_stress(rho, delta_s, s_err=None, *, rho0: float, n: float | None = None)
     started from n = 2.5); otherwise n fixed and K fitted. Weighted by ``s_err`` if given
     (absolute errors). Returns ``n``, ``n_err``, ``n_lo``, ``n_hi`` (:data:`CONFIDENCE`
     interval; 0 width for a fixed n), ``K``, ``K_err``, ``chi2_red`` (NaN without
-    ``s_err``), ``n_points``.
+    ``s_err``), ``rms_residual`` (the unweighted RMS misfit over max |ΔS|), ``n_points``.
     ρ in d⁻², S in E_f: K is in E_f·d^{2n}."""
     rho, ds = np.asarray(rho, dtype=float), np.asarray(delta_s, dtype=float)
     ok = np.isfinite(rho) & np.isfinite(ds) & (rho > rho0)
@@ -190,7 +190,8 @@ def fit_stress(rho, delta_s, s_err=None, *, rho0: float, n: float | None = None)
         sigma = None
     rho, ds = rho[ok], ds[ok]
     nan = {"n": np.nan, "n_err": np.nan, "n_lo": np.nan, "n_hi": np.nan, "K": np.nan,
-           "K_err": np.nan, "chi2_red": np.nan, "n_points": int(len(rho))}
+           "K_err": np.nan, "chi2_red": np.nan, "rms_residual": np.nan,
+           "n_points": int(len(rho))}
     free = n is None
     if len(rho) < (3 if free else 2):
         return nan
@@ -238,4 +239,5 @@ def fit_stress(rho, delta_s, s_err=None, *, rho0: float, n: float | None = None)
             "K_err": float(k_err * scale * to_rho),
             # Without errors (one realization) the residuals have no scale to be a χ² in.
             "chi2_red": (np.nan if sigma is None else float(np.sum(w * resid**2) / dof)),
-            "n_points": int(len(x))}
+            # What still compares models there: the misfit in units of the largest ΔS.
+            "rms_residual": float(np.sqrt(np.mean(resid**2))), "n_points": int(len(x))}

@@ -42,7 +42,7 @@ RUNS_CSV = "runs.csv"
 SUMMARY_TXT = "summary.txt"
 FIT_COLUMNS = ("case", "quantity", "regime", "model", "rho_lo", "rho_hi", "n_points",
                "slope", "slope_lo", "slope_hi", "prefactor", "n", "n_lo", "n_hi", "K",
-               "K_err", "chi2_red")
+               "K_err", "chi2_red", "rms_residual")
 #: The l_c slope for each load-bearing threshold (the analysis' sensitivity table) and for
 #: all crossings: how much the claim depends on which contacts count as carrying load.
 THRESHOLD_FITS_CSV = "threshold_fits.csv"
@@ -343,7 +343,7 @@ def case_fits(case: Case) -> pd.DataFrame:
                             rho0=float(rho[0]), n=n)
             rows.append({**base, "quantity": "S", "model": model,
                          **{k: fs[k] for k in ("n_points", "n", "n_lo", "n_hi", "K", "K_err",
-                                               "chi2_red")}})
+                                               "chi2_red", "rms_residual")}})
     return pd.DataFrame(rows).reindex(columns=list(FIT_COLUMNS))
 
 
@@ -414,7 +414,7 @@ def experiment_fits(path: str | os.PathLike, ranges: list[tuple[float, float]]) 
         rows.append({"case": f"experiment {path.name}", "quantity": "S", "regime": "user",
                      "model": "n free", "rho_lo": lo, "rho_hi": hi,
                      **{k: fs[k] for k in ("n_points", "n", "n_lo", "n_hi", "K", "K_err",
-                                           "chi2_red")}})
+                                           "chi2_red", "rms_residual")}})
     return data, pd.DataFrame(rows).reindex(columns=list(FIT_COLUMNS))
 
 
