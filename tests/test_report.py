@@ -163,6 +163,26 @@ def test_the_slope_is_fitted_for_every_load_threshold(study):
     assert "by load threshold" in summary and "all crossings (geometric)" in summary
 
 
+def test_summary_says_which_stress_law_fits_and_how_it_can_tell(study):
+    """Synthetic ΔS = K(ρ² − ρ0²) with 3 % noise: with three realizations the summary
+    tests the laws by χ²_red; with one it can only rank them by their misfit."""
+    import re
+
+    tmp, outs = study
+    report(outs, tmp / "three")
+    line = next(ln for ln in (tmp / "three" / "summary.txt").read_text().splitlines()
+                if ln.startswith("  regime all") and "chi2_red" in ln)
+    n2, n3 = map(float, re.search(r"n = 2: ([\d.e+-]+), n = 3: ([\d.e+-]+)", line).groups())
+    # The right law fits within its noise (χ²_red of order 1), the wrong one does not.
+    assert n2 < 3 < n3
+    report(outs[:1], tmp / "one")
+    line = next(ln for ln in (tmp / "one" / "summary.txt").read_text().splitlines()
+                if ln.startswith("  regime all"))
+    assert "chi2_red" not in line and "no errors to test by" in line
+    n2, n3 = map(float, re.search(r"n = 2: ([\d.]+)%, n = 3: ([\d.]+)%", line).groups())
+    assert n2 < n3
+
+
 def test_experiment_overlay_fits_its_exponent(study, tmp_path):
     tmp, outs = study
     x = np.geomspace(1, 8, 12)

@@ -461,11 +461,13 @@ def summary(cases: list[Case], fits: pd.DataFrame,
                                                 else f"from rho·d² {rho:.3g} on"))
         for regime, group in fits[fits["case"] == case.label].groupby("regime", sort=False):
             lc = group[group["quantity"] == "lc"].iloc[0]
-            free = group[(group["quantity"] == "S") & (group["model"] == "n free")].iloc[0]
+            stress = group[group["quantity"] == "S"].set_index("model")
+            free = stress.loc["n free"]
             lines.append(
                 f"  regime {regime}: rho·d² {lc['rho_lo']:.3g}-{lc['rho_hi']:.3g}, "
                 f"l_c slope {lc['slope']:.3g} [{lc['slope_lo']:.3g}, {lc['slope_hi']:.3g}], "
-                f"stress n {free['n']:.3g} [{free['n_lo']:.3g}, {free['n_hi']:.3g}]")
+                f"stress n {free['n']:.3g} [{free['n_lo']:.3g}, {free['n_hi']:.3g}]; "
+                + _law_comparison(stress))
         rows = sensitivity[sensitivity["case"] == case.label] if sensitivity is not None \
             else pd.DataFrame()
         load = rows[rows["network"] == "load"] if len(rows) else rows
@@ -480,6 +482,18 @@ def summary(cases: list[Case], fits: pd.DataFrame,
             lines.append(f"  all crossings (geometric): l_c slope {g['slope']:.3g} "
                          f"[{g['slope_lo']:.3g}, {g['slope_hi']:.3g}]")
     return "\n".join(lines)
+
+
+def _law_comparison(stress: pd.DataFrame) -> str:
+    """How well the paper's two stress laws fit, for the summary: χ²_red where the frames
+    have errors, else the misfit over max ΔS (one realization), which ranks but does not
+    test."""
+    fixed = stress.loc[["n = 2", "n = 3 (van Wyk)"]]
+    if fixed["chi2_red"].notna().all():
+        a, b = fixed["chi2_red"]
+        return f"chi2_red n = 2: {a:.3g}, n = 3: {b:.3g}"
+    a, b = fixed["rms_residual"]
+    return f"RMS misfit (of max dS, no errors to test by) n = 2: {a:.2%}, n = 3: {b:.2%}"
 
 
 def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
