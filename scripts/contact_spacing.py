@@ -9,7 +9,11 @@ the monotonic loading from ρ0 on, ρ·d², the share of the crossings that carr
 ρ·d·l_c (load-bearing), ρ·d·l_geom (all crossings), ⟨t_z²⟩ of the bonds, the random-contact
 value of ρ·d·l for that orientation (:func:`wadsim.analysis.mechanism.random_contact_spacing`:
 an isotropic wad flattened affinely) and the crossings' excess over it
-(random spacing / measured spacing). With several runs of one case it prints their mean.
+(random spacing / measured spacing). Where the run folder still holds crossings.csv (an
+archive does not), it adds the share of the crossings that repeat a pair of fibres already
+in contact at that frame (1 − distinct pairs / crossings): long straight random fibres
+cross once at most, so repeats are crossings a random-contact count of pairs would not
+give. With several runs of one case it prints their mean.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ import pandas as pd
 from wadsim.analysis.mechanism import random_contact_spacing
 from wadsim.errors import WadsimError
 from wadsim.fileio import atomic_write_text
-from wadsim.rundir import RESULTS_CSV, RunDir
+from wadsim.rundir import CROSSINGS_CSV, RESULTS_CSV, RunDir
 
 #: Stages of the monotonic loading from ρ0 on.
 LOADING = ("reference", "relaxed", "compression")
@@ -49,7 +53,23 @@ def spacing_table(run: Path) -> pd.DataFrame:
         "run": str(run), "frame": t["frame"], "stage": t["stage"], "rho_d2": rho,
         "load_share": share, "rho_lc_d": rho * t["lc_over_d"].to_numpy(dtype=float),
         "rho_lgeom_d": geom, "orientation_zz": t["orientation_zz"],
-        "rho_lrandom_d": random, "crossing_excess": random / geom})
+        "rho_lrandom_d": random, "crossing_excess": random / geom,
+        "repeat_share": repeat_share(run, t["frame"])})
+
+
+def repeat_share(run: Path, frames: pd.Series) -> np.ndarray:
+    """Per frame, the share of the crossings (self-contacts included, as in
+    n_geom_contacts) beyond the first between the same two fibres; NaN without
+    crossings.csv."""
+    path = Path(run) / CROSSINGS_CSV
+    if not path.is_file():
+        return np.full(len(frames), np.nan)
+    crossings = pd.read_csv(path, usecols=["frame", "fibre_a", "fibre_b"])
+    n = crossings.groupby("frame").size()
+    a, b = crossings["fibre_a"], crossings["fibre_b"]
+    pairs = crossings.assign(fibre_a=np.minimum(a, b), fibre_b=np.maximum(a, b)) \
+        .drop_duplicates().groupby("frame").size()
+    return (1.0 - pairs / n).reindex(frames.to_numpy()).to_numpy(dtype=float)
 
 
 def main(argv=None) -> int:
@@ -70,11 +90,12 @@ def main(argv=None) -> int:
     table = pd.concat(tables, ignore_index=True)
     mean = table.drop(columns=["run", "stage"]).groupby("frame", sort=True).mean()
     print(f"{len(tables)} run(s); means over them")
-    print("  rho_d2  load share  rho*lc*d  rho*lgeom*d  <tz^2>  random rho*l*d  excess")
+    print("  rho_d2  load share  rho*lc*d  rho*lgeom*d  <tz^2>  random rho*l*d  excess"
+          "  repeats")
     for row in mean.itertuples():
         print(f"  {row.rho_d2:.4f}  {row.load_share:10.3f}  {row.rho_lc_d:8.3f}  "
               f"{row.rho_lgeom_d:11.3f}  {row.orientation_zz:6.3f}  {row.rho_lrandom_d:14.3f}"
-              f"  {row.crossing_excess:6.2f}")
+              f"  {row.crossing_excess:6.2f}  {row.repeat_share:7.3f}")
     if args.out:
         atomic_write_text(args.out, table.to_csv(index=False))
         print(f"wrote {args.out}")

@@ -164,8 +164,33 @@ def test_contact_spacing_script_on_a_committed_run(tmp_path):
     assert first["crossing_excess"] == pytest.approx(
         random_contact_spacing(results["orientation_zz"].iloc[0]) / first["rho_lgeom_d"])
     assert (table["load_share"] <= 1).all()
+    # An archive keeps no crossings.csv: no repeat share to give.
+    assert table["repeat_share"].isna().all()
     other = root / "docs" / "study_fair" / "bd" / "unrelaxed_rho0" / "seed1"
     proc = subprocess.run([sys.executable, str(script), str(run), str(other)],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
     assert "do not share their frames' densities" in proc.stderr
+
+
+def test_contact_spacing_counts_the_crossings_that_repeat_a_pair(tmp_path):
+    """Frame 0: two crossings of fibres 1-2, one of 1-3 and a self-contact of 4: 4
+    crossings, 3 pairs, a repeat share of 1/4. Frame 1: two distinct pairs, none.
+    Frames without crossings in the table: NaN."""
+    import importlib.util
+    import shutil
+    from pathlib import Path
+
+    root = Path(__file__).parent.parent
+    spec = importlib.util.spec_from_file_location(
+        "contact_spacing", root / "scripts" / "contact_spacing.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    run = tmp_path / "run"
+    shutil.copytree(root / "docs" / "study_fair25" / "unrelaxed_rho0" / "seed1", run)
+    pd.DataFrame({"frame": [0, 0, 0, 0, 1, 1], "fibre_a": [1, 1, 1, 4, 1, 2],
+                  "fibre_b": [2, 2, 3, 4, 2, 3]}).to_csv(run / "crossings.csv", index=False)
+    table = module.spacing_table(run)
+    assert table["repeat_share"].iloc[0] == pytest.approx(0.25)
+    assert table["repeat_share"].iloc[1] == 0.0
+    assert table["repeat_share"].iloc[2:].isna().all()
