@@ -13,7 +13,12 @@ an isotropic wad flattened affinely) and the crossings' excess over it
 archive does not), it adds the share of the crossings that repeat a pair of fibres already
 in contact at that frame (1 − distinct pairs / crossings): long straight random fibres
 cross once at most, so repeats are crossings a random-contact count of pairs would not
-give. With several runs of one case it prints their mean.
+give. Last, the same two numbers for the wad as generated, squashed affinely to the
+frame's density (:func:`wadsim.analysis.mechanism.affine_crossings`: no fibre moved
+sideways), as the ratio of the run's crossings to its crossings ("over affine") and its
+repeat share: what the compaction's rearrangements added. An archive's wad is generated
+again from its scene and checked against its build's data file
+(:func:`wadsim.builder.built_wad`). With several runs of one case it prints their mean.
 """
 
 from __future__ import annotations
@@ -25,7 +30,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from wadsim.analysis.mechanism import random_contact_spacing
+from wadsim.analysis.mechanism import affine_crossings, random_contact_spacing
+from wadsim.builder import built_wad
 from wadsim.errors import WadsimError
 from wadsim.fileio import atomic_write_text
 from wadsim.rundir import CROSSINGS_CSV, RESULTS_CSV, RunDir
@@ -49,12 +55,19 @@ def spacing_table(run: Path) -> pd.DataFrame:
     geom = rho * t["lc_geom_over_d"].to_numpy(dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         share = t["n_load_contacts"] / t["n_geom_contacts"]
+    wad = built_wad(RunDir(run))
+    affine = np.array([affine_crossings(wad, r) for r in rho], dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        over_affine = t["n_geom_contacts"].to_numpy(dtype=float) / affine[:, 0]
+        affine_repeats = 1.0 - affine[:, 1] / affine[:, 0]
     return pd.DataFrame({
         "run": str(run), "frame": t["frame"], "stage": t["stage"], "rho_d2": rho,
         "load_share": share, "rho_lc_d": rho * t["lc_over_d"].to_numpy(dtype=float),
         "rho_lgeom_d": geom, "orientation_zz": t["orientation_zz"],
         "rho_lrandom_d": random, "crossing_excess": random / geom,
-        "repeat_share": repeat_share(run, t["frame"])})
+        "repeat_share": repeat_share(run, t["frame"]),
+        "affine_crossings": affine[:, 0], "crossings_over_affine": over_affine,
+        "affine_repeat_share": affine_repeats})
 
 
 def repeat_share(run: Path, frames: pd.Series) -> np.ndarray:
@@ -91,11 +104,12 @@ def main(argv=None) -> int:
     mean = table.drop(columns=["run", "stage"]).groupby("frame", sort=True).mean()
     print(f"{len(tables)} run(s); means over them")
     print("  rho_d2  load share  rho*lc*d  rho*lgeom*d  <tz^2>  random rho*l*d  excess"
-          "  repeats")
+          "  repeats  over affine  affine repeats")
     for row in mean.itertuples():
         print(f"  {row.rho_d2:.4f}  {row.load_share:10.3f}  {row.rho_lc_d:8.3f}  "
               f"{row.rho_lgeom_d:11.3f}  {row.orientation_zz:6.3f}  {row.rho_lrandom_d:14.3f}"
-              f"  {row.crossing_excess:6.2f}  {row.repeat_share:7.3f}")
+              f"  {row.crossing_excess:6.2f}  {row.repeat_share:7.3f}"
+              f"  {row.crossings_over_affine:11.2f}  {row.affine_repeat_share:14.3f}")
     if args.out:
         atomic_write_text(args.out, table.to_csv(index=False))
         print(f"wrote {args.out}")

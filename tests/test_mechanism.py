@@ -166,6 +166,14 @@ def test_contact_spacing_script_on_a_committed_run(tmp_path):
     assert (table["load_share"] <= 1).all()
     # An archive keeps no crossings.csv: no repeat share to give.
     assert table["repeat_share"].isna().all()
+    # The affine baseline of the reference frame, computed here independently.
+    from wadsim.analysis.mechanism import affine_crossings
+    from wadsim.builder import built_wad
+    from wadsim.rundir import RunDir
+
+    n_affine, _ = affine_crossings(built_wad(RunDir(run)), results["rho_d2"].iloc[0])
+    assert first["crossings_over_affine"] == pytest.approx(
+        results["n_geom_contacts"].iloc[0] / n_affine)
     other = root / "docs" / "study_fair" / "bd" / "unrelaxed_rho0" / "seed1"
     proc = subprocess.run([sys.executable, str(script), str(run), str(other)],
                           capture_output=True, text=True)
@@ -194,3 +202,50 @@ def test_contact_spacing_counts_the_crossings_that_repeat_a_pair(tmp_path):
     assert table["repeat_share"].iloc[0] == pytest.approx(0.25)
     assert table["repeat_share"].iloc[1] == 0.0
     assert table["repeat_share"].iloc[2:].isna().all()
+
+
+def _u_over_a_line():
+    """Fibre A straight along x at z = 2; fibre U above it at z = 4, a U of three straight
+    legs (exact unit bonds, square corners) whose two legs along y pass over A at x = 10
+    and x = 20. Box 30 × 30 × 6."""
+    from wadsim.fibres.wad import Wad
+
+    line = np.c_[np.arange(31.0), np.full(31, 5.0), np.full(31, 2.0)]
+    leg_up = np.c_[np.full(10, 10.0), np.arange(10.0), np.full(10, 4.0)]
+    across = np.c_[np.arange(10.0, 20.0), np.full(10, 10.0), np.full(10, 4.0)]
+    leg_down = np.c_[np.full(11, 20.0), np.arange(10.0, -1.0, -1.0), np.full(11, 4.0)]
+    return Wad.from_fibres([line, np.r_[leg_up, across, leg_down]], [30.0, 30.0, 6.0], 1.0)
+
+
+def test_affine_crossings_of_a_u_over_a_line():
+    from wadsim.analysis.mechanism import affine_crossings
+
+    wad = _u_over_a_line()
+    # Squashed to 0.4 of the height the fibres are 0.8 d apart: U rests on A at its two
+    # legs, two crossings of one pair. At 0.6 (1.2 d apart) they do not touch.
+    assert affine_crossings(wad, wad.density / 0.4) == (2, 1)
+    assert affine_crossings(wad, wad.density / 0.6) == (0, 0)
+    with pytest.raises(ValueError, match="rho_d2 must be at least"):
+        affine_crossings(wad, wad.density / 2)
+
+
+def test_an_archived_run_gives_back_the_wad_it_was_built_from(tmp_path):
+    """built_wad regenerates an archive's wad from its scene and checks it against the
+    build's data-file digest (the committed L_p = 25 d run), and refuses another one."""
+    import shutil
+    from pathlib import Path
+
+    from wadsim.builder import built_wad
+    from wadsim.errors import FileFormatError
+    from wadsim.rundir import RunDir
+
+    archive = Path(__file__).parent.parent / "docs" / "study_fair25" / "unrelaxed_rho0" / "seed1"
+    wad = built_wad(RunDir(archive))
+    record = RunDir(archive).record()
+    assert (wad.n_fibres, wad.n_beads) == (record.n_fibres, record.n_beads)
+    other = tmp_path / "other"
+    shutil.copytree(archive, other)
+    toml = (other / "scene.toml").read_text()
+    (other / "scene.toml").write_text(toml.replace("seed = 1", "seed = 2"))
+    with pytest.raises(FileFormatError, match="not the one"):
+        built_wad(RunDir(other))

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 import warnings
+from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, PhysicsWarning
+from .errors import FileFormatError, InputError, PhysicsWarning
 from .fibres.generate import generate_wad
 from .fibres.shape import wad_shape
 from .fibres.wad import Wad
@@ -23,7 +25,7 @@ from .model.calibration import Coefficients, calibrate
 from .model.hertz import ContactLaw, wall_stiffness
 from .protocol.compression import affine_energy_bound, compression_deck
 from .protocol.parameters import PUNCH_CLEARANCE, Frame, schedule
-from .rundir import BuildRecord, Provenance, RunDir
+from .rundir import BuildRecord, Provenance, RunDir, file_digest
 from .scene import Scene
 
 #: Throughput on the project's 2-core machine, one MPI rank, whole compression runs: bpm
@@ -220,10 +222,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
     run_dir.create()
     try:
         wad.save(run_dir.wad_file)
-        # The box starts at the origin: MDAnalysis shifts dump coordinates by its origin.
-        write_data(run_dir.data, wad, coeffs, box_lo=[0.0, 0.0, 0.0],
-                   box_hi=[side, side, top_start + 1.0],
-                   allow_inexact=scene.model.allow_inexact)
+        write_wad_data(run_dir.data, wad, coeffs, top_start, scene.model.allow_inexact)
         record = run_dir.write_build(scene, record, deck.text())
     except BaseException:
         # Leave the folder as it was: remove what this build created, newest first.
@@ -248,3 +247,36 @@ def resume_deck(run_dir: RunDir, after: int) -> tuple[str, int]:
                             energy_floor=record.energy_floor, resume_after=after,
                             work_before=run_dir.work_until(after))
     return deck.text(), deck.total_steps
+
+
+def write_wad_data(path, wad: Wad, coeffs: Coefficients, top_start: float,
+                   allow_inexact: bool) -> None:
+    """The LAMMPS data file of a build: the box from the origin (MDAnalysis shifts dump
+    coordinates by its origin) to 1 d above the top punch's start."""
+    side = float(wad.box[0])
+    write_data(path, wad, coeffs, box_lo=[0.0, 0.0, 0.0], box_hi=[side, side, top_start + 1.0],
+               allow_inexact=allow_inexact)
+
+
+def built_wad(run_dir: RunDir) -> Wad:
+    """The wad ``run_dir`` was built from: its wad.npz, or, for an archive (which keeps
+    scene.toml and build.json only), the wad generated again from the scene, checked
+    against the SHA-256 of the data file the run was built from (generation is
+    deterministic in its seed, but another wadsim version may generate another wad)."""
+    if run_dir.wad_file.is_file():
+        return run_dir.wad()
+    scene, record = run_dir.scene(), run_dir.record()
+    expected = record.inputs_digest.get(run_dir.data.name)
+    if expected is None:
+        raise FileFormatError(f"{run_dir.record_file} records no digest of "
+                              f"{run_dir.data.name}: the wad cannot be checked")
+    wad = generate_wad(scene.generation)
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / run_dir.data.name
+        write_wad_data(data, wad, record.coefficients, record.top_start,
+                       scene.model.allow_inexact)
+        if file_digest(data) != expected:
+            raise FileFormatError(f"the wad generated again from {run_dir.scene_file} is not "
+                                  f"the one {run_dir.path} was built from (its data file "
+                                  "digest differs: another generator version?)")
+    return wad

@@ -22,12 +22,20 @@ Contact kinetics (:func:`match_crossings`)
     (:func:`reference_rates`): random contacts (Philipse, the paper's ref. [6]: ρ·d·l_c =
     2/π, i.e. N = (π/4)·d·L·ρ crossings for fibre length L, dN/dρ = (π/4)·d·L) and the
     paper's l_c-controlled regime (ρ·l_c² = const, N = L/(2 l_c) ∝ ρ^{1/2}, dN/dρ = N/(2ρ)).
+Contact baselines (:func:`random_contact_spacing`, :func:`affine_crossings`)
+    What a measured crossing count departs from: random contacts of long straight fibres
+    of the measured orientation, and the wad as generated (crimped, no overlaps) squashed
+    affinely to the frame's density, with no rearrangement at all.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+
+from ..fibres.wad import Wad
+from ..model.beadpairs import near_pairs
+from .contacts import crossing_labels
 
 
 def affine_displacement(z_before: np.ndarray, gap_before: float, gap_after: float) \
@@ -197,3 +205,22 @@ def random_contact_spacing(orientation_zz: float, nodes: int = 64) -> float:
            + (c[:, None] * c[None, :])[..., None])
     sin_gamma = np.sqrt(np.clip(1.0 - dot**2, 0.0, None)).mean(axis=2)
     return float(1.0 / (2.0 * np.sum(w[:, None] * w[None, :] * sin_gamma)))
+
+
+def affine_crossings(wad: Wad, rho_d2: float) -> tuple[int, int]:
+    """Crossings, and distinct pairs of fibres among them, of ``wad`` squashed affinely
+    along z (about its floor, z = 0) to the density ``rho_d2``: beads in contact (centres
+    closer than d) merged into crossings as the analysis merges them
+    (:func:`wadsim.analysis.contacts.crossing_labels`), self-contacts included. The
+    baseline of a compaction that moves nothing sideways: a run's crossings over these
+    are what its compaction added by rearranging the fibres."""
+    if not rho_d2 >= wad.density:
+        raise ValueError(f"rho_d2 must be at least the wad's density {wad.density:.4g} "
+                         f"(a squash, not a stretch), got {rho_d2!r}")
+    positions = np.array(wad.positions)
+    positions[:, 2] *= wad.density / rho_d2
+    pairs, contact = near_pairs(positions, wad.fibre_id, wad.contour, wad.bead_spacing)
+    labels = crossing_labels(pairs, wad.fibre_id)[contact]
+    crossings = pd.DataFrame({"label": labels, "a": wad.fibre_id[pairs.i[contact]],
+                              "b": wad.fibre_id[pairs.j[contact]]}).drop_duplicates("label")
+    return len(crossings), len(crossings[["a", "b"]].drop_duplicates())
