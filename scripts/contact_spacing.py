@@ -9,7 +9,10 @@ the monotonic loading from ρ0 on, ρ·d², the share of the crossings that carr
 ρ·d·l_c (load-bearing), ρ·d·l_geom (all crossings), ⟨t_z²⟩ of the bonds, the random-contact
 value of ρ·d·l for that orientation (:func:`wadsim.analysis.mechanism.random_contact_spacing`:
 an isotropic wad flattened affinely) and the crossings' excess over it
-(random spacing / measured spacing). Where the run folder still holds crossings.csv (an
+(random spacing / measured spacing); then the same from the count alone, ρ·d·L/(2N) for
+N crossings of fibres of total length L ("count", "count excess"), which the random value
+is strictly about: the mean segment (l_geom) leaves out the dangling ends, and with few
+contacts per fibre it is shorter than L/(2N). Where the run folder still holds crossings.csv (an
 archive does not), it adds the share of the crossings that repeat a pair of fibres already
 in contact at that frame (1 − distinct pairs / crossings): long straight random fibres
 cross once at most, so repeats are crossings a random-contact count of pairs would not
@@ -43,8 +46,8 @@ LOADING = ("reference", "relaxed", "compression")
 def spacing_table(run: Path) -> pd.DataFrame:
     """One row per frame of ``run``'s loading from ρ0 on (see the module docstring)."""
     table = RunDir(run).read_table(RESULTS_CSV)
-    needed = {"stage", "rho_d2", "lc_over_d", "lc_geom_over_d", "n_load_contacts",
-              "n_geom_contacts", "orientation_zz"}
+    needed = {"stage", "rho_d2", "lc_over_d", "lc_geom_over_d", "lc_geom_count_over_d",
+              "n_load_contacts", "n_geom_contacts", "orientation_zz"}
     missing = needed - set(table.columns)
     if missing:
         raise WadsimError(f"{run}/{RESULTS_CSV} lacks {sorted(missing)}")
@@ -53,6 +56,7 @@ def spacing_table(run: Path) -> pd.DataFrame:
                        for zz in t["orientation_zz"]])
     rho = t["rho_d2"].to_numpy(dtype=float)
     geom = rho * t["lc_geom_over_d"].to_numpy(dtype=float)
+    count = rho * t["lc_geom_count_over_d"].to_numpy(dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         share = t["n_load_contacts"] / t["n_geom_contacts"]
     wad = built_wad(RunDir(run))
@@ -65,6 +69,7 @@ def spacing_table(run: Path) -> pd.DataFrame:
         "load_share": share, "rho_lc_d": rho * t["lc_over_d"].to_numpy(dtype=float),
         "rho_lgeom_d": geom, "orientation_zz": t["orientation_zz"],
         "rho_lrandom_d": random, "crossing_excess": random / geom,
+        "rho_lcount_d": count, "count_excess": random / count,
         "repeat_share": repeat_share(run, t["frame"]),
         "affine_crossings": affine[:, 0], "crossings_over_affine": over_affine,
         "affine_repeat_share": affine_repeats})
@@ -104,11 +109,12 @@ def main(argv=None) -> int:
     mean = table.drop(columns=["run", "stage"]).groupby("frame", sort=True).mean()
     print(f"{len(tables)} run(s); means over them")
     print("  rho_d2  load share  rho*lc*d  rho*lgeom*d  <tz^2>  random rho*l*d  excess"
-          "  repeats  over affine  affine repeats")
+          "  count  count excess  repeats  over affine  affine repeats")
     for row in mean.itertuples():
         print(f"  {row.rho_d2:.4f}  {row.load_share:10.3f}  {row.rho_lc_d:8.3f}  "
               f"{row.rho_lgeom_d:11.3f}  {row.orientation_zz:6.3f}  {row.rho_lrandom_d:14.3f}"
-              f"  {row.crossing_excess:6.2f}  {row.repeat_share:7.3f}"
+              f"  {row.crossing_excess:6.2f}  {row.rho_lcount_d:5.3f}  {row.count_excess:12.2f}"
+              f"  {row.repeat_share:7.3f}"
               f"  {row.crossings_over_affine:11.2f}  {row.affine_repeat_share:14.3f}")
     if args.out:
         atomic_write_text(args.out, table.to_csv(index=False))

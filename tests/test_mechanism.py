@@ -164,12 +164,17 @@ def test_contact_spacing_script_on_a_committed_run(tmp_path):
     assert first["crossing_excess"] == pytest.approx(
         random_contact_spacing(results["orientation_zz"].iloc[0]) / first["rho_lgeom_d"])
     assert (table["load_share"] <= 1).all()
+    # The count-based spacing: the fibres' total length over twice the crossings.
+    from wadsim.rundir import RunDir
+
+    assert first["rho_lcount_d"] == pytest.approx(
+        results["rho_d2"].iloc[0] * RunDir(run).record().total_length /
+        (2 * results["n_geom_contacts"].iloc[0]))
     # An archive keeps no crossings.csv: no repeat share to give.
     assert table["repeat_share"].isna().all()
     # The affine baseline of the reference frame, computed here independently.
     from wadsim.analysis.mechanism import affine_crossings
     from wadsim.builder import built_wad
-    from wadsim.rundir import RunDir
 
     n_affine, _ = affine_crossings(built_wad(RunDir(run)), results["rho_d2"].iloc[0])
     assert first["crossings_over_affine"] == pytest.approx(
