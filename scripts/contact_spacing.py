@@ -12,11 +12,11 @@ an isotropic wad flattened affinely) and the crossings' excess over it
 (random spacing / measured spacing); then the same from the count alone, ρ·d·L/(2N) for
 N crossings of fibres of total length L ("count", "count excess"), which the random value
 is strictly about: the mean segment (l_geom) leaves out the dangling ends, and with few
-contacts per fibre it is shorter than L/(2N). Where the run folder still holds crossings.csv (an
-archive does not), it adds the share of the crossings that repeat a pair of fibres already
-in contact at that frame (1 − distinct pairs / crossings): long straight random fibres
-cross once at most, so repeats are crossings a random-contact count of pairs would not
-give. Last, the same two numbers for the wad as generated, squashed affinely to the
+contacts per fibre it is shorter than L/(2N). Where the run folder still holds
+crossings.csv (an archive does not), it adds the share of the crossings that repeat a pair
+of fibres already in contact at that frame (1 − distinct pairs / crossings): long straight
+random fibres cross once at most, so repeats are crossings a random-contact count of pairs
+would not give. Last, the same two numbers for the wad as generated, squashed affinely to the
 frame's density (:func:`wadsim.analysis.mechanism.affine_crossings`: no fibre moved
 sideways), as the ratio of the run's crossings to its crossings ("over affine") and its
 repeat share: what the compaction's rearrangements added. An archive's wad is generated

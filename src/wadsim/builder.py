@@ -249,7 +249,7 @@ def resume_deck(run_dir: RunDir, after: int) -> tuple[str, int]:
     return deck.text(), deck.total_steps
 
 
-def write_wad_data(path, wad: Wad, coeffs: Coefficients, top_start: float,
+def write_wad_data(path: str | os.PathLike, wad: Wad, coeffs: Coefficients, top_start: float,
                    allow_inexact: bool) -> None:
     """The LAMMPS data file of a build: the box from the origin (MDAnalysis shifts dump
     coordinates by its origin) to 1 d above the top punch's start."""
