@@ -113,8 +113,8 @@ def main(argv=None) -> int:
     for row in mean.itertuples():
         print(f"  {row.rho_d2:.4f}  {row.load_share:10.3f}  {row.rho_lc_d:8.3f}  "
               f"{row.rho_lgeom_d:11.3f}  {row.orientation_zz:6.3f}  {row.rho_lrandom_d:14.3f}"
-              f"  {row.crossing_excess:6.2f}  {row.rho_lcount_d:5.3f}  {row.count_excess:12.2f}"
-              f"  {row.repeat_share:7.3f}"
+              f"  {row.crossing_excess:6.2f}  {row.rho_lcount_d:5.3f}"
+              f"  {row.count_excess:12.2f}  {row.repeat_share:7.3f}"
               f"  {row.crossings_over_affine:11.2f}  {row.affine_repeat_share:14.3f}")
     if args.out:
         atomic_write_text(args.out, table.to_csv(index=False))

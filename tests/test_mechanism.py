@@ -244,7 +244,8 @@ def test_an_archived_run_gives_back_the_wad_it_was_built_from(tmp_path):
     from wadsim.errors import FileFormatError
     from wadsim.rundir import RunDir
 
-    archive = Path(__file__).parent.parent / "docs" / "study_fair25" / "unrelaxed_rho0" / "seed1"
+    archive = Path(__file__).parent.parent / "docs" / "study_fair25" / "unrelaxed_rho0" / \
+        "seed1"
     wad = built_wad(RunDir(archive))
     record = RunDir(archive).record()
     assert (wad.n_fibres, wad.n_beads) == (record.n_fibres, record.n_beads)
