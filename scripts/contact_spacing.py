@@ -60,7 +60,9 @@ def spacing_table(run: Path) -> pd.DataFrame:
     with np.errstate(divide="ignore", invalid="ignore"):
         share = t["n_load_contacts"] / t["n_geom_contacts"]
     wad = built_wad(RunDir(run))
-    affine = np.array([affine_crossings(wad, r) for r in rho], dtype=float)
+    # A relaxed run's reference and relaxed frames share their density: count it once.
+    by_density = {r: affine_crossings(wad, r) for r in np.unique(rho)}
+    affine = np.array([by_density[r] for r in rho], dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         over_affine = t["n_geom_contacts"].to_numpy(dtype=float) / affine[:, 0]
         affine_repeats = 1.0 - affine[:, 1] / affine[:, 0]

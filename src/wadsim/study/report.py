@@ -49,6 +49,10 @@ THRESHOLD_FITS_CSV = "threshold_fits.csv"
 THRESHOLD_FIT_COLUMNS = ("case", "network", "threshold", "rho_lo", "rho_hi", "n_points",
                          "slope", "slope_lo", "slope_hi", "load_fraction_lo",
                          "load_fraction_hi")
+#: The stress models each regime is fitted with (fits.csv ``model``), and the columns of
+#: :func:`wadsim.analysis.scaling.fit_stress` a stress row keeps.
+STRESS_MODELS = (("n free", None), ("n = 2", 2.0), ("n = 3 (van Wyk)", 3.0))
+STRESS_FIT_KEYS = ("n_points", "n", "n_lo", "n_hi", "K", "K_err", "chi2_red", "rms_residual")
 #: Scene keys only a relaxed reference uses (an unrelaxed run's deck is the same whatever
 #: they are): unrelaxed runs that differ in them are one case, and its label leaves them out.
 RELAXED_ONLY_KEYS = ("relax_iterations",)
@@ -338,12 +342,11 @@ def case_fits(case: Case) -> pd.DataFrame:
                                             "prefactor")}})
         # The stress fit needs ρ0 itself (ΔS = 0 there) and the regime's frames.
         sel = np.union1d([0], idx)
-        for model, n in (("n free", None), ("n = 2", 2.0), ("n = 3 (van Wyk)", 3.0)):
+        for model, n in STRESS_MODELS:
             fs = fit_stress(rho[sel], delta_s[sel], None if s_err is None else s_err[sel],
                             rho0=float(rho[0]), n=n)
             rows.append({**base, "quantity": "S", "model": model,
-                         **{k: fs[k] for k in ("n_points", "n", "n_lo", "n_hi", "K", "K_err",
-                                               "chi2_red", "rms_residual")}})
+                         **{k: fs[k] for k in STRESS_FIT_KEYS}})
     return pd.DataFrame(rows).reindex(columns=list(FIT_COLUMNS))
 
 
@@ -413,8 +416,7 @@ def experiment_fits(path: str | os.PathLike, ranges: list[tuple[float, float]]) 
         fs = fit_stress(x[sel], s[sel] - s0, None if err is None else err[sel], rho0=x0)
         rows.append({"case": f"experiment {path.name}", "quantity": "S", "regime": "user",
                      "model": "n free", "rho_lo": lo, "rho_hi": hi,
-                     **{k: fs[k] for k in ("n_points", "n", "n_lo", "n_hi", "K", "K_err",
-                                           "chi2_red", "rms_residual")}})
+                     **{k: fs[k] for k in STRESS_FIT_KEYS}})
     return data, pd.DataFrame(rows).reindex(columns=list(FIT_COLUMNS))
 
 
@@ -488,7 +490,7 @@ def _law_comparison(stress: pd.DataFrame) -> str:
     """How well the paper's two stress laws fit, for the summary: χ²_red where the frames
     have errors, else the misfit over max ΔS (one realization), which ranks but does not
     test."""
-    fixed = stress.loc[["n = 2", "n = 3 (van Wyk)"]]
+    fixed = stress.loc[[model for model, n in STRESS_MODELS if n is not None]]
     if fixed["chi2_red"].notna().all():
         a, b = fixed["chi2_red"]
         return f"chi2_red n = 2: {a:.3g}, n = 3: {b:.3g}"
