@@ -226,9 +226,12 @@ def test_the_report_adds_the_protocol_uncertainty_to_the_standard_error():
 def test_two_ranks_only_for_wads_large_enough_to_gain_and_where_there_are_cores():
     from wadsim.lammps.runner import MPI_MIN_BEADS, default_ranks
 
-    assert default_ranks(MPI_MIN_BEADS, cores=2) == 2
-    assert default_ranks(MPI_MIN_BEADS - 1, cores=16) == 1
-    assert default_ranks(10**6, cores=1) == 1
+    assert default_ranks(MPI_MIN_BEADS, cores=2, busy=0) == 2
+    assert default_ranks(MPI_MIN_BEADS - 1, cores=16, busy=0) == 1
+    assert default_ranks(10**6, cores=1, busy=0) == 1
+    # A core taken by another run: one rank, not two ranks sharing the last core.
+    assert default_ranks(10**6, cores=2, busy=1) == 1
+    assert default_ranks(10**6, cores=16, busy=12) == 2
 
 
 def test_ranks_are_refused_with_another_launcher(tmp_path):

@@ -48,7 +48,7 @@ def _write_run(out, reference: str, seed: int, record, settings=()):
     scene = Scene.preset("paper").with_settings([f'reference="{reference}"', f"seed={seed}",
                                                  *settings])
     (out / "scene.toml").write_text(scene.to_toml())
-    for name in ("wad.data", "in.wad"):
+    for name in ("wad.data", "in.wad", "wad.npz"):
         shutil.copy(record / name, out / name)
     info = json.loads((record / "build.json").read_text())
     info["inputs_digest"] = {name: file_digest(out / name) for name in DIGESTED}
@@ -68,6 +68,8 @@ def _write_run(out, reference: str, seed: int, record, settings=()):
     lc, lc_geom, s = lc * noise(), lc * noise(), s * noise()
     pd.DataFrame({"frame": np.arange(len(rho)), "stage": stages, "rho_d2": rho,
                   "lc_over_d": lc, "lc_geom_over_d": lc_geom,
+                  # The Poisson ML spacing: the same law, 20 % longer (no censoring here).
+                  "lc_count_over_d": 1.2 * lc,
                   "S_over_Ef": s, "S_top_over_Ef": s, "S_bottom_over_Ef": s,
                   "settled": True, "n_geom_contacts": N_CROSSINGS,
                   **MECHANISM}).to_csv(out / "results.csv", index=False)

@@ -22,7 +22,8 @@ from .errors import FileFormatError, InputError, PhysicsWarning, RunInterrupted
 from .fibres.generate import generate_wad
 from .fibres.wad import Wad
 from .fileio import atomic_write_text
-from .lammps.runner import ENV_LMP, default_ranks, mpi_command, run_deck
+from .lammps.runner import (ENV_LMP, MPI_MIN_BEADS, busy_cores, default_ranks, mpi_command,
+                            run_deck)
 from .protocol.frames import physics_warnings
 from .protocol.onset import Onset, onset_from_frames
 from .rundir import FRAMES_CSV, RESETS_CSV, BuildRecord, RunDir
@@ -68,6 +69,9 @@ def _launch(backend, lmp_command, ranks: int | None, n_beads: int):
         if ranks > 1:
             log.info("running on %d MPI ranks (faster from %s beads on this machine's "
                      "cores; --ranks 1 runs on one)", ranks, f"{n_beads:,}")
+        elif not chosen and n_beads >= MPI_MIN_BEADS:
+            log.info("running on one MPI rank: other processes keep %d of the %d cores "
+                     "busy (--ranks 2 overrides)", busy_cores(), os.cpu_count() or 1)
     ranks = check_int("ranks", ranks, 1, 1024)
     if ranks == 1:
         return backend, lmp_command

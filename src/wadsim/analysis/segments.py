@@ -73,6 +73,29 @@ def count_length(total_length: float, n_crossings: int) -> float:
     return total_length / (2 * n_crossings) if n_crossings else float("nan")
 
 
+def poisson_spacing(total_length: float, n_crossings: int,
+                    confidence: float = 0.95) -> tuple[float, float, float]:
+    """The Poisson maximum-likelihood spacing of contact points, L/(2N), with its exact
+    (Garwood) interval: ``(l, lo, hi)`` in the unit of ``total_length``.
+
+    If contact points fall along fibres as a Poisson process of rate λ, the likelihood of
+    the whole wad depends on the data only through the number of points and the total
+    length exposed to them, dangling ends and fibres without contacts included: so L/(2N)
+    is not censored by fibre ends, as the mean interior segment is
+    (:func:`poisson_interior_mean`). The interval is on the crossings, N: each puts two
+    points down at once, so the points' count is twice a Poisson count, not one.
+    NaN where there is no crossing (the upper end is then L / (2·χ²-bound), kept)."""
+    n = int(n_crossings)
+    alpha = 1.0 - confidence
+    # Rate of crossings per unit length: N/L, with the exact Poisson interval on N.
+    rate_lo = stats.chi2.ppf(alpha / 2, 2 * n) / 2 / total_length if n > 0 else 0.0
+    rate_hi = stats.chi2.ppf(1 - alpha / 2, 2 * n + 2) / 2 / total_length
+    spacing = total_length / (2 * n) if n > 0 else float("nan")
+    lo = 1.0 / (2 * rate_hi)
+    hi = 1.0 / (2 * rate_lo) if rate_lo > 0 else float("inf")
+    return spacing, float(lo), float(hi)
+
+
 #: Fewer segments than this give no exponential test (NaN): its p-value means little.
 MIN_SEGMENTS_FOR_TEST = 20
 

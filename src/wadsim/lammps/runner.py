@@ -355,11 +355,27 @@ def default_lmp_command() -> list[str]:
 MPI_MIN_BEADS = 10_000
 
 
-def default_ranks(n_beads: int, cores: int | None = None) -> int:
-    """MPI ranks for a wad of ``n_beads`` on a machine of ``cores`` (default: this one's):
-    2 from :data:`MPI_MIN_BEADS` on where there are 2 cores or more, else 1."""
+def busy_cores() -> int:
+    """Cores this machine's other processes keep busy: its 1-minute load average,
+    rounded (0 where the system does not tell)."""
+    try:
+        return int(round(os.getloadavg()[0]))
+    except (AttributeError, OSError):
+        return 0
+
+
+def default_ranks(n_beads: int, cores: int | None = None, busy: int | None = None) -> int:
+    """MPI ranks for a wad of ``n_beads`` on a machine of ``cores`` (default: this one's)
+    of which ``busy`` are taken by other work (default: :func:`busy_cores`): 2 from
+    :data:`MPI_MIN_BEADS` on where 2 cores are free, else 1.
+
+    Free cores, not all cores: two 2-rank runs started side by side on 2 cores put four
+    busy-polling MPI ranks on two cores and ran at a third of the speed of two 1-rank runs
+    (measured on the L_p = 25 d scene, 39,000 beads: 1,500 against ~4,600 steps/min each,
+    docs/attribution.md)."""
     cores = (os.cpu_count() or 1) if cores is None else cores
-    return 2 if n_beads >= MPI_MIN_BEADS and cores >= 2 else 1
+    busy = busy_cores() if busy is None else busy
+    return 2 if n_beads >= MPI_MIN_BEADS and cores - busy >= 2 else 1
 
 
 def mpi_command(ranks: int) -> list[str]:

@@ -368,3 +368,53 @@ def plot_study_mechanism(cases, axes=None):
     ax_o.set_yscale("linear")
     _log_log(ax_r, r"load-bearing crossings formed per $\Delta\rho d^2$", fontsize=6)
     return axes
+
+
+#: How each l_c estimator is drawn in the attribution figure.
+_ESTIMATOR_STYLE = {"paper": ("o", "tab:blue"), "poisson ML": ("s", "tab:orange"),
+                    "censoring theory": ("^", "tab:green")}
+
+
+def plot_attribution(table, axes=None):
+    """The l_c slope of every condition (``attribution.csv``) against l_c(ρ0)/d (left)
+    and against the mean fibre length over l_c(ρ0) (right), one marker per estimator,
+    with the realizations' 95 % t intervals; the paper's −1/2 and −1 dashed. Returns the
+    left axes (its figure holds both)."""
+    import matplotlib.pyplot as plt
+
+    if axes is None:
+        _, axes = plt.subplots(1, 2, figsize=(9, 3.8), sharey=True)
+    lc = table[table["quantity"] == "lc"]
+    for ax, column, label in ((axes[0], "lc0_over_d", r"$l_c(\rho_0)/d$"),
+                              (axes[1], "fibre_length_mean_over_lc0",
+                               r"mean fibre length / $l_c(\rho_0)$")):
+        x_all = lc[column].to_numpy(dtype=float)
+        span = np.nanmax(x_all) - np.nanmin(x_all) if np.isfinite(x_all).any() else 0.0
+        shift = 0.012 * (span or np.nanmax(np.r_[np.abs(x_all[np.isfinite(x_all)]), 1.0]))
+        estimators = list(dict.fromkeys(lc["estimator"]))
+        for k, (estimator, group) in enumerate(lc.groupby("estimator", sort=False)):
+            marker, colour = _ESTIMATOR_STYLE.get(estimator, ("D", "tab:grey"))
+            y = group["exponent_mean"].to_numpy(dtype=float)
+            lo = y - group["exponent_lo"].to_numpy(dtype=float)
+            hi = group["exponent_hi"].to_numpy(dtype=float) - y
+            yerr = np.where(np.isfinite([lo, hi]), [lo, hi], 0.0)
+            # Side by side, so that the estimators of one condition do not hide each other.
+            x = group[column].to_numpy(dtype=float) + (k - (len(estimators) - 1) / 2) * shift
+            ax.errorbar(x, y, yerr=yerr, fmt=marker, color=colour, capsize=3,
+                        label=estimator)
+        for condition, group in lc.groupby("condition", sort=False):
+            ax.annotate(condition, (float(group[column].iloc[0]),
+                                    float(np.nanmax(group["exponent_hi"].to_numpy(float)
+                                                    .tolist() + group["exponent_mean"]
+                                                    .tolist()))),
+                        xytext=(0, 4), textcoords="offset points", ha="center", fontsize=7)
+        for slope, text in ((-0.5, "paper: −1/2"), (-1.0, "paper: −1")):
+            ax.axhline(slope, color="black", linestyle="--", linewidth=0.8)
+            ax.annotate(text, (0.02, slope), xycoords=("axes fraction", "data"),
+                        va="bottom", fontsize=8)
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(r"slope of log $l_c$ vs log $\rho$")
+    axes[1].legend(fontsize=8, loc="lower right")
+    axes[0].figure.tight_layout()
+    return axes[0]

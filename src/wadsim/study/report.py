@@ -28,6 +28,7 @@ from ..errors import FileFormatError, InputError
 from ..fibres.parameters import derived_defaults
 from ..protocol.frames import LOAD_BEARING_TRANSMISSION, load_bearing_from, transmission
 from ..rundir import RESULTS_CSV, THRESHOLDS_CSV, RunDir
+from .inference import (GROUP_COLUMNS, case_comparisons, case_groups, case_inference)
 
 #: Local slopes are fitted over this many consecutive frames.
 SLOPE_WINDOW = 3
@@ -40,9 +41,17 @@ MECHANISM_COLUMNS = ("nonaffinity", "nonaffinity_load", "orientation_zz", "orien
 #: One row per run folder the report used: its case, seed and provenance.
 RUNS_CSV = "runs.csv"
 SUMMARY_TXT = "summary.txt"
+#: The pooled fits (frames weighted by the realizations' standard error), then the
+#: groups that could move them (:func:`wadsim.study.inference.case_groups`).
 FIT_COLUMNS = ("case", "quantity", "regime", "model", "rho_lo", "rho_hi", "n_points",
                "slope", "slope_lo", "slope_hi", "prefactor", "n", "n_lo", "n_hi", "K",
-               "K_err", "chi2_red", "rms_residual")
+               "K_err", "chi2_red", "rms_residual", *GROUP_COLUMNS)
+#: The realization as the unit (:mod:`wadsim.study.inference`): per case and estimator,
+#: each realization's fits, their local slopes, and the cases compared.
+INFERENCE_CSV = "inference.csv"
+REALIZATIONS_CSV = "realizations.csv"
+LOCAL_SLOPES_CSV = "local_slopes.csv"
+PAIRED_CSV = "paired.csv"
 #: The l_c slope for each load-bearing threshold (the analysis' sensitivity table) and for
 #: all crossings: how much the claim depends on which contacts count as carrying load.
 THRESHOLD_FITS_CSV = "threshold_fits.csv"
@@ -85,6 +94,10 @@ class Case:
     #: Each run's sensitivity table (thresholds.csv) over its monotonic loading, with the
     #: frame's stage, ρ and crossing count; empty where a run has none.
     thresholds: list[pd.DataFrame] = field(default_factory=list)
+    #: Each run's seed, in the order of ``runs``, and the case's flat scene (the first
+    #: run's; the others differ in the seed only).
+    seeds: list[int] = field(default_factory=list)
+    scene: dict = field(default_factory=dict)
 
 
 #: Columns of results.csv the report reads.
@@ -205,7 +218,8 @@ def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False
             else pd.DataFrame(columns=["run", *CYCLE_COLUMNS])
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
                           [m[3] for m in members], onset, paths, cycles, after_rho0,
-                          unsettled, include_unsettled, sensitivity))
+                          unsettled, include_unsettled, sensitivity,
+                          [int(m[1]["seed"]) for m in members], scene))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
 
 
@@ -290,9 +304,10 @@ def _err(table: pd.DataFrame, column: str):
     return np.nanmedian(rel) * np.abs(value)
 
 
-def case_fits(case: Case) -> pd.DataFrame:
+def case_fits(case: Case, groups: dict | None = None) -> pd.DataFrame:
     """fits.csv rows of one case: l_c power law and stress fits over each regime, and
-    over the whole range (regime "all")."""
+    over the whole range (regime "all"), with the case's ``groups``
+    (:func:`wadsim.study.inference.case_groups`; NaN if not given)."""
     t = case.table
     rho = t["rho_d2"].to_numpy()
     lc = t["lc_over_d"].to_numpy()
@@ -347,7 +362,8 @@ def case_fits(case: Case) -> pd.DataFrame:
                             rho0=float(rho[0]), n=n)
             rows.append({**base, "quantity": "S", "model": model,
                          **{k: fs[k] for k in STRESS_FIT_KEYS}})
-    return pd.DataFrame(rows).reindex(columns=list(FIT_COLUMNS))
+    return pd.DataFrame([{**row, **(groups or {})} for row in rows]) \
+        .reindex(columns=list(FIT_COLUMNS))
 
 
 def threshold_fits(case: Case) -> pd.DataFrame:
@@ -420,8 +436,80 @@ def experiment_fits(path: str | os.PathLike, ranges: list[tuple[float, float]]) 
     return data, pd.DataFrame(rows).reindex(columns=list(FIT_COLUMNS))
 
 
+def _interval(value, lo, hi) -> str:
+    return f"{value:.3g}" + ("" if not np.isfinite(lo) else f" [{lo:.3g}, {hi:.3g}]")
+
+
+def _inference_lines(rows: pd.DataFrame) -> list[str]:
+    """The summary's lines of one case's inference.csv rows (realizations as the unit)."""
+    lines = []
+    k = int(rows["n_realizations"].max())
+    unit = (f"each of the {k} realizations fitted alone, mean [95 % t over realizations]"
+            if k > 1 else "one realization: its own fit, no interval between wads")
+    lines.append(f"  {unit}:")
+    for r in rows.itertuples():
+        if r.quantity == "S":
+            better = f"; n = 2 fits better than n = 3 in {int(r.n2_fits_better)} of {k}"
+            lines.append(f"    stress n {_interval(r.exponent_mean, r.exponent_lo, r.exponent_hi)}"
+                         + better)
+            continue
+        pooled = _interval(r.exponent_pooled, r.exponent_pooled_lo, r.exponent_pooled_hi)
+        lines.append(
+            f"    l_c slope, {r.estimator} estimator: "
+            f"{_interval(r.exponent_mean, r.exponent_lo, r.exponent_hi)} (pooled, errors "
+            f"clustered by realization: {pooled}; residuals' lag-1 autocorrelation "
+            f"{r.residual_lag1:.2f})")
+        if not np.isfinite(r.curvature):
+            continue
+        bend = (f"curvature {_interval(r.curvature, r.curvature_lo, r.curvature_hi)}, "
+                f"p = {r.curvature_p:.2g}")
+        if r.breakpoint_supported:
+            brk = (f"a breakpoint at rho·d² {r.breakpoint_rho_d2:.3g} (Davies p = "
+                   f"{r.davies_p:.2g}, and it beats the bend by BIC): slopes "
+                   f"{r.slope_before:.3g} then {r.slope_after:.3g}")
+        else:
+            brk = (f"no breakpoint supported (Davies p = {r.davies_p:.2g}; BIC broken "
+                   f"line - bend {r.bic_broken - r.bic_quadratic:+.1f})")
+        detected = int(r.detected_regimes) if np.isfinite(r.detected_regimes) else 0
+        agree = (detected > 1) == bool(r.breakpoint_supported)
+        lines.append(f"      one power law? {bend}; {brk}; the regime detector found "
+                     f"{detected} regime(s): {'agrees' if agree else 'disagrees'}"
+                     if r.estimator == "paper" else f"      one power law? {bend}; {brk}")
+    g = rows.iloc[0]
+    shorter = "" if not np.isfinite(g.fibres_shorter_than_lc0) else \
+        (f", fibres {g.fibre_length_mean_over_d:.3g} d on average = "
+         f"{g.fibre_length_mean_over_lc0:.3g} l_c(rho0) (median "
+         f"{g.fibre_length_median_over_lc0:.3g}; {g.fibres_shorter_than_lc0:.0%} shorter "
+         "than l_c(rho0))")
+    cut = "" if not np.isfinite(g.max_fibre_length_over_d) else \
+        f", max_fibre_length {g.max_fibre_length_over_d:g} d"
+    onset = "" if not np.isfinite(g.rho0_over_onset) else \
+        f", rho0 = {g.rho0_over_onset:.3g} x onset"
+    lines.append(f"  groups: l_c(rho0) {g.lc0_over_d:.3g} d ({g.lc0_network}){shorter}"
+                 f"{cut}, L_p {g.persistence_length_over_d:g} d, b {g.bead_spacing_over_d:g} d, "
+                 f"drive {g.compaction_drive} to rho0 then {g.compression_drive}{onset}, "
+                 f"volume fraction {g.phi_lo:.3g}-{g.phi_hi:.3g}")
+    return lines
+
+
+def _comparison_lines(paired: pd.DataFrame) -> list[str]:
+    if paired is None or not len(paired):
+        return []
+    lines = ["comparisons of the cases (b - a, realizations as the unit; paired by seed "
+             "where the cases share wads, Welch where not):"]
+    for r in paired.itertuples():
+        what = "l_c slope" if r.quantity == "lc" else "stress n"
+        how = "paired" if r.paired else "Welch"
+        p = "" if not np.isfinite(r.p) else f", p = {r.p:.2g}"
+        lines.append(f"  {what} ({r.estimator}), [{r.case_b}] - [{r.case_a}]: "
+                     f"{_interval(r.difference, r.lo, r.hi)} ({how}, "
+                     f"{min(r.n_a, r.n_b)} realizations{p})")
+    return lines
+
+
 def summary(cases: list[Case], fits: pd.DataFrame,
-            sensitivity: pd.DataFrame | None = None) -> str:
+            sensitivity: pd.DataFrame | None = None, inference: pd.DataFrame | None = None,
+            paired: pd.DataFrame | None = None) -> str:
     lines = []
     for case in cases:
         lines.append(f"{case.label}: {len(case.runs)} realization(s), "
@@ -483,6 +571,11 @@ def summary(cases: list[Case], fits: pd.DataFrame,
             g = geometric.iloc[0]
             lines.append(f"  all crossings (geometric): l_c slope {g['slope']:.3g} "
                          f"[{g['slope_lo']:.3g}, {g['slope_hi']:.3g}]")
+        if inference is not None:
+            rows = inference[inference["case"] == case.label]
+            if len(rows):
+                lines.extend(_inference_lines(rows))
+    lines.extend(_comparison_lines(paired))
     return "\n".join(lines)
 
 
@@ -528,7 +621,11 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     # Everything that can fail on input first: the runs, the experiment and its ranges.
     cases = load_cases(outs, include_unsettled=include_unsettled,
                        load_bearing_only=load_bearing_only)
-    fits = pd.concat([case_fits(c) for c in cases], ignore_index=True)
+    groups = {c.label: case_groups(c) for c in cases}
+    fits = pd.concat([case_fits(c, groups[c.label]) for c in cases], ignore_index=True)
+    inference, realizations, local = (pd.concat(parts, ignore_index=True) for parts in zip(
+        *[case_inference(c, groups[c.label], _detected_regimes(fits, c)) for c in cases]))
+    paired = case_comparisons(cases, realizations)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)   # concat of empty frames
         sensitivity = pd.concat([threshold_fits(c) for c in cases], ignore_index=True)
@@ -545,31 +642,53 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
         data, rows = experiment_fits(experiment, experiment_ranges or [])
         fits = pd.concat([fits, rows], ignore_index=True)
         figures.append(("fig5_experiment", lambda: plot_experiment(data, cases)))
-    # Then the set of outputs, drawn in a staging folder and moved in together, so that a
-    # failure leaves the previous report whole rather than half replaced.
-    figdir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=".wadsim-report-", dir=figdir) as staging:
+    tables = {FITS_CSV: fits.to_csv(index=False),
+              CURVES_CSV: curves(cases).to_csv(index=False),
+              RUNS_CSV: runs_table(cases).to_csv(index=False),
+              THRESHOLD_FITS_CSV: sensitivity.to_csv(index=False),
+              INFERENCE_CSV: inference.to_csv(index=False),
+              REALIZATIONS_CSV: realizations.to_csv(index=False),
+              LOCAL_SLOPES_CSV: local.to_csv(index=False),
+              PAIRED_CSV: paired.to_csv(index=False),
+              SUMMARY_TXT: summary(cases, fits, sensitivity, inference, paired) + "\n"}
+    if cycles is not None:
+        tables[CYCLES_CSV] = cycles[["case", "run", *CYCLE_COLUMNS]].to_csv(index=False)
+    write_output_set(figdir, tables, figures)
+    if cycles is None:      # an earlier report's cycles must not pass for this one's
+        for name in (CYCLES_CSV, "figc_cycles.png", "figc_cycles.pdf"):
+            (figdir / name).unlink(missing_ok=True)
+    return fits
+
+
+def write_output_set(folder: Path, tables: dict[str, str], figures) -> None:
+    """Draw ``figures`` ((name, callable returning an Axes) pairs, saved as PNG and PDF)
+    and write ``tables`` (name -> text) in a staging folder inside ``folder``, then move
+    them in together, so that a failure leaves the previous set whole rather than half
+    replaced."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=".wadsim-report-", dir=folder) as staging:
         staging = Path(staging)
         for name, plot in figures:
             ax = plot()
             for ext in ("png", "pdf"):
                 ax.figure.savefig(staging / f"{name}.{ext}", dpi=150, bbox_inches="tight")
             plt.close(ax.figure)
-        tables = {FITS_CSV: fits.to_csv(index=False),
-                  CURVES_CSV: curves(cases).to_csv(index=False),
-                  RUNS_CSV: runs_table(cases).to_csv(index=False),
-                  THRESHOLD_FITS_CSV: sensitivity.to_csv(index=False),
-                  SUMMARY_TXT: summary(cases, fits, sensitivity) + "\n"}
-        if cycles is not None:
-            tables[CYCLES_CSV] = cycles[["case", "run", *CYCLE_COLUMNS]].to_csv(index=False)
         for name, text in tables.items():
             (staging / name).write_text(text)
         for path in sorted(staging.iterdir()):
-            os.replace(path, figdir / path.name)
-    if cycles is None:      # an earlier report's cycles must not pass for this one's
-        for name in (CYCLES_CSV, "figc_cycles.png", "figc_cycles.pdf"):
-            (figdir / name).unlink(missing_ok=True)
-    return fits
+            os.replace(path, folder / path.name)
+
+
+def _detected_regimes(fits: pd.DataFrame, case: Case) -> int:
+    """How many regimes the report's own detector split the case's l_c into."""
+    rows = fits[(fits["case"] == case.label) & (fits["quantity"] == "lc")]
+    return int((rows["regime"] != "all").sum())
 
 
 def runs_table(cases: list[Case]) -> pd.DataFrame:

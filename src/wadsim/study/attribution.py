@@ -1,0 +1,178 @@
+"""What sets the l_c slope: conditions side by side, the realization as the unit.
+
+A *condition* is a name and the run folders of one case (one scene but the seed): the
+committed L_p = 25 d study's unrelaxed runs, the same with fibres cut at 31 d, and so on.
+For each, :func:`wadsim.study.inference.case_inference` fits every realization alone
+with both estimators of l_c (the paper's mean interior segment, and the Poisson maximum
+likelihood L/(2N)) and the stress exponent, and the groups that could move them go beside.
+
+One more estimator is computed here, from theory: **censoring alone**. If the contacts
+along every fibre were a Poisson process at the measured L/(2N) spacing, the paper's
+estimator would read :func:`wadsim.analysis.segments.poisson_interior_mean` on the wad's
+own fibre lengths. Its slope, against the Poisson ML slope, is how far the fibre ends
+alone move the paper's slope; against the paper's measured slope, what censoring does not
+explain.
+
+Effects are each condition's exponent minus the baseline's (paired by seed where the two
+share wads, Welch where not, :func:`wadsim.study.inference.case_comparisons`). The
+extrapolation in l_c(ρ0) (:func:`extrapolate`) is a stated model: slope = s∞ + a·d/l_c(ρ0)
+over the conditions given as a scale series, weighted by the realization intervals.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..analysis.realizations import realization_fits, t_interval
+from ..analysis.scaling import CONFIDENCE
+from ..analysis.segments import poisson_interior_mean
+from ..errors import InputError
+from .inference import (INFERENCE_COLUMNS, REALIZATION_COLUMNS, case_comparisons,
+                        case_inference, realization_tables, run_fibre_lengths)
+from .report import load_cases, write_output_set
+
+CENSORING_ESTIMATOR = "censoring theory"
+ATTRIBUTION_CSV = "attribution.csv"
+ATTRIBUTION_REALIZATIONS_CSV = "attribution_realizations.csv"
+ATTRIBUTION_EFFECTS_CSV = "attribution_effects.csv"
+EXTRAPOLATION_CSV = "attribution_extrapolation.csv"
+ATTRIBUTION_FIGURE = "fig_attribution"
+EXTRAPOLATION_COLUMNS = ("estimator", "n_conditions", "slope_at_infinite_lc0", "lo", "hi",
+                         "coefficient_d_over_lc0", "model")
+
+
+def load_condition(name: str, runs: list[str | os.PathLike]):
+    """The one case that ``runs`` make, labelled ``name``."""
+    cases = load_cases(runs)
+    if len(cases) != 1:
+        raise InputError(f"condition {name!r}: its runs form {len(cases)} cases "
+                         f"({'; '.join(c.label for c in cases)}): a condition is one case "
+                         "(runs that differ in the seed only)")
+    return replace(cases[0], label=name)
+
+
+def censoring_fits(case) -> pd.DataFrame:
+    """Per realization, the slope of the paper's estimator that censoring alone predicts:
+    :func:`poisson_interior_mean` at the frame's Poisson ML spacing on the wad's fibre
+    lengths (realizations.csv rows; empty where a wad cannot be had)."""
+    rows = []
+    for run, seed, t in zip(case.runs, case.seeds, realization_tables(case)):
+        lengths = run_fibre_lengths(run)
+        if lengths is None or "lc_count_over_d" not in t:
+            return pd.DataFrame(columns=list(REALIZATION_COLUMNS))
+        spacing = t["lc_count_over_d"].to_numpy(dtype=float)
+        ok = np.isfinite(spacing) & (spacing > 0) & np.isfinite(t["lc_over_d"].to_numpy(float))
+        predicted = [poisson_interior_mean(1.0 / s, lengths) for s in spacing[ok]]
+        rows.append(pd.DataFrame({"realization": seed, "rho_d2": t["rho_d2"][ok],
+                                  "value": predicted}))
+    if not rows:
+        return pd.DataFrame(columns=list(REALIZATION_COLUMNS))
+    fits = realization_fits(pd.concat(rows, ignore_index=True))
+    run_of = dict(zip(case.seeds, map(str, case.runs)))
+    return fits.assign(case=case.label, run=fits["realization"].map(run_of),
+                       seed=fits["realization"], quantity="lc",
+                       estimator=CENSORING_ESTIMATOR, exponent=fits["slope"]) \
+        .reindex(columns=list(REALIZATION_COLUMNS))
+
+
+def _censoring_row(case, fits: pd.DataFrame, template: pd.Series) -> dict:
+    ci = t_interval(fits["exponent"])
+    return {**{k: template.get(k, np.nan) for k in INFERENCE_COLUMNS},
+            "estimator": CENSORING_ESTIMATOR, "exponent_mean": ci["mean"],
+            "exponent_lo": ci["lo"], "exponent_hi": ci["hi"], "exponent_sd": ci["sd"],
+            "n_realizations": ci["n"], "residual_lag1": float(fits["residual_lag1"].mean()),
+            **{k: np.nan for k in ("exponent_pooled", "exponent_pooled_lo",
+                                   "exponent_pooled_hi", "curvature", "curvature_lo",
+                                   "curvature_hi", "curvature_p", "davies_p",
+                                   "breakpoint_rho_d2", "slope_before", "slope_after",
+                                   "bic_line", "bic_quadratic", "bic_broken")},
+            "breakpoint_supported": False}
+
+
+def extrapolate(table: pd.DataFrame, conditions: list[str],
+                confidence: float = CONFIDENCE) -> pd.DataFrame:
+    """The model slope = s∞ + a·(d/l_c(ρ0)) over the ``conditions`` of a scale series,
+    for each l_c estimator: weighted least squares (``statsmodels`` WLS, weights from the
+    realization intervals' half-widths) with s∞'s interval; with two conditions the line
+    is exact and has no interval (NaN), which the table says."""
+    import statsmodels.api as sm
+
+    rows = []
+    lc = table[(table["quantity"] == "lc") & table["case"].isin(conditions)]
+    for estimator, group in lc.groupby("estimator", sort=False):
+        group = group[np.isfinite(group["lc0_over_d"].to_numpy(dtype=float))
+                      & np.isfinite(group["exponent_mean"].to_numpy(dtype=float))]
+        x = 1.0 / group["lc0_over_d"].to_numpy(dtype=float)
+        y = group["exponent_mean"].to_numpy(dtype=float)
+        half = (group["exponent_hi"] - group["exponent_lo"]).to_numpy(dtype=float) / 2
+        base = {"estimator": estimator, "n_conditions": len(group),
+                "model": "slope = s_inf + a*d/lc0"}
+        if len(group) < 2 or np.ptp(x) == 0:
+            rows.append({**base, "slope_at_infinite_lc0": np.nan, "lo": np.nan,
+                         "hi": np.nan, "coefficient_d_over_lc0": np.nan})
+            continue
+        if len(group) == 2 or not np.all(np.isfinite(half) & (half > 0)):
+            a, s_inf = np.polyfit(x, y, 1)
+            rows.append({**base, "slope_at_infinite_lc0": float(s_inf), "lo": np.nan,
+                         "hi": np.nan, "coefficient_d_over_lc0": float(a)})
+            continue
+        fit = sm.WLS(y, sm.add_constant(x), weights=1.0 / half**2).fit()
+        lo, hi = np.asarray(fit.conf_int(1.0 - confidence))[0]
+        rows.append({**base, "slope_at_infinite_lc0": float(fit.params[0]),
+                     "lo": float(lo), "hi": float(hi),
+                     "coefficient_d_over_lc0": float(fit.params[1])})
+    return pd.DataFrame(rows, columns=list(EXTRAPOLATION_COLUMNS))
+
+
+def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
+                baseline: str | None = None, scale: list[str] | None = None) \
+        -> pd.DataFrame:
+    """Fit every condition (``{name: run folders}``), write ``attribution.csv`` (one row
+    per condition and estimator, with the groups), ``attribution_realizations.csv``,
+    ``attribution_effects.csv`` (every condition against ``baseline``, or every pair),
+    ``attribution_extrapolation.csv`` (over the ``scale`` conditions, if two or more)
+    and ``fig_attribution.{png,pdf}`` (the slope against l_c(ρ0) and against fibre
+    length over l_c(ρ0)) as one set in ``out``; returns the table."""
+    if not conditions:
+        raise InputError("attribution needs at least one condition (NAME=RUN [RUN ...])")
+    if baseline is not None and baseline not in conditions:
+        raise InputError(f"baseline {baseline!r} is not one of the conditions "
+                         f"({', '.join(conditions)})")
+    unknown = [s for s in scale or [] if s not in conditions]
+    if unknown:
+        raise InputError(f"scale condition(s) {unknown} are not among the conditions")
+    cases = [load_condition(name, runs) for name, runs in conditions.items()]
+    tables, per_run = [], []
+    for case in cases:
+        inference, realizations, _ = case_inference(case)
+        censored = censoring_fits(case)
+        if len(censored):
+            template = inference[inference["estimator"] == "paper"].iloc[0]
+            inference = pd.concat([inference, pd.DataFrame(
+                [_censoring_row(case, censored, template)])], ignore_index=True)
+            realizations = pd.concat([realizations, censored], ignore_index=True)
+        tables.append(inference)
+        per_run.append(realizations)
+    table = pd.concat(tables, ignore_index=True).rename(columns={"case": "condition"})
+    realizations = pd.concat(per_run, ignore_index=True)
+    effects = case_comparisons(cases, realizations)
+    if baseline is not None:
+        effects = effects[(effects["case_a"] == baseline) | (effects["case_b"] == baseline)]
+    extrapolation = extrapolate(table.rename(columns={"condition": "case"}), scale or [])
+    from .plotting import plot_attribution
+
+    write_output_set(Path(out), {
+        ATTRIBUTION_CSV: table.to_csv(index=False),
+        ATTRIBUTION_REALIZATIONS_CSV: realizations.rename(columns={"case": "condition"})
+        .to_csv(index=False),
+        ATTRIBUTION_EFFECTS_CSV: effects.rename(columns={"case_a": "condition_a",
+                                                         "case_b": "condition_b"})
+        .to_csv(index=False),
+        EXTRAPOLATION_CSV: extrapolation.to_csv(index=False)},
+        [(ATTRIBUTION_FIGURE, lambda: plot_attribution(table))])
+    return table

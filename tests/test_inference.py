@@ -1,0 +1,100 @@
+"""The report's and the attribution's realization-level tables on synthetic studies.
+
+The synthetic runs (tests/test_report.py) follow known laws: unrelaxed l_c ∝ ρ^{-1/2};
+relaxed l_c ∝ ρ^{-1} up to 3ρ0 and ρ^{-1/2} after; S = K(ρ² − ρ0²); 3 % independent
+scatter per frame and realization; the Poisson ML spacing is the paper's l_c × 1.2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from test_report import BREAK, _write_run, build_record, study  # noqa: F401 (fixtures)
+from wadsim.study.attribution import (ATTRIBUTION_CSV, ATTRIBUTION_EFFECTS_CSV,
+                                      EXTRAPOLATION_CSV, attribution, extrapolate)
+from wadsim.study.inference import GROUP_COLUMNS, INFERENCE_COLUMNS
+from wadsim.study.report import INFERENCE_CSV, PAIRED_CSV, REALIZATIONS_CSV, report
+
+
+def test_report_fits_each_realization_and_pairs_the_cases(study):
+    tmp, outs = study
+    report(outs, tmp / "figs")
+    inference = pd.read_csv(tmp / "figs" / INFERENCE_CSV)
+    assert set(INFERENCE_COLUMNS) <= set(inference.columns)
+    un = inference[inference["case"].str.startswith("unrelaxed")].set_index("estimator")
+    # 16 frames of 3 % scatter: each realization's slope has a standard error of
+    # ~0.03/(σ_u·√16) ≈ 0.011; the 95 % t interval over 3 realizations contains −1/2.
+    for estimator in ("paper", "poisson ML"):
+        row = un.loc[estimator]
+        assert row["n_realizations"] == 3
+        assert row["exponent_lo"] <= -0.5 <= row["exponent_hi"]
+        assert row["exponent_mean"] == pytest.approx(-0.5, abs=0.03)
+        # One power law: the curvature test does not reject at 1 % (independent noise).
+        assert row["curvature_p"] > 0.01 and not row["breakpoint_supported"]
+    # n = 2 by construction: the realizations' mean interval holds it.
+    assert un.loc["n free", "exponent_lo"] <= 2.0 <= un.loc["n free", "exponent_hi"]
+    assert un.loc["n free", "n2_fits_better"] == 3
+    # The relaxed case breaks at 3ρ0 from −1 to −1/2: a supported breakpoint, near it.
+    rel = inference[inference["case"].str.startswith("relaxed")].set_index("estimator")
+    assert rel.loc["paper", "breakpoint_supported"]
+    assert rel.loc["paper", "breakpoint_rho_d2"] == pytest.approx(BREAK, rel=0.2)
+    assert rel.loc["paper", "slope_before"] == pytest.approx(-1.0, abs=0.1)
+    assert rel.loc["paper", "slope_after"] == pytest.approx(-0.5, abs=0.05)
+    # Per realization: one row per run, estimator and quantity; groups beside every fit.
+    per_run = pd.read_csv(tmp / "figs" / REALIZATIONS_CSV)
+    assert len(per_run) == 2 * 3 * 3
+    fits = pd.read_csv(tmp / "figs" / "fits.csv")
+    assert set(GROUP_COLUMNS) <= set(fits.columns)
+    assert (fits["persistence_length_over_d"] > 0).all()
+    # The two cases differ only in the reference: the same wads, paired by seed.
+    paired = pd.read_csv(tmp / "figs" / PAIRED_CSV)
+    assert paired["paired"].all() and (paired["n_a"] == 3).all()
+    text = (tmp / "figs" / "summary.txt").read_text()
+    assert "each of the 3 realizations fitted alone" in text
+    assert "groups: l_c(rho0)" in text
+
+
+def test_attribution_tables_conditions_effects_and_censoring(study, tmp_path):
+    _, outs = study
+    unrelaxed = [o for o in outs if o.name.startswith("unrelaxed")]
+    relaxed = [o for o in outs if o.name.startswith("relaxed")]
+    out = tmp_path / "attr"
+    table = attribution({"A": unrelaxed, "B": relaxed}, out, baseline="A", scale=["A", "B"])
+    assert (out / ATTRIBUTION_CSV).is_file() and (out / "fig_attribution.png").is_file()
+    assert set(table["condition"]) == {"A", "B"}
+    # Censoring theory is a third l_c estimator wherever the wads' fibres can be had.
+    assert "censoring theory" in set(table["estimator"])
+    effects = pd.read_csv(out / ATTRIBUTION_EFFECTS_CSV)
+    assert len(effects) and effects["paired"].all()
+    # The synthetic relaxed runs have no l_c at ρ0 at all (not even all crossings'), so
+    # only one scale condition is usable: no line, and the table says so with NaN.
+    extrapolation = pd.read_csv(out / EXTRAPOLATION_CSV)
+    assert (extrapolation["n_conditions"] == 1).all()
+    assert extrapolation["slope_at_infinite_lc0"].isna().all()
+
+
+def test_two_scale_conditions_give_an_exact_line_without_interval():
+    table = pd.DataFrame({"case": ["a", "b"], "quantity": "lc", "estimator": "paper",
+                          "lc0_over_d": [10.0, 20.0], "exponent_mean": [-0.8, -0.65],
+                          "exponent_lo": [-0.85, -0.7], "exponent_hi": [-0.75, -0.6]})
+    row = extrapolate(table, ["a", "b"]).iloc[0]
+    # Through (0.1, −0.8) and (0.05, −0.65): a = −3, s∞ = −0.5.
+    assert row["slope_at_infinite_lc0"] == pytest.approx(-0.5)
+    assert row["coefficient_d_over_lc0"] == pytest.approx(-3.0)
+    assert np.isnan(row["lo"]) and np.isnan(row["hi"])
+
+
+def test_extrapolation_recovers_a_stated_model():
+    """Three conditions on slope = −0.5 − 3·d/l_c(ρ0) exactly, with intervals: s∞ = −0.5
+    within rounding; WLS reports an interval containing it."""
+    lc0 = np.array([12.5, 15.5, 30.0])
+    slope = -0.5 - 3.0 / lc0
+    table = pd.DataFrame({"case": ["a", "b", "c"], "quantity": "lc", "estimator": "paper",
+                          "lc0_over_d": lc0, "exponent_mean": slope,
+                          "exponent_lo": slope - 0.02, "exponent_hi": slope + 0.02})
+    row = extrapolate(table, ["a", "b", "c"]).iloc[0]
+    assert row["slope_at_infinite_lc0"] == pytest.approx(-0.5, abs=1e-9)
+    assert row["coefficient_d_over_lc0"] == pytest.approx(-3.0, abs=1e-8)
+    assert row["lo"] <= -0.5 <= row["hi"]
