@@ -28,6 +28,16 @@ def test_the_readme_scene_key_table_is_generated_from_the_scene():
     assert keys == set(Scene().to_flat()) == {row["key"] for row in key_table()}
 
 
+def test_the_code_map_lists_every_module_and_only_modules_that_exist():
+    """docs/code.md names every module of the package once it exists, and no other."""
+    package = ROOT / "src" / "wadsim"
+    modules = {f"wadsim/{p.relative_to(package).as_posix()}" for p in package.rglob("*.py")}
+    named = set(re.findall(r"`(wadsim/[\w/]+\.py)`", (ROOT / "docs" / "code.md").read_text()))
+    assert modules - {m for m in modules if m.endswith("/__init__.py")
+                      and m != "wadsim/__init__.py"} <= named, "modules missing from code.md"
+    assert named <= modules, f"code.md names modules that do not exist: {named - modules}"
+
+
 def test_every_row_of_the_key_table_says_what_the_key_means():
     for row in key_table():
         assert len(row["meaning"]) > 10, row

@@ -13,7 +13,8 @@ import pytest
 
 from test_report import BREAK, _write_run, build_record, study  # noqa: F401 (fixtures)
 from wadsim.study.attribution import (ATTRIBUTION_CSV, ATTRIBUTION_EFFECTS_CSV,
-                                      EXTRAPOLATION_CSV, attribution, extrapolate)
+                                      ESTIMATORS_CSV, EXTRAPOLATION_CSV, attribution,
+                                      extrapolate)
 from wadsim.study.inference import GROUP_COLUMNS, INFERENCE_COLUMNS
 from wadsim.study.report import INFERENCE_CSV, PAIRED_CSV, REALIZATIONS_CSV, report
 
@@ -66,6 +67,12 @@ def test_attribution_tables_conditions_effects_and_censoring(study, tmp_path):
     assert set(table["condition"]) == {"A", "B"}
     # Censoring theory is a third l_c estimator wherever the wads' fibres can be had.
     assert "censoring theory" in set(table["estimator"])
+    # The synthetic Poisson ML spacing is the paper's × 1.2 frame by frame: the same
+    # slope, so the paired difference is 0 to rounding in every realization.
+    contrasts = pd.read_csv(out / ESTIMATORS_CSV).set_index(["condition", "estimator",
+                                                             "minus"])
+    assert contrasts.loc[("A", "paper", "poisson ML"), "difference"] == \
+        pytest.approx(0.0, abs=1e-9)
     effects = pd.read_csv(out / ATTRIBUTION_EFFECTS_CSV)
     assert len(effects) and effects["paired"].all()
     # The synthetic relaxed runs have no l_c at ρ0 at all (not even all crossings'), so

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..analysis.realizations import realization_fits, t_interval
+from ..analysis.realizations import paired_difference, realization_fits, t_interval
 from ..analysis.scaling import CONFIDENCE
 from ..analysis.segments import poisson_interior_mean
 from ..errors import InputError
@@ -42,6 +42,13 @@ ATTRIBUTION_REALIZATIONS_CSV = "attribution_realizations.csv"
 ATTRIBUTION_EFFECTS_CSV = "attribution_effects.csv"
 EXTRAPOLATION_CSV = "attribution_extrapolation.csv"
 ATTRIBUTION_FIGURE = "fig_attribution"
+ESTIMATORS_CSV = "attribution_estimators.csv"
+#: Estimator differences within each condition, paired by realization (the same frames):
+#: what censoring does to the slope (theory, and measured), and what it leaves.
+ESTIMATOR_CONTRASTS = (("paper", "poisson ML"), (CENSORING_ESTIMATOR, "poisson ML"),
+                       ("paper", CENSORING_ESTIMATOR))
+ESTIMATOR_COLUMNS = ("condition", "estimator", "minus", "n_pairs", "difference", "lo",
+                     "hi", "p")
 EXTRAPOLATION_COLUMNS = ("estimator", "n_conditions", "slope_at_infinite_lc0", "lo", "hi",
                          "coefficient_d_over_lc0", "model")
 
@@ -94,6 +101,23 @@ def _censoring_row(case, fits: pd.DataFrame, template: pd.Series) -> dict:
             "breakpoint_supported": False}
 
 
+def estimator_contrasts(realizations: pd.DataFrame,
+                        confidence: float = CONFIDENCE) -> pd.DataFrame:
+    """attribution_estimators.csv: within each condition, the l_c slope of one estimator
+    minus another's (:data:`ESTIMATOR_CONTRASTS`), paired by realization."""
+    rows = []
+    lc = realizations[realizations["quantity"] == "lc"]
+    for condition, group in lc.groupby("case", sort=False):
+        by = {e: g.set_index("seed")["exponent"] for e, g in group.groupby("estimator")}
+        for a, b in ESTIMATOR_CONTRASTS:
+            if a in by and b in by:
+                d = paired_difference(by[b], by[a], confidence)
+                rows.append({"condition": condition, "estimator": a, "minus": b,
+                             **{k: d[k] for k in ("n_pairs", "difference", "lo", "hi",
+                                                  "p")}})
+    return pd.DataFrame(rows, columns=list(ESTIMATOR_COLUMNS))
+
+
 def extrapolate(table: pd.DataFrame, conditions: list[str],
                 confidence: float = CONFIDENCE) -> pd.DataFrame:
     """The model slope = s∞ + a·(d/l_c(ρ0)) over the ``conditions`` of a scale series,
@@ -135,6 +159,7 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
     """Fit every condition (``{name: run folders}``), write ``attribution.csv`` (one row
     per condition and estimator, with the groups), ``attribution_realizations.csv``,
     ``attribution_effects.csv`` (every condition against ``baseline``, or every pair),
+    ``attribution_estimators.csv`` (:func:`estimator_contrasts`),
     ``attribution_extrapolation.csv`` (over the ``scale`` conditions, if two or more)
     and ``fig_attribution.{png,pdf}`` (the slope against l_c(ρ0) and against fibre
     length over l_c(ρ0)) as one set in ``out``; returns the table."""
@@ -164,6 +189,7 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
     if baseline is not None:
         effects = effects[(effects["case_a"] == baseline) | (effects["case_b"] == baseline)]
     extrapolation = extrapolate(table.rename(columns={"condition": "case"}), scale or [])
+    contrasts = estimator_contrasts(realizations)
     from .plotting import plot_attribution
 
     write_output_set(Path(out), {
@@ -173,6 +199,7 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
         ATTRIBUTION_EFFECTS_CSV: effects.rename(columns={"case_a": "condition_a",
                                                          "case_b": "condition_b"})
         .to_csv(index=False),
+        ESTIMATORS_CSV: contrasts.to_csv(index=False),
         EXTRAPOLATION_CSV: extrapolation.to_csv(index=False)},
         [(ATTRIBUTION_FIGURE, lambda: plot_attribution(table))])
     return table
