@@ -18,8 +18,8 @@ README = ROOT / "README.md"
 PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
 
 
-def test_the_readme_scene_key_table_is_generated_from_the_scene():
-    text = README.read_text()
+def test_the_scene_key_table_is_generated_from_the_scene():
+    text = (ROOT / "docs" / "keys.md").read_text()
     begin, end = "<!-- scene-keys:begin -->\n", "<!-- scene-keys:end -->"
     table = text[text.index(begin) + len(begin):text.index(end)]
     # Regenerate with: python -c "from wadsim.scene import key_table_markdown as k; print(k())"

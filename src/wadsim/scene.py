@@ -264,7 +264,7 @@ def _unresolved_generation(current: GenerationParameters, flat: dict) -> dict:
     return values
 
 
-# -- the scene keys as a table (the README's, generated so that it cannot drift) ------------
+# -- the scene keys as a table (docs/keys.md's, generated so that it cannot drift) ----------
 
 
 def _attribute_docs(cls) -> dict[str, str]:
@@ -313,7 +313,7 @@ def key_table(scene: "Scene | None" = None) -> list[dict[str, str]]:
 
 
 def key_table_markdown() -> str:
-    """The scene keys as a Markdown table (the README's)."""
+    """The scene keys as a Markdown table (docs/keys.md's)."""
     lines = ["| key | default | meaning |", "|---|---|---|"]
     for row in key_table():
         meaning = row["meaning"].replace("|", "\\|")
