@@ -24,7 +24,8 @@ STAGES = {
     "study": 10, "archive": 10,
     "api": 11, "cli": 12,
 }
-BASE = {"wadsim", "wadsim.errors", "wadsim.validation", "wadsim.fileio", "wadsim.presets"}
+BASE = {"wadsim", "wadsim.errors", "wadsim.validation", "wadsim.fileio", "wadsim.presets",
+        "wadsim.layout"}
 
 
 def _module_name(path: Path) -> str:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from . import layout
 from .analysis.profile import profile_table
 from .errors import InputError
 from .fileio import atomic_write_set
@@ -34,7 +35,7 @@ ARCHIVED_TABLES = (SCENE_FILE, BUILD_FILE, FRAMES_CSV, RESULTS_CSV, SEGMENTS_CSV
 #: a reference taken from another run (which run it was).
 OPTIONAL_TABLES = (RESETS_CSV, REFERENCE_SOURCE_FILE)
 #: Each frame's density profile (:func:`frame_profiles`).
-PROFILE_CSV = "profile.csv"
+PROFILE_CSV = layout.PROFILE.name
 #: Slabs of the gap in the archived profile (scripts/profile_frames.py's default).
 PROFILE_SLABS = 10
 

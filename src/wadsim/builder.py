@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import FileFormatError, InputError, PhysicsWarning
+from . import layout
+from .errors import FileFormatError, FolderInUseError, InputError, PhysicsWarning
 from .fibres.generate import generate_wad
 from .fibres.shape import wad_shape
 from .fibres.wad import Wad
@@ -25,7 +26,7 @@ from .model.calibration import Coefficients, calibrate
 from .model.hertz import ContactLaw, wall_stiffness
 from .protocol.compression import affine_energy_bound, compression_deck
 from .protocol.parameters import PUNCH_CLEARANCE, Frame, schedule
-from .rundir import BuildRecord, Provenance, RunDir, file_digest
+from .rundir import LOCK_FILE, BuildRecord, Provenance, RunDir, file_digest
 from .scene import Scene
 
 #: Throughput on the project's 2-core machine, one MPI rank, whole compression runs: bpm
@@ -144,11 +145,27 @@ def _check_memory(n_beads: float) -> None:
 
 
 def check_folder(run_dir: RunDir, force: bool) -> None:
-    """Refuse to build into a folder that holds a run, unless ``force``."""
-    if run_dir.has_run() and not force:
-        raise InputError(f"{run_dir.path} holds the frames of a run: build into another "
-                         "folder, or give --force (force=True) to remove that run and build "
-                         "anew")
+    """Refuse to build into a folder that holds a run or its tables (an archive), unless
+    ``force``; refuse always where a live process holds the folder, and ``force`` where
+    wadsim did not build the folder (no build record: its files are the user's)."""
+    holder = run_dir.held_by_another()
+    if holder is not None:
+        raise FolderInUseError(f"{run_dir.path} is in use: `{holder.get('command', '?')}` "
+                               f"by pid {holder.get('pid', '?')} ({run_dir.path / LOCK_FILE})"
+                               ": build into another folder, or wait for it to finish")
+    holds = run_dir.has_run() or run_dir.holds_results()
+    if not holds:
+        return
+    what = "the frames of a run" if run_dir.has_run() else \
+        "the tables of a run (an archive)"
+    if not force:
+        raise InputError(f"{run_dir.path} holds {what}: build into another folder, or give "
+                         "--force (force=True) to remove that run and build anew")
+    if not run_dir.is_built():
+        names = ", ".join(p.name for p in layout.owned(run_dir.path)[:3])
+        raise InputError(f"{run_dir.path} was not built by wadsim (no "
+                         f"{layout.BUILD.name}), yet holds {names}: --force removes only a "
+                         "wadsim run's files; build into another folder")
 
 
 def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,

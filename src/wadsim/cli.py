@@ -15,7 +15,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from . import __version__
+from . import __version__, layout
 from .errors import (ConsistencyError, DependencyError, FileFormatError, InputError,
                      LammpsRunError, PhysicsWarning, RunInterrupted, WadsimError)
 
@@ -72,7 +72,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
     record = build_scene(_scene_from_args(args), args.output, force=args.force,
                          quiet=args.quiet)
     print(record.summary())
-    print(f"wrote {args.output}/in.wad; run it with: cd {args.output} && lmp -in in.wad")
+    deck = layout.DECK.name
+    print(f"wrote {args.output}/{deck}; run it with: cd {args.output} && lmp -in {deck}")
     return EXIT_OK
 
 
@@ -84,8 +85,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 backend=args.backend, ranks=args.ranks, quiet=args.quiet,
                 reference_from=args.reference_from)
     _print_results(table)
-    print(f"frames table written to {args.output}/frames.csv, results to "
-          f"{args.output}/results.csv")
+    print(f"frames table written to {args.output}/{layout.FRAMES_TABLE.name}, results to "
+          f"{args.output}/{layout.RESULTS.name}")
     return EXIT_OK
 
 
@@ -112,9 +113,10 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
                     verbose=not args.quiet and sys.stderr.isatty(),
                     distributions=args.distributions)
     _print_results(table)
-    print(f"results written to {args.output}/results.csv (segments.csv, crossings.csv, "
-          "thresholds.csv" + (", nonaffinity.csv" if args.distributions else "")
-          + " beside it)")
+    beside = [layout.SEGMENTS, layout.CROSSINGS, layout.THRESHOLDS] + \
+        ([layout.NONAFFINITY] if args.distributions else [])
+    print(f"results written to {args.output}/{layout.RESULTS.name} "
+          f"({', '.join(e.name for e in beside)} beside it)")
     return EXIT_OK
 
 
@@ -189,7 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     verify.set_defaults(func=_cmd_verify)
     build = sub.add_parser("build", parents=[common],
                            help="generate a wad and write the LAMMPS inputs of its "
-                                "compression run (then: cd OUT && lmp -in in.wad)")
+                                f"compression run (then: cd OUT && lmp -in "
+                                f"{layout.DECK.name})")
     _add_scene_arguments(build)
     build.add_argument("--force", action="store_true",
                        help="the folder holds a run: remove that run's files and build anew")
@@ -231,7 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
                          help="and above this fraction of the mean crossing force of the "
                               "reference frame (default 0.01)")
     analyze.add_argument("--distributions", action="store_true",
-                         help="also write nonaffinity.csv: each bead's nonaffinity in each "
+                         help=f"also write {layout.NONAFFINITY.name}: each bead's "
+                              "nonaffinity in each "
                               "frame (a row per bead and frame)")
     analyze.set_defaults(func=_cmd_analyze)
     rep = sub.add_parser("report", parents=[common],

@@ -17,6 +17,7 @@ import warnings
 
 import pandas as pd
 
+from . import layout
 from .builder import build, check_folder, resume_deck
 from .errors import FileFormatError, InputError, PhysicsWarning, RunInterrupted
 from .fibres.generate import generate_wad
@@ -197,7 +198,8 @@ def build_scene(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
     onset = scan_onset(scene, run_dir.onset_dir, wad, **run_options)
     if onset is None:
         raise InputError(f"the wad carries no load up to the onset scan's densest frame "
-                         f"(see {run_dir.onset_dir}/frames.csv), so reference_over_onset "
+                         f"(see {run_dir.onset_dir / layout.FRAMES_TABLE.name}), so "
+                         "reference_over_onset "
                          "has no onset to multiply: give reference_density, or a wad with "
                          "more contacts per fibre (longer fibres, a denser start)")
     if math.isnan(onset.lower):

@@ -58,34 +58,36 @@ from .lammps.runner import DECK_FILE as RUNNER_DECK_FILE
 from .lammps.runner import LOG_FILE, SCREEN_FILE
 from .lammps.thermo import read_thermo
 from .model.calibration import Coefficients
+from . import layout
 from .protocol import compression
 from .protocol.frames import frames_table, resets_table
 from .protocol.parameters import Frame
 from .scene import Scene
 
-DECK_FILE = "in.wad"
-RESUME_DECK_FILE = "in.resume"
-WAD_FILE = "wad.npz"
-SCENE_FILE = "scene.toml"
-BUILD_FILE = "build.json"
-FRAMES_CSV = "frames.csv"
-RESETS_CSV = "resets.csv"
-RESULTS_CSV = "results.csv"
-SEGMENTS_CSV = "segments.csv"
-CROSSINGS_CSV = "crossings.csv"
-THRESHOLDS_CSV = "thresholds.csv"
-NONAFFINITY_CSV = "nonaffinity.csv"
+# The names, from the one declared layout (wadsim.layout).
+DECK_FILE = layout.DECK.name
+RESUME_DECK_FILE = layout.RESUME_DECK.name
+WAD_FILE = layout.WAD.name
+SCENE_FILE = layout.SCENE.name
+BUILD_FILE = layout.BUILD.name
+FRAMES_CSV = layout.FRAMES_TABLE.name
+RESETS_CSV = layout.RESETS_TABLE.name
+RESULTS_CSV = layout.RESULTS.name
+SEGMENTS_CSV = layout.SEGMENTS.name
+CROSSINGS_CSV = layout.CROSSINGS.name
+THRESHOLDS_CSV = layout.THRESHOLDS.name
+NONAFFINITY_CSV = layout.NONAFFINITY.name
 #: The log of the n-th killed run of a folder (n = 1, 2, ...), kept for a post-mortem.
-KILLED_LOG_FILE = "log.killed.{}.lammps"
+KILLED_LOG_FILE = layout.KILLED_LOG.format
 #: The onset scan's run folder, inside a run folder whose ρ0 it set (reference_over_onset).
-ONSET_DIR = "onset"
+ONSET_DIR = layout.ONSET_DIR.name
 #: Held by the process that runs or analyses the folder (pid, host, command, since).
-LOCK_FILE = "wadsim.lock"
+LOCK_FILE = layout.LOCK.name
 #: Where a run whose frames up to ρ0 were taken from another run's says so
 #: (:meth:`RunDir.take_reference`).
-REFERENCE_SOURCE_FILE = "reference_from.json"
+REFERENCE_SOURCE_FILE = layout.REFERENCE_SOURCE.name
 #: The inputs whose digests the build record keeps: a run's results are theirs alone.
-DIGESTED = (SCENE_FILE, compression.DATA_FILE, DECK_FILE)
+DIGESTED = layout.DIGESTED
 
 
 def file_digest(path: Path) -> str:
@@ -236,7 +238,7 @@ class BuildRecord:
         return json.dumps(asdict(self), indent=1)
 
     @classmethod
-    def from_json(cls, text: str, where: str = "build.json") -> "BuildRecord":
+    def from_json(cls, text: str, where: str = layout.BUILD.name) -> "BuildRecord":
         try:
             data = json.loads(text)
             missing = {f.name for f in fields(cls) if f.default is MISSING} - set(data)
@@ -262,8 +264,11 @@ def _lock_holder(path: Path) -> dict | None:
     file was left empty by a writer that died a minute or more ago)."""
     try:
         holder = json.loads(path.read_text() or "{}")
-    except (OSError, json.JSONDecodeError):
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         holder = {}
+    if not isinstance(holder, dict):
+        # Not a lock wadsim wrote: held by no process we can name, but not ours to break.
+        return {"command": "(a lock file wadsim did not write)", "pid": "?"}
     if not holder:
         try:
             age = datetime.datetime.now().timestamp() - path.stat().st_mtime
@@ -345,8 +350,12 @@ class RunDir:
         return self.path / LOG_FILE
 
     def snapshot(self, kind: str, k: int) -> Path:
-        """``frames/{kind}.NNNN.dump`` of frame ``k`` (kind "atoms" or "contacts")."""
-        return self.frames_dir / f"{kind}.{k:04d}.dump"
+        """``frames/{kind}.NNNN.dump`` of frame ``k`` (kind "atoms" or "contacts", or the
+        protocol check's "check_atoms", "check_contacts")."""
+        entry = {"atoms": layout.ATOMS_DUMP, "contacts": layout.CONTACTS_DUMP,
+                 "check_atoms": layout.CHECK_ATOMS_DUMP,
+                 "check_contacts": layout.CHECK_CONTACTS_DUMP}[kind]
+        return self.path / entry(k)
 
     def table(self, name: str) -> Path:
         """A table the run writes (:data:`FRAMES_CSV`, :data:`RESULTS_CSV`, ...)."""
@@ -449,18 +458,19 @@ class RunDir:
                                   f"`python -m wadsim run -o {self.path}` first")
 
     def checkpoints(self) -> list[int]:
-        pattern = compression.CHECKPOINT.replace("{:04d}", "*")
-        return sorted(int(p.name.split(".")[1]) for p in self.path.glob(pattern)
-                      if p.name.split(".")[1].isdigit())
+        return sorted(int(p.name.split(".")[1]) for p in self.path.glob(layout.CHECKPOINT.glob)
+                      if layout.CHECKPOINT.matches(p.name))
 
     def snapshots(self) -> list[tuple[int, Path]]:
         """(frame index, path) of every snapshot in :attr:`frames_dir`, the protocol
         check's included (``[check_]atoms|contacts.NNNN.dump``), sorted by path."""
+        dumps = (layout.ATOMS_DUMP, layout.CONTACTS_DUMP, layout.CHECK_ATOMS_DUMP,
+                 layout.CHECK_CONTACTS_DUMP)
         found = []
         for path in sorted(self.frames_dir.glob("*.dump")):
-            index = path.name.split(".")[1]
-            if index.isdigit():
-                found.append((int(index), path))
+            relative = path.relative_to(self.path).as_posix()
+            if any(entry.matches(relative) for entry in dumps):
+                found.append((int(path.name.split(".")[1]), path))
         return found
 
     def resume_point(self) -> int | None:
@@ -529,29 +539,21 @@ class RunDir:
         return self.frames_file.is_file() or bool(self.checkpoints()) or \
             (self.frames_dir.is_dir() and any(self.frames_dir.glob("*.dump")))
 
+    def holds_results(self) -> bool:
+        """True if the folder holds a run's tables (an archive keeps them without frames):
+        a build over them would leave old numbers under a new scene."""
+        return bool(layout.owned(self.path, roles=("table",))) if self.path.is_dir() \
+            else False
+
     def clear(self) -> None:
-        """Remove every file a build or run of wadsim writes here (and nothing else)."""
-        names = [DECK_FILE, RESUME_DECK_FILE, WAD_FILE, SCENE_FILE, BUILD_FILE, FRAMES_CSV,
-                 RESULTS_CSV, SEGMENTS_CSV, CROSSINGS_CSV, THRESHOLDS_CSV, NONAFFINITY_CSV,
-                 THERMO_FILE,
-                 compression.DATA_FILE, compression.FRAMES_FILE, compression.RELAX_DATA,
-                 compression.REFERENCE_RESTART, compression.FINAL_RESTART, INTERRUPT_RESTART,
-                 STOP_FILE, LOG_FILE, SCREEN_FILE, RUNNER_DECK_FILE,
-                 compression.CHECK_FRAMES_FILE, compression.CHECK_THERMO_FILE,
-                 compression.PREHOLD_RESTART, compression.RESETS_FILE, RESETS_CSV,
-                 REFERENCE_SOURCE_FILE]
-        for name in names:
-            (self.path / name).unlink(missing_ok=True)
-        patterns = [compression.CHECKPOINT.replace("{:04d}", "*"),
-                    KILLED_LOG_FILE.replace("{}", "*")]
-        for pattern in patterns:
-            for path in self.path.glob(pattern):
-                path.unlink()
-        if self.frames_dir.is_dir():
-            for path in self.frames_dir.glob("*.dump"):
-                path.unlink()
-            if not any(self.frames_dir.iterdir()):
-                self.frames_dir.rmdir()
+        """Remove every file of this folder that the layout names (:func:`wadsim.layout.
+        owned`), the lock aside, and nothing else: files of the user's beside them stay,
+        and so do ``frames/`` and the onset folder if they hold any."""
+        roles = tuple(r for r in layout.ROLES if r != "lock")
+        for path in layout.owned(self.path, roles=roles):
+            path.unlink(missing_ok=True)
+        if self.frames_dir.is_dir() and not any(self.frames_dir.iterdir()):
+            self.frames_dir.rmdir()
         if self.onset_dir.is_dir():
             RunDir(self.onset_dir).clear()
             (self.onset_dir / LOCK_FILE).unlink(missing_ok=True)
@@ -703,6 +705,15 @@ class RunDir:
         """True while a live process holds the folder (:meth:`lock`)."""
         path = self.path / LOCK_FILE
         return path.is_file() and _lock_holder(path) is not None
+
+    def held_by_another(self) -> dict | None:
+        """Who holds the folder, where that is a live process other than this one."""
+        path = self.path / LOCK_FILE
+        holder = _lock_holder(path) if path.is_file() else None
+        if holder is None or (holder.get("pid") == os.getpid()
+                              and holder.get("host") == socket.gethostname()):
+            return None
+        return holder
 
     def take_reference(self, source: "RunDir") -> int:
         """Start this built, not yet run folder from the frames ``source`` recorded up to

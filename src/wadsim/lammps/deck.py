@@ -34,12 +34,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import InputError
+from .. import layout
 from ..fileio import atomic_write_text
 from ..model.hertz import BEAD_PAIR_RADIUS, hertz_force
 
-THERMO_FILE = "thermo.dat"
-STOP_FILE = "wadsim.stop"
-INTERRUPT_RESTART = "interrupted.restart"
+THERMO_FILE = layout.THERMO.name
+STOP_FILE = layout.STOP.name
+INTERRUPT_RESTART = layout.INTERRUPT_RESTART.name
 NONFINITE_FIX = "wadsim_nonfinite"
 OVERLAP_FIX = "wadsim_overlap"
 OVERLAP_FORCE_FIX = "wadsim_overlap_force"

@@ -34,14 +34,15 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from ..errors import DependencyError, InputError, LammpsRunError, RunInterrupted
+from .. import layout
 from . import deck as deckmod
 from .env import import_lammps
 from .pymodule import DEPENDENCY_EXIT
 from .thermo import first_nonfinite, last_step, read_thermo
 
-LOG_FILE = "log.lammps"
-SCREEN_FILE = "screen.lammps"
-DECK_FILE = "in.wadsim"
+LOG_FILE = layout.LOG.name
+SCREEN_FILE = layout.SCREEN.name
+DECK_FILE = layout.RUNNER_DECK.name
 ENV_LMP = "WADSIM_LMP"
 
 _ERROR_LINE = re.compile(r"^ERROR(?: on proc \d+)?:.*$", re.MULTILINE)

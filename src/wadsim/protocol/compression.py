@@ -27,6 +27,7 @@ import re
 from dataclasses import dataclass, replace
 
 from ..errors import InputError
+from .. import layout
 from ..lammps import deck as deckmod
 from ..lammps.dumps import PAIR_COLUMNS, TANGENTIAL_COLUMNS
 from ..model.beamtheory import critical_damping_time
@@ -45,11 +46,11 @@ ENERGY_MARGIN = 2.0
 
 
 #: The data file every run starts from, written by the build.
-DATA_FILE = "wad.data"
-FRAMES_FILE = "frames.dat"
-FRAMES_DIR = "frames"
-REFERENCE_RESTART = "reference.restart"
-FINAL_RESTART = "final.restart"
+DATA_FILE = layout.DATA.name
+FRAMES_FILE = layout.FRAMES_RAW.name
+FRAMES_DIR = layout.FRAMES_DIR.name
+REFERENCE_RESTART = layout.REFERENCE_RESTART.name
+FINAL_RESTART = layout.FINAL_RESTART.name
 #: Columns of the atom snapshots; with ``dump_forces`` also FORCE_COLUMNS [E_f·d²].
 ATOM_COLUMNS = ("id", "mol", "type", "x", "y", "z", "radius")
 FORCE_COLUMNS = ("fx", "fy", "fz")
@@ -83,11 +84,11 @@ NET_FORCE_FIX = "wadsim_net_force"
 MIN_HOLD_STEPS = 200
 STAGE_CODES = {"compaction": 0, "reference": 1, "compression": 2, "relaxed": 3,
                "unload": 4, "reload": 5}
-RELAX_DATA = "relaxed.data"
+RELAX_DATA = layout.RELAXED_DATA.name
 #: ``relaxed`` references: one row per rest-shape reset, the state its hold ended in
 #: (names as in FRAME_COLUMNS; ``fmax_over_Efd2`` the largest force on a bead). Written
 #: afresh each time the relaxed frame is made, so a resumed run repeats it whole.
-RESETS_FILE = "resets.dat"
+RESETS_FILE = layout.RESETS_RAW.name
 RESET_COLUMNS = ("frame", "reset", "step", "t_over_tau", "ke_over_Efd3", "fmax_over_Efd2",
                  "S_top_over_Ef", "S_bottom_over_Ef", "force_residual", "hold_steps",
                  "hold_end")
@@ -96,16 +97,16 @@ RESET_COLUMNS = ("frame", "reset", "step", "t_over_tau", "ke_over_Efd3", "fmax_o
 #: time, with the other relaxation method, from that state; that hold's rows
 #: (FRAME_COLUMNS), snapshots (``FRAMES_DIR/check_atoms.NNNN.dump`` ...) and thermo go to
 #: these files.
-CHECK_FRAMES_FILE = "frames_check.dat"
-CHECK_THERMO_FILE = "thermo_check.dat"
+CHECK_FRAMES_FILE = layout.CHECK_FRAMES_RAW.name
+CHECK_THERMO_FILE = layout.CHECK_THERMO.name
 CHECK_PREFIX = "check_"
-PREHOLD_RESTART = "prehold.restart"
+PREHOLD_RESTART = layout.PREHOLD_RESTART.name
 #: Stages whose frames the protocol check holds again: the relaxed frame carries no load.
 CHECKED_STAGES = ("reference", "compression", "unload", "reload")
 #: Checkpoint of frame k, written after the frame is recorded; a run resumes from the
 #: newest one (see :func:`checkpoint_lines`).
-CHECKPOINT = "checkpoint.{:04d}.restart"
-_CHECKPOINT_TMP = "checkpoint.tmp.restart"
+CHECKPOINT = layout.CHECKPOINT.format
+_CHECKPOINT_TMP = layout.CHECKPOINT_TMP.name
 
 
 def punch_lines(coeffs, side: float, top_start: float, total_length: float) -> list[str]:
@@ -279,7 +280,9 @@ def record_lines(k: int, code: int, *, check: bool = False, work: str = "v_work"
     previous checkpoint; ``forces``: the atom snapshots carry each bead's net force;
     ``friction``: the contact snapshots carry the tangential forces (:func:`snapshot_lines`
     must have had it too)."""
-    table, prefix = (CHECK_FRAMES_FILE, CHECK_PREFIX) if check else (FRAMES_FILE, "")
+    table, atoms, contacts = \
+        (CHECK_FRAMES_FILE, layout.CHECK_ATOMS_DUMP, layout.CHECK_CONTACTS_DUMP) if check \
+        else (FRAMES_FILE, layout.ATOMS_DUMP, layout.CONTACTS_DUMP)
     columns = PAIR_COLUMNS + (TANGENTIAL_COLUMNS if friction else ())
     row = " ".join([str(k), str(code), "$(step)", "$(time:%.17g)", "$(v_gap:%.17g)",
                     "$(v_rho_d2:%.17g)", "$(v_s_top:%.17g)", "$(v_s_bottom:%.17g)",
@@ -288,8 +291,8 @@ def record_lines(k: int, code: int, *, check: bool = False, work: str = "v_work"
                     "${wadsim_hold_end}"])
     return [
         f'print "{row}" append {table} screen no',
-        *atoms_dump_lines(f"{FRAMES_DIR}/{prefix}atoms.{k:04d}.dump", forces),
-        f"write_dump all local {FRAMES_DIR}/{prefix}contacts.{k:04d}.dump "
+        *atoms_dump_lines(atoms(k), forces),
+        f"write_dump all local {contacts(k)} "
         "c_wadsim_pair_ids[1] c_wadsim_pair_ids[2] "
         + " ".join(f"c_wadsim_pairs[{n}]" for n in range(1, 5 + 3 * friction))
         + " modify format float %.17g "

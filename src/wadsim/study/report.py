@@ -181,7 +181,7 @@ def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False
         for out, _, table, provenance in members:
             stages = table["stage"].to_numpy()
             if start not in stages:
-                raise FileFormatError(f"{out}/results.csv has no '{start}' frame")
+                raise FileFormatError(f"{out / RESULTS_CSV} has no '{start}' frame")
             path = table.iloc[int(np.flatnonzero(stages == start)[0]):].reset_index(drop=True)
             paths.append(path)
             if "cycle" in path:      # results written before cycles existed have none

@@ -24,6 +24,7 @@ import pandas as pd
 from scipy.optimize import brentq
 
 from ..lammps import deck as deckmod
+from .. import layout
 from ..model.beamtheory import pinned_bending_frequency, solve_frame
 from ..lammps.datafile import write_data
 from ..errors import LammpsRunError
@@ -111,9 +112,10 @@ def _run(workdir: Path, name: str, fibres: list[np.ndarray], coeffs: Coefficient
     wdir.mkdir(parents=True, exist_ok=True)
     lo, hi = _box(fibres)
     wad = Wad.from_fibres(fibres, box=hi - lo, bead_spacing=coeffs.bead_spacing)
-    write_data(wdir / "wad.data", wad, coeffs, box_lo=lo, box_hi=hi, allow_inexact=allow_inexact)
+    write_data(wdir / layout.DATA.name, wad, coeffs, box_lo=lo, box_hi=hi,
+               allow_inexact=allow_inexact)
     deck = deckmod.Deck(f"verification scene {name}")
-    deck.add("model", deckmod.model_lines(coeffs, "wad.data"))
+    deck.add("model", deckmod.model_lines(coeffs, layout.DATA.name))
     deck.add("scene", scene_lines)
     if integrate:
         deck.add("integrate", deckmod.integrator_lines(coeffs, integrate))

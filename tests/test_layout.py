@@ -1,0 +1,145 @@
+"""The run folder's one declared layout (wadsim.layout): names spelled nowhere else, and
+``clear``/``build --force`` remove exactly what it names, never a user's file."""
+
+from __future__ import annotations
+
+import ast
+import json
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+import wadsim
+from wadsim import layout
+from wadsim.builder import build
+from wadsim.errors import FolderInUseError, InputError
+from wadsim.rundir import RunDir
+from wadsim.scene import Scene
+
+PACKAGE = Path(wadsim.__file__).parent
+
+
+def _docstrings(tree) -> set[int]:
+    ids = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                ids.add(id(body[0].value))
+    return ids
+
+
+def _spelled(name: str) -> re.Pattern:
+    """A layout name as it would be spelled in code: not part of a longer name."""
+    literal = re.escape(name.split("/")[-1]).replace(r"\{k\}", r"(\d{4}|\{k[^}]*\})") \
+        .replace(r"\{n\}", r"(\d+|\{[^}]*\})")
+    return re.compile(rf"(?<![\w.-]){literal}(?![\w-])")
+
+
+def test_no_module_spells_a_run_folder_name_but_the_layout():
+    """Every string in the package's code (docstrings aside: they explain) that contains a
+    file name of the layout is a spelling outside it, and fails here."""
+    names = [e.name for e in layout.ENTRIES if e.role != "folder"]
+    patterns = {name: _spelled(name) for name in names}
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if path.name == "layout.py":
+            continue
+        tree = ast.parse(path.read_text())
+        skip = _docstrings(tree)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) \
+                    and id(node) not in skip:
+                for name, pattern in patterns.items():
+                    if pattern.search(node.value):
+                        found.append(f"{path.relative_to(PACKAGE)}:{node.lineno}: {name}")
+    assert not found, "file names spelled outside wadsim/layout.py:\n" + "\n".join(found)
+
+
+def test_patterns_match_their_own_names_and_nothing_else():
+    assert layout.CHECKPOINT(7) == "checkpoint.0007.restart"
+    assert layout.CHECKPOINT.matches("checkpoint.0007.restart")
+    for other in ("checkpoint.mine.restart", "checkpoint.7.restart", "checkpoint.tmp.restart"):
+        assert not layout.CHECKPOINT.matches(other)
+    assert layout.entry_of("checkpoint.tmp.restart") is layout.CHECKPOINT_TMP
+    assert layout.entry_of("frames/atoms.0012.dump") is layout.ATOMS_DUMP
+    assert layout.entry_of("frames/check_contacts.0003.dump") is layout.CHECK_CONTACTS_DUMP
+    assert layout.entry_of("frames/my_overlay.dump") is None
+    assert layout.KILLED_LOG.matches("log.killed.3.lammps")
+    assert not layout.KILLED_LOG.matches("log.killed.0.lammps")
+    # Every name is declared once.
+    names = [e.name for e in layout.ENTRIES]
+    assert len(names) == len(set(names))
+
+
+@pytest.fixture
+def built(tmp_path):
+    out = tmp_path / "run"
+    build(Scene.preset("smoke").with_settings(["seed=2"]), out)
+    return out
+
+
+def _users_files(out: Path) -> list[Path]:
+    (out / "frames").mkdir(exist_ok=True)
+    mine = [out / "frames" / "my_overlay.dump", out / "checkpoint.mine.restart",
+            out / "notes.txt", out / "results.old.csv"]
+    for path in mine:
+        path.write_text("the user's\n")
+    return mine
+
+
+def test_force_removes_what_the_layout_names_and_leaves_the_users_files(built):
+    mine = _users_files(built)
+    # A run's traces that the layout names: a checkpoint, a frame dump, a table, a log.
+    for name in (layout.CHECKPOINT(0), layout.ATOMS_DUMP(0), layout.RESULTS.name,
+                 layout.KILLED_LOG(1), layout.FRAMES_RAW.name):
+        (built / name).write_text("wadsim's\n")
+    with pytest.raises(InputError, match="holds the frames of a run"):
+        build(Scene.preset("smoke").with_settings(["seed=3"]), built)
+    build(Scene.preset("smoke").with_settings(["seed=3"]), built, force=True)
+    assert all(p.read_text() == "the user's\n" for p in mine)
+    assert not (built / layout.CHECKPOINT(0)).exists()
+    assert not (built / layout.ATOMS_DUMP(0)).exists()
+    assert not (built / layout.RESULTS.name).exists()
+    assert RunDir(built).scene().generation.seed == 3
+    assert sorted(p.name for p in layout.foreign(built)) == sorted(p.name for p in mine)
+
+
+def test_force_honours_a_live_lock(built):
+    # A live process (pytest's parent) holds the folder.
+    (built / layout.LOCK.name).write_text(json.dumps(
+        {"pid": os.getppid(), "host": os.uname().nodename, "command": "wadsim run"}))
+    (built / layout.FRAMES_RAW.name).write_text("0 1 2\n")
+    with pytest.raises(FolderInUseError, match="in use"):
+        build(Scene.preset("smoke").with_settings(["seed=3"]), built, force=True)
+    assert (built / layout.FRAMES_RAW.name).read_text() == "0 1 2\n"
+    assert RunDir(built).scene().generation.seed == 2
+
+
+def test_a_lock_of_the_wrong_shape_is_told_not_traced(built):
+    (built / layout.LOCK.name).write_text("[1, 2, 3]")
+    with pytest.raises(FolderInUseError, match="did not write"):
+        build(Scene.preset("smoke"), built, force=True)
+
+
+def test_force_refuses_a_folder_wadsim_never_built(tmp_path):
+    out = tmp_path / "theirs"
+    out.mkdir()
+    for name in (layout.FRAMES_RAW.name, layout.LOG.name, layout.RESULTS.name):
+        (out / name).write_text("the user's\n")
+    with pytest.raises(InputError, match="not built by wadsim"):
+        build(Scene.preset("smoke"), out, force=True)
+    assert all((out / n).read_text() == "the user's\n"
+               for n in (layout.FRAMES_RAW.name, layout.LOG.name, layout.RESULTS.name))
+
+
+def test_a_build_over_an_archive_is_refused_so_old_results_get_no_new_label(built):
+    """An archive holds a run's tables and no frames; a build over it would keep its
+    results.csv under the new scene."""
+    (built / layout.RESULTS.name).write_text("frame,rho_d2\n0,0.1\n")
+    with pytest.raises(InputError, match="tables of a run"):
+        build(Scene.preset("smoke").with_settings(["seed=5"]), built)
+    build(Scene.preset("smoke").with_settings(["seed=5"]), built, force=True)
+    assert not (built / layout.RESULTS.name).exists()
