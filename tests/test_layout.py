@@ -143,3 +143,20 @@ def test_a_build_over_an_archive_is_refused_so_old_results_get_no_new_label(buil
         build(Scene.preset("smoke").with_settings(["seed=5"]), built)
     build(Scene.preset("smoke").with_settings(["seed=5"]), built, force=True)
     assert not (built / layout.RESULTS.name).exists()
+
+
+def test_a_hand_edited_build_record_is_told_when_read(built):
+    """build.json carries the SHA-256 of its own content: a changed box side or onset
+    would otherwise be analysed into new densities without a word."""
+    from wadsim.errors import FileFormatError
+
+    path = built / layout.BUILD.name
+    record = json.loads(path.read_text())
+    assert RunDir(built).record().side == record["side"]
+    record["side"] = record["side"] * 1.01
+    path.write_text(json.dumps(record, indent=1))
+    with pytest.raises(FileFormatError, match="changed after the build"):
+        RunDir(built).record()
+    path.write_text("[1, 2]")
+    with pytest.raises(FileFormatError, match="not a build record"):
+        RunDir(built).record()

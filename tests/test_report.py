@@ -52,6 +52,7 @@ def _write_run(out, reference: str, seed: int, record, settings=()):
         shutil.copy(record / name, out / name)
     info = json.loads((record / "build.json").read_text())
     info["inputs_digest"] = {name: file_digest(out / name) for name in DIGESTED}
+    info.pop("record_digest", None)     # a hand-made record: read as an older one is
     (out / "build.json").write_text(json.dumps(info))
     if reference == "unrelaxed":
         lc = 200 * (RHO / RHO0) ** -0.5

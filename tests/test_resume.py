@@ -30,6 +30,7 @@ def test_same_scene_and_seed_give_bit_identical_inputs(tmp_path):
     # The build records agree on everything but when and how each build was made.
     a, b = (json.loads((tmp_path / k / "build.json").read_text()) for k in ("a", "b"))
     assert a.pop("provenance").keys() == b.pop("provenance").keys()
+    a.pop("record_digest"), b.pop("record_digest")     # a digest over the provenance too
     assert a == b
 
 

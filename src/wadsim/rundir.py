@@ -235,12 +235,24 @@ class BuildRecord:
                 "per fibre at rho0 (random-contact law)")
 
     def to_json(self) -> str:
-        return json.dumps(asdict(self), indent=1)
+        """The record, with the SHA-256 of its own content (:func:`_record_digest`) so that
+        a hand edit of any value is told when it is read."""
+        data = asdict(self)
+        return json.dumps({**data, RECORD_DIGEST: _record_digest(data)}, indent=1)
 
     @classmethod
     def from_json(cls, text: str, where: str = layout.BUILD.name) -> "BuildRecord":
         try:
             data = json.loads(text)
+            if not isinstance(data, dict):
+                raise TypeError(f"a JSON {type(data).__name__}, not an object")
+            digest = data.pop(RECORD_DIGEST, None)
+            # Records written before the digest have none and are read as they are.
+            if digest is not None and digest != _record_digest(data):
+                raise FileFormatError(
+                    f"{where} was changed after the build (its content no longer matches "
+                    f"its {RECORD_DIGEST}): a run's record is fixed once built; build the "
+                    "run again rather than editing it")
             missing = {f.name for f in fields(cls) if f.default is MISSING} - set(data)
             if missing:
                 raise KeyError(", ".join(sorted(missing)))
@@ -255,6 +267,15 @@ class BuildRecord:
             raise FileFormatError(f"{where} is not a build record of this wadsim "
                                   f"(missing or unexpected: {exc}); build the run again") \
                 from exc
+
+
+#: The build record's key for the SHA-256 of the rest of it.
+RECORD_DIGEST = "record_digest"
+
+
+def _record_digest(data: dict) -> str:
+    """SHA-256 of a record's content, its keys sorted (JSON numbers round-trip exactly)."""
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
 # -- the folder ----------------------------------------------------------------------------
