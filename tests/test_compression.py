@@ -140,7 +140,9 @@ def test_relaxed_reference_carries_no_load(unrelaxed, relaxed):
 
 
 #: The smoke preset made small (300 d of fibre, 12 d box, 5 frames): a few seconds a run.
-TINY = SMOKE.with_settings(["box_side=12.0", "total_length=300.0", "punch_speed=0.02",
+#: (The smoke wad's onset kept by name: a changed box would have it measured anew.)
+TINY = SMOKE.with_settings(["box_side=12.0", "total_length=300.0", "onset_density=0.1308",
+                            "punch_speed=0.02",
                             "relax_steps=3000", "compaction_relax_steps=3000", "n_frames=4",
                             "n_compaction_frames=1", "compaction_ratio=2.0"])
 

@@ -57,9 +57,14 @@ def test_bad_values_and_files_are_one_line_errors(tmp_path):
         Scene.preset("huge")
     # A word where a number belongs is refused by name, also where ρ0 is reconciled
     # from an onset (this was a ValueError traceback).
-    with pytest.raises(InputError, match="reference_over_onset must be a number, got 'none'"):
-        Scene.preset("smoke").with_settings(["reference_over_onset=none",
+    with pytest.raises(InputError, match="reference_over_onset must be a number, got 'half'"):
+        Scene.preset("smoke").with_settings(["reference_over_onset=half",
                                              "reference_density=0.2"])
+    # "none" clears it, and the onset that came with it: ρ0 is then the one given.
+    cleared = Scene.preset("smoke").with_settings(["reference_over_onset=none",
+                                                   "reference_density=0.2"])
+    assert cleared.generation.reference_density == 0.2
+    assert cleared.generation.onset_density is None
     with pytest.raises(InputError, match="onset_density must be a number, got 'abc'"):
         Scene.preset("smoke").with_settings(["onset_density=abc"])
 
@@ -309,7 +314,8 @@ def test_a_build_refused_on_its_wad_leaves_the_folder_as_it_was(tmp_path):
     # partial build are left behind, in a new folder or in one that existed.
     from wadsim.fibres.wad import Wad
 
-    scene = Scene.preset("smoke").with_settings(["box_side=10.0"])
+    # The onset given again: a changed box would otherwise have it measured anew.
+    scene = Scene.preset("smoke").with_settings(["box_side=10.0", "onset_density=0.1308"])
     chains = [np.column_stack([0.5 + np.arange(9) * 1.0, np.full(9, 0.5 + k), np.full(9, 0.5)])
               for k in range(10)]
     wad = Wad.from_fibres(chains, box=[10.0, 10.0, 1.0], bead_spacing=1.0)

@@ -59,10 +59,9 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 def _scene_from_args(args: argparse.Namespace):
     from .scene import Scene
 
-    if args.scene and args.preset:
-        raise InputError("give a scene file or --preset, not both")
-    scene = Scene.load(args.scene) if args.scene else \
-        Scene.preset(args.preset) if args.preset else Scene()
+    # A scene file over a preset: the preset first, the file's keys win (as --set's do).
+    base = Scene.preset(args.preset) if args.preset else None
+    scene = Scene.load(args.scene, base=base) if args.scene else base or Scene()
     return scene.with_settings(args.set or [])
 
 

@@ -6,6 +6,7 @@ which parameter is wrong and what range it must lie in.
 
 from __future__ import annotations
 
+import logging
 import math
 import re
 import tomllib
@@ -33,8 +34,18 @@ MAX_VOLUME_FRACTION = 0.5
 #: Hold lengths that can be given in steps or in time (the time, when given, is used).
 HOLD_KEYS = (("relax_steps", "relax_time"), ("compaction_relax_steps", "compaction_relax_time"))
 
+log = logging.getLogger(__name__)
+
 #: Scene keys that name a value differently from the parameter objects (the paper's names).
 ALIASES = {"rho0_d2": "reference_density"}
+#: A scene file's key naming the preset its other keys change.
+EXTENDS_KEY = "extends"
+#: ``--set key=none`` (``key = "none"`` in a file) clears a key: its default, or its
+#: derived value, then applies. No key takes these words as a value.
+NONE_WORDS = ("none", "None", "null")
+#: Generation keys that make the wad: an onset measured on one wad is not another's.
+WAD_KEYS = ("persistence_length", "box_side", "total_length", "bead_spacing", "step_length",
+            "generation_density", "max_fibre_length", "self_exclusion_length")
 
 
 def _fields(cls) -> list[str]:
@@ -83,12 +94,14 @@ class Scene:
                     raise InputError(f"{given_as[canonical]} and {where}{name} both set "
                                      f"{canonical}: give it once")
                 given_as[canonical] = f"{where}{name}"
-                flat[canonical] = item
+                flat[canonical] = None if isinstance(item, str) and item in NONE_WORDS \
+                    else item
         if "rho_max_d2" in flat and "compaction_ratio" in flat:
             raise InputError("compaction_ratio and rho_max_d2 both set the final density: "
                              "give one of them")
         base = base or cls()
         _reconcile_reference(flat, base.generation)
+        _drop_inherited_onset(flat, base.generation)
         groups = {"generation": (GenerationParameters, base.generation),
                   "model": (ModelParameters, base.model),
                   "protocol": (ProtocolParameters, base.protocol)}
@@ -204,7 +217,10 @@ class Scene:
         return "\n".join(lines) + "\n"
 
     @classmethod
-    def load(cls, path) -> "Scene":
+    def load(cls, path, base: "Scene | None" = None) -> "Scene":
+        """A scene file: its keys over ``base`` (default: the built-in scene), or over
+        the preset its ``extends = "NAME"`` names (``base`` is then refused: one base).
+        An empty file is refused: it would be the paper-sized default, silently."""
         path = Path(path)
         try:
             data = tomllib.loads(path.read_text())
@@ -215,7 +231,20 @@ class Scene:
                                   f"{exc.reason} at byte {exc.start}") from exc
         except tomllib.TOMLDecodeError as exc:
             raise FileFormatError(f"scene file {path} is not valid TOML: {exc}") from exc
-        return cls.from_mapping(data)
+        if not data:
+            raise InputError(f"scene file {path} sets no key: it would be the paper-sized "
+                             "default scene (150,000 beads, about a day); give keys, or "
+                             f"`{EXTENDS_KEY} = \"smoke\"` to start from a preset")
+        preset = data.pop(EXTENDS_KEY, None)
+        if preset is not None:
+            if base is not None:
+                raise InputError(f"scene file {path} extends preset {preset!r} and a preset "
+                                 "was given too (--preset): give one base")
+            if not isinstance(preset, str):
+                raise InputError(f"{EXTENDS_KEY} in {path} must name a preset "
+                                 f"({', '.join(PRESETS)}), got {preset!r}")
+            base = cls.preset(preset)
+        return cls.from_mapping(data, base=base)
 
 
 def _is_number(value) -> bool:
@@ -226,6 +255,9 @@ def _reconcile_reference(flat: dict, base: GenerationParameters) -> None:
     """One source of ρ0 in ``flat`` (edited in place): a ``reference_density`` given on
     its own replaces a base's onset-relative ρ0; given with ``reference_over_onset`` (as
     a resolved scene.toml has it) it must be the value that one implies."""
+    if "reference_over_onset" in flat and flat["reference_over_onset"] is None:
+        # ρ0 no longer follows an onset: an onset the base had goes with that rule.
+        flat.setdefault("onset_density", None)
     if "reference_density" not in flat:
         return
     if "reference_over_onset" not in flat:
@@ -242,6 +274,21 @@ def _reconcile_reference(flat: dict, base: GenerationParameters) -> None:
                              not math.isclose(float(rho0), implied, rel_tol=1e-9)):
         raise InputError(f"reference_density {rho0} and reference_over_onset {ratio} both "
                          "set rho0: give one of them")
+
+
+def _drop_inherited_onset(flat: dict, base: GenerationParameters) -> None:
+    """A base's measured onset belongs to its wad: where ``flat`` changes a key that makes
+    the wad (:data:`WAD_KEYS`) and gives no onset of its own, the onset is cleared, so that
+    ``build`` measures it on the new wad (and says so) instead of placing ρ0 at another
+    wad's onset."""
+    if base.onset_density is None or "onset_density" in flat:
+        return
+    changed = [k for k in WAD_KEYS if k in flat and flat[k] != getattr(base, k)]
+    if changed and flat.get("reference_over_onset", base.reference_over_onset) is not None:
+        log.info("%s changed: the onset_density %g came with another wad and is measured "
+                 "again (give onset_density to keep a value)", ", ".join(changed),
+                 base.onset_density)
+        flat["onset_density"] = None
 
 
 def _unresolved_generation(current: GenerationParameters, flat: dict) -> dict:
