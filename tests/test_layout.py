@@ -160,3 +160,29 @@ def test_a_hand_edited_build_record_is_told_when_read(built):
     path.write_text("[1, 2]")
     with pytest.raises(FileFormatError, match="not a build record"):
         RunDir(built).record()
+
+
+def test_api_misuse_is_one_line(tmp_path):
+    import wadsim
+
+    with pytest.raises(InputError, match=r"Scene.preset\('smoke'\)"):
+        wadsim.run(tmp_path / "a", "smoke")
+    with pytest.raises(InputError, match="got a dict"):
+        wadsim.build({"seed": 1}, tmp_path / "b")
+    with pytest.raises(InputError, match="list of run folders"):
+        wadsim.report(str(tmp_path / "a"), tmp_path / "figs")
+    with pytest.raises(InputError, match="need an experiment file"):
+        wadsim.report([tmp_path / "a"], tmp_path / "figs", experiment_ranges=[(1.0, 2.0)])
+    with pytest.raises(InputError, match="rho_max_d2 must be a number"):
+        Scene.preset("smoke").with_settings(["reference_density=0.2", "rho_max_d2=abc"])
+    assert not any(tmp_path.iterdir())          # nothing written by any of them
+
+
+def test_analyze_on_a_mistyped_path_leaves_no_folder(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "wadsim", "analyze",
+                           str(tmp_path / "typo" / "path")], capture_output=True, text=True)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "typo").exists()

@@ -16,7 +16,7 @@ import pandas as pd
 from .analysis import DEFAULT_FLOOR_FRACTION, DEFAULT_THRESHOLD, analyze, open_run
 from .pipeline import build_scene as build
 from .pipeline import run_compression
-from .scene import Scene
+from .scene import Scene, require_scene
 from .study.report import report
 
 
@@ -36,12 +36,13 @@ def run(out: str | os.PathLike, scene: Scene | None = None, *, backend: str | No
     :class:`~wadsim.errors.PhysicsWarning`. ``backend``: ``"python"`` (the LAMMPS Python
     module, in a child process) or ``"subprocess"`` (``lmp_command``, ``WADSIM_LMP`` or the
     ``lmp`` beside this Python, e.g. under ``mpiexec``). ``ranks``: MPI ranks; by default
-    2 for wads of 10,000 beads or more where 2 cores are there (measured faster), else 1.
+    2 for wads of 10,000 beads or more where 2 cores are free (measured faster), else 1.
     ``reference_from``: the run folder of the same wad's unrelaxed run (or another that
     reaches ρ0 with the same commands), whose frames up to the reference a run not yet
     started takes instead of compacting the wad again
     (:func:`~wadsim.pipeline.run_compression`).
     """
+    require_scene(scene, optional=True)
     frames = run_compression(out, scene, backend=backend, lmp_command=lmp_command,
                              ranks=ranks, quiet=quiet, warn=not analyse,
                              reference_from=reference_from)

@@ -27,7 +27,7 @@ from .model.hertz import ContactLaw, wall_stiffness
 from .protocol.compression import affine_energy_bound, compression_deck
 from .protocol.parameters import PUNCH_CLEARANCE, Frame, schedule
 from .rundir import LOCK_FILE, BuildRecord, Provenance, RunDir, file_digest
-from .scene import Scene
+from .scene import Scene, require_scene
 
 #: Throughput on the project's 2-core machine, one MPI rank, whole compression runs: bpm
 #: 2.4-2.9 M atom-steps/s at 10k-200k beads (scripts/bench_throughput.py), 3.4-3.8 M at
@@ -184,6 +184,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
         The scene or the wad cannot make a run, or the folder holds a run; nothing is
         written.
     """
+    require_scene(scene)
     run_dir = RunDir(out)
     check_folder(run_dir, force)
     if not scene.resolved:

@@ -29,7 +29,7 @@ from .protocol.frames import physics_warnings
 from .protocol.onset import Onset, onset_from_frames
 from .rundir import FRAMES_CSV, RESETS_CSV, BuildRecord, RunDir
 from .validation import check_int
-from .scene import Scene
+from .scene import Scene, require_scene
 
 log = logging.getLogger(__name__)
 
@@ -185,6 +185,7 @@ def build_scene(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
     does not give it (``reference_over_onset`` without ``onset_density``): a scan of the
     very wad the run will compress, in ``out/onset`` (LAMMPS runs: minutes), whose
     onset build.json records. ``run_options`` go to :func:`scan_onset`."""
+    require_scene(scene)
     if scene.resolved:
         return build(scene, out, wad, force=force)
     run_dir = RunDir(out)

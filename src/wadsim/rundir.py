@@ -591,7 +591,9 @@ class RunDir:
         mine = {"pid": os.getpid(), "host": socket.gethostname(), "command": command,
                 "since": datetime.datetime.now(datetime.timezone.utc)
                 .isoformat(timespec="seconds")}
-        created = not self.path.exists()
+        # The folders this makes, outermost first: removed again if the command made
+        # nothing in them (`analyze typo/path` must not leave typo/ behind).
+        made = [p for p in (self.path, *self.path.parents) if not p.exists()][::-1]
         self.path.mkdir(parents=True, exist_ok=True)
         for _ in range(2):
             try:
@@ -616,8 +618,9 @@ class RunDir:
             yield
         finally:
             path.unlink(missing_ok=True)
-            if created and not any(self.path.iterdir()):   # a command that made nothing
-                self.path.rmdir()
+            for folder in reversed(made):               # innermost first
+                if folder.is_dir() and not any(folder.iterdir()):
+                    folder.rmdir()
 
     def write_table(self, name: str, table: pd.DataFrame) -> Path:
         return atomic_write_text(self.table(name), table.to_csv(index=False))

@@ -117,7 +117,10 @@ class Scene:
             if flat.get("reference_over_onset", base.generation.reference_over_onset):
                 raise InputError("rho_max_d2 needs a known rho0; with reference_over_onset "
                                  "give compaction_ratio instead")
-            flat["compaction_ratio"] = float(flat.pop("rho_max_d2")) / float(rho0)
+            rho_max = flat.pop("rho_max_d2")
+            if not _is_number(rho_max) or not _is_number(rho0):
+                raise InputError(f"rho_max_d2 must be a number, got {rho_max!r}")
+            flat["compaction_ratio"] = float(rho_max) / float(rho0)
         built = {}
         for group, (klass, current) in groups.items():
             if klass is GenerationParameters:
@@ -245,6 +248,23 @@ class Scene:
                                  f"({', '.join(PRESETS)}), got {preset!r}")
             base = cls.preset(preset)
         return cls.from_mapping(data, base=base)
+
+
+def require_scene(scene, name: str = "scene", optional: bool = False) -> None:
+    """Refuse, in one line, what is not a :class:`Scene` where one belongs (a preset's
+    name, a dict of keys): the API's most common misuse."""
+    if isinstance(scene, Scene) or (optional and scene is None):
+        return
+    if isinstance(scene, str):
+        hint = f"wadsim.Scene.preset({scene!r})" if scene in PRESETS else \
+            f"wadsim.Scene.load({scene!r})"
+        raise InputError(f"{name} must be a wadsim.Scene, got the string {scene!r}: give "
+                         f"{hint}")
+    if isinstance(scene, dict):
+        raise InputError(f"{name} must be a wadsim.Scene, got a dict: give "
+                         "wadsim.Scene.from_mapping(keys) (or Scene.preset(NAME)"
+                         ".with_settings([...]))")
+    raise InputError(f"{name} must be a wadsim.Scene, got {type(scene).__name__}")
 
 
 def _is_number(value) -> bool:

@@ -615,8 +615,14 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     from .plotting import (plot_experiment, plot_study_cycles, plot_study_lc,
                            plot_study_mechanism, plot_study_stress)
 
+    if isinstance(outs, (str, os.PathLike)):
+        raise InputError(f"report takes a list of run folders, got one path {str(outs)!r}: "
+                         f"give [{str(outs)!r}]")
     if not outs:
         raise InputError("report needs at least one run folder")
+    if experiment_ranges and experiment is None:
+        raise InputError("experiment_ranges (--experiment-range) need an experiment file "
+                         "(--experiment) to fit")
     figdir = Path(figdir)
     # Everything that can fail on input first: the runs, the experiment and its ranges.
     cases = load_cases(outs, include_unsettled=include_unsettled,
