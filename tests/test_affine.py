@@ -148,7 +148,8 @@ def test_an_affine_squeeze_moves_every_fibre_as_its_height_says_and_the_punch_do
 
 # The tests' tiny wad (300 d of fibre in a 12 d box), squeezed affinely all the way.
 TINY_AFFINE = Scene.preset("smoke").with_settings([
-    "box_side=12.0", "total_length=300.0", "punch_speed=0.02", "relax_steps=3000",
+    "box_side=12.0", "total_length=300.0", "onset_density=0.1308", "punch_speed=0.02",
+    "relax_steps=3000",
     "compaction_relax_steps=3000", "n_frames=4", "n_compaction_frames=1",
     "compaction_ratio=2.0", 'compaction_drive="affine"', 'compression_drive="affine"'])
 

@@ -26,7 +26,8 @@ pytestmark = pytest.mark.lammps
 
 #: The smoke preset made small (300 d of fibre, 12 d box): seconds a run.
 TINY = wadsim.Scene.preset("smoke").with_settings([
-    "box_side=12.0", "total_length=300.0", "punch_speed=0.02", "relax_steps=3000",
+    "box_side=12.0", "total_length=300.0", "onset_density=0.1308", "punch_speed=0.02",
+    "relax_steps=3000",
     "compaction_relax_steps=3000", "n_frames=3", "n_compaction_frames=1",
     "compaction_ratio=2.0", "relax_iterations=1"])
 FLOOR_FRACTION = 0.1

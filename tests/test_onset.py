@@ -184,6 +184,7 @@ def test_an_older_build_record_reads_without_onset(tmp_path):
     record = wadsim.build(BASE.with_settings(["n_frames=2", "n_compaction_frames=0"]),
                           tmp_path / "a")
     data = json.loads(record.to_json())
+    data.pop("record_digest")                 # older records had neither
     assert data.pop("onset") is None
     assert BuildRecord.from_json(json.dumps(data)).onset is None
 

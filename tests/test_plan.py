@@ -22,7 +22,9 @@ def test_run_steps_is_the_build_estimate(tmp_path):
     """Without a wad, from the generation height: the build, with its wad, starts the
     top punch at the highest bead instead, a few d lower, which only shortens the first
     ramp (at 0.003 d per 0.1 time unit, ~3,000 steps per d of ~170,000 in all)."""
-    scene = BASE.with_settings(["total_length=300", "box_side=12"])
+    scene = BASE.with_settings(["total_length=300", "box_side=12", "onset_density=0.1308"])
+    with pytest.raises(InputError, match="run_steps needs a scene whose rho0 is known"):
+        run_steps(BASE.with_settings(["total_length=300", "box_side=12"]))
     record = wadsim.build(scene, tmp_path / "run")
     gap = scene.generation.height + 0.6 - record.top_start
     per_d = 1 / (scene.protocol.punch_speed * record.timestep)

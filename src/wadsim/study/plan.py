@@ -68,6 +68,10 @@ def run_steps(scene: Scene, fraction: float | None = None) -> int:
     by default the protocol's :func:`wadsim.builder.hold_fraction`;
     :func:`wadsim.builder.expected_steps`), from its schedule and deck alone: the
     generated wad is as high as its generation density makes it."""
+    if not scene.resolved:
+        raise InputError("run_steps needs a scene whose rho0 is known: it follows an onset "
+                         "the scene does not give (reference_over_onset without "
+                         "onset_density); give onset_density, or measure it (wadsim onset)")
     g = scene.generation
     coeffs = calibrate(g.bead_spacing, scene.model)
     top = g.height + 0.5 + PUNCH_CLEARANCE
