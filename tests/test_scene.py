@@ -292,6 +292,36 @@ def test_unsettled_frames_from_rho0_on_are_named_in_a_warning():
     assert unsettled_warning(table.assign(settled=True)) is None
 
 
+def test_the_unsettled_advice_fits_how_the_holds_ended():
+    """A hold at its cap wants a longer one; a stalled hold (its residual stopped falling)
+    would not settle in a longer one, and is not told to raise relax_steps."""
+    from wadsim.protocol.frames import unsettled_warning
+
+    def table(ends):
+        n = len(ends)
+        return pd.DataFrame({"frame": range(n), "settled": False, "stage": "compression",
+                             "force_mismatch": 0.1, "hold_end": ends})
+
+    stalled = unsettled_warning(table(["stalled"]))
+    assert "raise relax_steps" not in stalled and "stall_wave_periods" in stalled
+    capped = unsettled_warning(table(["cap"]))
+    assert "1 reached the hold's cap: raise relax_steps" in capped
+    both = unsettled_warning(table(["cap", "stalled"]))
+    assert "raise relax_steps" in both and "1 stalled" in both
+
+
+def test_a_physics_warning_points_at_the_callers_line():
+    import warnings
+
+    from wadsim.errors import PhysicsWarning, warn_physics
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        warn_physics("a frame did not settle")
+    assert caught[0].category is PhysicsWarning
+    assert caught[0].filename == __file__
+
+
 def test_a_reference_state_that_bears_no_load_is_warned_about():
     from wadsim.protocol.frames import unloaded_reference_warning
 

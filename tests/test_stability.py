@@ -160,7 +160,7 @@ def test_extreme_scenes_complete_or_stop_with_the_knob_to_change(tmp_path, setti
     warning = unsettled_warning(results)
     assert (warning is None) == bool(loaded["settled"].all())
     if warning:
-        assert "raise relax_steps" in warning
+        assert "raise relax_steps" in warning or "stall_wave_periods" in warning
         assert warning in [str(w.message) for w in caught]
 
 

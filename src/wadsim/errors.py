@@ -75,5 +75,19 @@ class PhysicsWarning(UserWarning):
     did not settle (not quasi-static), a reference state that bears no load."""
 
 
+def warn_physics(message: str) -> None:
+    """Warn a :class:`PhysicsWarning` at the caller's line outside wadsim (the script or
+    notebook cell that asked), not at the package's line that noticed."""
+    import sys
+    import warnings
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    level, frame = 2, sys._getframe(1)     # stacklevel 2 is warn_physics's caller
+    while frame is not None and Path(frame.f_code.co_filename).resolve().is_relative_to(here):
+        frame, level = frame.f_back, level + 1
+    warnings.warn(message, PhysicsWarning, stacklevel=level)
+
+
 class FolderInUseError(InputError):
     """Another process holds the run folder (its lock file names the process)."""

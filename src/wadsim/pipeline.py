@@ -19,7 +19,7 @@ import pandas as pd
 
 from . import layout
 from .builder import build, check_folder, resume_deck
-from .errors import FileFormatError, InputError, PhysicsWarning, RunInterrupted
+from .errors import FileFormatError, InputError, PhysicsWarning, RunInterrupted, warn_physics
 from .fibres.generate import generate_wad
 from .fibres.wad import Wad
 from .fileio import atomic_write_text
@@ -156,7 +156,7 @@ def _finish(run_dir: RunDir, warn: bool) -> pd.DataFrame:
         run_dir.write_table(RESETS_CSV, resets)
     if warn:
         for message in physics_warnings(table):
-            warnings.warn(message, PhysicsWarning, stacklevel=4)
+            warn_physics(message)
     return table
 
 

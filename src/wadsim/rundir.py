@@ -53,9 +53,8 @@ from .errors import DependencyError, FileFormatError, FolderInUseError, InputErr
 from .fibres.shape import WadShape
 from .fibres.wad import Wad
 from .fileio import atomic_write_set, atomic_write_text
-from .lammps.deck import INTERRUPT_RESTART, STOP_FILE, THERMO_FILE
-from .lammps.runner import DECK_FILE as RUNNER_DECK_FILE
-from .lammps.runner import LOG_FILE, SCREEN_FILE
+from .lammps.deck import THERMO_FILE
+from .lammps.runner import LOG_FILE
 from .lammps.thermo import read_thermo
 from .model.calibration import Coefficients
 from . import layout

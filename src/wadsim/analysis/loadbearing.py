@@ -22,14 +22,13 @@ the sensitivity is visible. *Geometric* contacts are all crossings, whatever the
 from __future__ import annotations
 
 import os
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from MDAnalysis.analysis.base import AnalysisBase
 
-from ..errors import ConsistencyError, FileFormatError, InputError, PhysicsWarning
+from ..errors import ConsistencyError, FileFormatError, InputError, warn_physics
 from ..lammps.datafile import MDANALYSIS_ATOM_STYLE
 from ..lammps.dumps import read_atoms_dump, read_pairs_dump
 from ..model.beadpairs import near_pairs
@@ -676,7 +675,7 @@ def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
                for name, detail in details}})
     if warn:
         for message in physics_warnings(table):
-            warnings.warn(message, PhysicsWarning, stacklevel=2)
+            warn_physics(message)
     return table
 
 

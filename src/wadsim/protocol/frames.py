@@ -209,6 +209,23 @@ def load_bearing_from(table: pd.DataFrame,
     return None if first is None else float(table["rho_d2"].iloc[first])
 
 
+def _unsettled_advice(bad: pd.DataFrame) -> str:
+    """What to change, by how the holds ended: a hold that reached its cap wants a longer
+    one; a hold that stalled (its residual stopped falling) would not settle in a longer
+    one, so its advice is another."""
+    ends = bad["hold_end"].astype(str) if "hold_end" in bad else pd.Series(dtype=str)
+    stalled, capped = int((ends == "stalled").sum()), int((ends == "cap").sum())
+    advice = []
+    if capped or not stalled:
+        advice.append((f"{capped} reached the hold's cap: " if capped else "")
+                      + "raise relax_steps (or relax_time) or lower punch_speed")
+    if stalled:
+        advice.append(f"{stalled} stalled (the residual stopped falling, so a longer cap "
+                      "would not help): lower punch_speed, or raise stall_wave_periods to "
+                      "wait longer before a hold is called stalled")
+    return "; ".join(advice)
+
+
 def unsettled_warning(table: pd.DataFrame) -> str | None:
     """A one-line warning when frames from ρ0 on did not settle within their hold (the
     frames before ρ0 cannot: the bottom punch feels nothing yet), or None. Takes the frames
@@ -221,8 +238,7 @@ def unsettled_warning(table: pd.DataFrame) -> str | None:
     worst = np.nanmax(mismatch.to_numpy()) if mismatch.notna().any() else np.nan
     message = (f"{len(bad)} of {len(loaded)} frames from rho0 on did not settle (frames "
                f"{', '.join(str(int(k)) for k in bad['frame'])}; punch forces up to "
-               f"{worst:.0%} apart): they are not quasi-static; raise relax_steps (or "
-               "relax_time) or lower punch_speed")
+               f"{worst:.0%} apart): they are not quasi-static; " + _unsettled_advice(bad))
     periods = bad["hold_over_wave_period"] if "hold_over_wave_period" in bad else None
     if periods is not None and (periods < 1).any():
         short = bad[periods < 1]

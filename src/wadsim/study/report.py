@@ -607,11 +607,6 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     monotonic loading only, and only its frames that settled in every realization
     (``include_unsettled`` keeps the others); ``load_bearing_only`` only those from the
     load-bearing density on (see :func:`load_cases`)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from .plotting import (plot_experiment, plot_study_cycles, plot_study_lc,
                            plot_study_mechanism, plot_study_stress)
 
