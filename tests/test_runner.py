@@ -205,3 +205,24 @@ def test_sigterm_stops_a_subprocess_run(tmp_path):
     out, _ = proc.communicate(timeout=120)
     assert proc.returncode == 130, out
     assert "INTERRUPTED" in out and (tmp_path / "run" / deckmod.INTERRUPT_RESTART).is_file()
+
+
+def test_the_progress_bar_ends_at_its_end(tmp_path):
+    """A run whose holds settle early takes fewer steps than estimated: the bar ends at
+    100 % when the run ends, not where the estimate left it; a run that fails keeps the
+    fraction it reached."""
+    from wadsim.lammps.runner import _Progress
+
+    thermo = tmp_path / "thermo.dat"
+    thermo.write_text("# step\n0 0.0\n")
+    with _Progress(thermo, total_steps=1000, quiet=False) as bar:
+        time.sleep(0.8)               # the bar reads the run's first step (0) first
+        thermo.write_text("# step\n0 0.0\n370 1.0\n")
+    assert bar.fraction == 1.0 and bar._bar.n == 370
+    thermo.write_text("# step\n0 0.0\n")
+    with pytest.raises(RuntimeError):
+        with _Progress(thermo, total_steps=1000, quiet=False) as bar:
+            time.sleep(0.8)
+            thermo.write_text("# step\n0 0.0\n370 1.0\n")
+            raise RuntimeError("LAMMPS failed")
+    assert bar.fraction == pytest.approx(0.37)

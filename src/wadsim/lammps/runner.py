@@ -132,11 +132,21 @@ class _Progress:
         self._thread.start()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, *exc) -> None:
         self._done.set()
         self._thread.join()
         self._update()
+        if exc_type is None and self._bar.n:
+            # The run ended: what it did was all there was (holds that settle early end
+            # a run short of the estimate), so the bar ends at 100 %, not at 37 %.
+            self._bar.total = self._bar.n
+            self._bar.refresh()
         self._bar.close()
+
+    @property
+    def fraction(self) -> float | None:
+        """Steps done over the bar's total (None without a total)."""
+        return self._bar.n / self._bar.total if self._bar.total else None
 
     def _update(self) -> None:
         step = last_step(self._path)
