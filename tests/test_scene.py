@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import re
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -379,3 +381,21 @@ def test_the_build_record_says_where_it_came_from(tmp_path):
     if head.returncode == 0:                     # installed from a git checkout
         assert prov.git_commit.split("+")[0] == head.stdout.strip()
     assert prov.command_line                     # the command that ran the build (pytest)
+
+
+@pytest.mark.parametrize("settings, message", [
+    (["punch_speed=1e-8"], "more than the 2,147,483,647 LAMMPS runs in one command"),
+    (["punch_speed=5e-324"], "inf steps"),
+    (["relax_time=1e9"], "the hold"),
+    (["n_cycles=100", "cycle_frames=1000"], "200,009 frames"),
+])
+def test_scenes_that_cannot_run_are_refused_at_build(tmp_path, settings, message):
+    """Refused in one line before anything is written, not by LAMMPS hours into the run
+    (`Invalid run command N value`) or by a deck of gigabytes."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                  # and no numpy warning on the way
+        with pytest.raises(InputError, match=re.escape(message)):
+            build(Scene.preset("smoke").with_settings(settings), tmp_path / "run")
+    assert not (tmp_path / "run").exists()

@@ -308,10 +308,30 @@ class ProtocolParameters:
         return self.relax_steps
 
 
+#: The most steps one LAMMPS ``run`` command takes (a signed 32-bit count): a ramp or a
+#: hold longer than this is refused at build, not by LAMMPS hours into the run.
+MAX_RUN_STEPS = 2**31 - 1
+#: The most frames a schedule may have: each is a block of the deck and a pair of
+#: snapshots; more is a typo (n_cycles = 100 with cycle_frames = 1000 is 200,000 frames).
+MAX_FRAMES = 5000
+#: The narrowest punch gap a schedule may reach [d]: below one fibre diameter no fibre
+#: fits between the punches, and the run blows up.
+MIN_GAP = 1.0
+
+
 def _steps(duration: float, timestep: float) -> int:
     # A quotient a rounding error above a whole number is that number (1500/0.05 is
     # 30000.000000000004 in floating point, which is 30000 steps, not 30001).
-    return int(math.ceil(duration / timestep - 1e-9))
+    return _step_count(duration / timestep - 1e-9, "the hold (relax_time over timestep)")
+
+
+def _step_count(steps: float, what: str) -> int:
+    """ceil(steps) as an int, refused in one line where LAMMPS could not run it."""
+    if not math.isfinite(steps) or steps > MAX_RUN_STEPS:
+        raise InputError(f"{what} is {steps:.3g} steps, more than the {MAX_RUN_STEPS:,} "
+                         "LAMMPS runs in one command: raise punch_speed or timestep, or "
+                         "shorten the hold")
+    return int(math.ceil(steps))
 
 
 @dataclass(frozen=True)
@@ -368,6 +388,18 @@ def schedule(total_length: float, side: float, start_gap: float, reference_densi
                          f"top punch); got {rho0:.4g}: raise it, or spread the fibre over "
                          "a taller wad")
     rho_max = protocol.compaction_ratio * rho0
+    n_frames = protocol.n_compaction_frames + protocol.n_frames + \
+        2 * protocol.n_cycles * protocol.cycle_frames
+    if n_frames > MAX_FRAMES:
+        raise InputError(f"the schedule has {n_frames:,} frames (n_compaction_frames + "
+                         "n_frames + 2 x n_cycles x cycle_frames), more than "
+                         f"{MAX_FRAMES:,}: lower n_cycles or cycle_frames")
+    gap_max = gap_for_density(total_length, side, rho_max)
+    if gap_max < MIN_GAP:
+        raise InputError(f"compaction_ratio {protocol.compaction_ratio:g} brings the punches "
+                         f"to {gap_max:.3g} d apart at rho_max, less than one fibre diameter "
+                         f"({MIN_GAP:g} d): no fibre fits; lower compaction_ratio or "
+                         "reference_density, or give the wad more room (box_side)")
     before = np.geomspace(rho_start, rho0, protocol.n_compaction_frames + 2)[1:-1]
     after = np.geomspace(rho0, rho_max, protocol.n_frames)
     frames = []
@@ -380,7 +412,9 @@ def schedule(total_length: float, side: float, start_gap: float, reference_densi
         gaps[-1][0], gap_for_density(total_length, side, rho0), protocol)]
     for k, (gap, stage, rho) in enumerate(gaps):
         travel = gap_prev - gap          # negative while unloading
-        ramp = int(math.ceil(abs(travel) / per_step))
+        steps = float(abs(travel)) / per_step if per_step > 0 else math.inf
+        ramp = _step_count(steps, f"the ramp to frame {k} (the punch "
+                           "travel over punch_speed x timestep)")
         drive, increments = protocol.drive(stage), 0
         if drive == "affine":
             increments, each = affine_increments(gap_prev, gap, ramp)
