@@ -54,6 +54,12 @@ def test_report_fits_each_realization_and_pairs_the_cases(study):
     assert paired["paired"].all() and (paired["n_a"] == 3).all()
     text = (tmp / "figs" / "summary.txt").read_text()
     assert "each of the 3 realizations fitted alone" in text
+    # The report is one set, its manifest written last: every file it lists is there.
+    from wadsim.fileio import check_manifest
+    from wadsim.study.report import REPORT_MANIFEST
+
+    listed = check_manifest(tmp / "figs" / REPORT_MANIFEST)
+    assert {"fits.csv", INFERENCE_CSV, "summary.txt", "fig2_lc.png"} <= set(listed)
     assert "groups: l_c(rho0)" in text
 
 

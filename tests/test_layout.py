@@ -186,3 +186,39 @@ def test_analyze_on_a_mistyped_path_leaves_no_folder(tmp_path):
                            str(tmp_path / "typo" / "path")], capture_output=True, text=True)
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "typo").exists()
+
+
+def test_a_table_set_killed_between_two_renames_is_refused(built, monkeypatch):
+    """The analysis writes its tables as one set: old manifest removed first, files
+    renamed, new manifest last. A kill between two renames leaves a new results.csv
+    beside an old segments.csv and no manifest: readers refuse it (this folder's record
+    says its wadsim writes manifests), and a changed file in a whole set too."""
+    import pandas as pd
+
+    from wadsim.errors import FileFormatError
+
+    run_dir = RunDir(built)
+    old = {layout.RESULTS.name: pd.DataFrame({"frame": [0], "v": [1.0]}),
+           layout.SEGMENTS.name: pd.DataFrame({"frame": [0], "v": [1.0]})}
+    run_dir.write_tables(old)
+    run_dir.check_tables()                                    # a whole set reads
+    real_replace, calls = os.replace, []
+
+    def killed(src, dst):
+        if calls:
+            raise KeyboardInterrupt("killed between two renames")
+        calls.append(dst)
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", killed)
+    with pytest.raises(KeyboardInterrupt):
+        run_dir.write_tables({name: t.assign(v=2.0) for name, t in old.items()})
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert not (built / layout.TABLES_MANIFEST.name).exists()
+    with pytest.raises(FileFormatError, match="without the manifest"):
+        run_dir.check_tables()
+    # Written whole again, then one file changed by hand: named.
+    run_dir.write_tables(old)
+    (built / layout.SEGMENTS.name).write_text("frame,v\n0,3.0\n")
+    with pytest.raises(FileFormatError, match="segments.csv is not the file its set"):
+        run_dir.check_tables()

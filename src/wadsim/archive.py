@@ -71,12 +71,13 @@ def archive_run(run: str | os.PathLike, dest: str | os.PathLike) -> list[Path]:
     if missing:
         raise InputError(f"{run_dir.path} lacks {', '.join(missing)}: analyse it first "
                          f"(`python -m wadsim analyze {run_dir.path}`)")
+    run_dir.check_tables()
     _check_destination(run_dir, dest)
     names = list(ARCHIVED_TABLES) + [n for n in OPTIONAL_TABLES
                                      if (run_dir.path / n).is_file()]
     texts = {dest / name: (run_dir.path / name).read_text() for name in names}
     texts[dest / PROFILE_CSV] = frame_profiles(run_dir.path).to_csv(index=False)
-    written = atomic_write_set(texts)
+    written = atomic_write_set(texts, manifest=dest / layout.TABLES_MANIFEST.name)
     log.debug("archived %s in %s (%d tables)", run_dir.path, dest, len(written))
     return written
 

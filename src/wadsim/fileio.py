@@ -9,6 +9,8 @@ unit: all of them, or (on any failure) none, the previous set staying in place.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import tempfile
 from collections.abc import Callable
@@ -52,9 +54,29 @@ def _write_temporary(path: Path, write: Callable[[IO], None], binary: bool) -> P
     return Path(tmp)
 
 
-def atomic_write_set(texts: dict[str | os.PathLike, str]) -> list[Path]:
+def file_digest(path: str | os.PathLike) -> str:
+    """SHA-256 of a file's bytes (hex)."""
+    sha = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            sha.update(block)
+    return sha.hexdigest()
+
+
+def text_digest(text: str) -> str:
+    """SHA-256 (hex) of a text as written (UTF-8)."""
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def atomic_write_set(texts: dict[str | os.PathLike, str],
+                     manifest: str | os.PathLike | None = None) -> list[Path]:
     """Write every ``path: text`` of ``texts``; the files are renamed into place only once
-    all of them are written, so a failure (a full disk, say) leaves the old set whole."""
+    all of them are written, so a failure (a full disk, say) leaves the old set whole.
+
+    With ``manifest``, the set is also one a reader can check: the old manifest goes
+    first, the files are renamed, and the new manifest (each file's name relative to the
+    manifest's folder and its SHA-256) is written last. A kill between two renames leaves
+    no manifest beside a mixed set, which :func:`check_manifest` then refuses."""
     temporaries: list[tuple[Path, Path]] = []
     try:
         for path, text in texts.items():
@@ -66,9 +88,42 @@ def atomic_write_set(texts: dict[str | os.PathLike, str]) -> list[Path]:
         for tmp, _ in temporaries:
             tmp.unlink(missing_ok=True)
         raise
+    if manifest is not None:
+        Path(manifest).unlink(missing_ok=True)
     for tmp, path in temporaries:
         os.replace(tmp, path)
+    if manifest is not None:
+        where = Path(manifest).parent
+        atomic_write_text(manifest, json.dumps(
+            {Path(p).resolve().relative_to(where.resolve()).as_posix(): text_digest(t)
+             for p, t in texts.items()}, indent=1, sort_keys=True))
     return [path for _, path in temporaries]
+
+
+def check_manifest(manifest: str | os.PathLike) -> list[str]:
+    """The names a set's manifest lists, once every one of them is there with its
+    digest; FileFormatError naming the first that is not (a partial or mixed set)."""
+    from .errors import FileFormatError
+
+    manifest = Path(manifest)
+    try:
+        listed = json.loads(manifest.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise FileFormatError(f"cannot read the set's manifest {manifest}: {exc}") from exc
+    if not isinstance(listed, dict):
+        raise FileFormatError(f"{manifest} is not a manifest (a JSON object of names and "
+                              "SHA-256 digests)")
+    for name, digest in sorted(listed.items()):
+        path = manifest.parent / name
+        try:
+            ok = hashlib.sha256(path.read_bytes()).hexdigest() == digest
+        except OSError:
+            ok = False
+        if not ok:
+            raise FileFormatError(f"{path} is not the file its set's manifest {manifest.name} "
+                                  "lists (missing or changed): a partial or mixed set, as a "
+                                  "killed write leaves; write the set again")
+    return sorted(listed)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:

@@ -111,6 +111,8 @@ CROSSINGS = Entry("crossings.csv", "table", "every fibre crossing of every frame
 THRESHOLDS = Entry("thresholds.csv", "table", "l_c for each load-bearing threshold")
 NONAFFINITY = Entry("nonaffinity.csv", "table", "per-bead nonaffinity (on request)")
 PROFILE = Entry("profile.csv", "table", "density profiles between the punches")
+TABLES_MANIFEST = Entry("tables.sha256.json", "record",
+                        "the analysis' tables as one set: each one's SHA-256, written last")
 # -- restarts --------------------------------------------------------------------------------
 CHECKPOINT = Entry("checkpoint.{k}.restart", "restart", "the state after frame k")
 CHECKPOINT_TMP = Entry("checkpoint.tmp.restart", "restart",
@@ -128,6 +130,8 @@ LOCK = Entry("wadsim.lock", "lock", "present while a process runs or analyses th
 ONSET_DIR = Entry("onset", "folder", "the onset scan that set ρ0 (a run folder)")
 
 ENTRIES = tuple(v for v in dict(globals()).values() if isinstance(v, Entry))
+#: The tables one analysis writes as one set, under :data:`TABLES_MANIFEST`.
+ANALYSIS_SET = (RESULTS, SEGMENTS, CROSSINGS, THRESHOLDS, NONAFFINITY)
 #: The inputs whose digests the build record keeps: a run's results are theirs alone.
 DIGESTED = (SCENE.name, DATA.name, DECK.name)
 

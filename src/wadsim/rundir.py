@@ -52,7 +52,7 @@ import pandas as pd
 from .errors import DependencyError, FileFormatError, FolderInUseError, InputError
 from .fibres.shape import WadShape
 from .fibres.wad import Wad
-from .fileio import atomic_write_set, atomic_write_text
+from .fileio import atomic_write_set, atomic_write_text, check_manifest, file_digest
 from .lammps.deck import THERMO_FILE
 from .lammps.runner import LOG_FILE
 from .lammps.thermo import read_thermo
@@ -88,14 +88,6 @@ REFERENCE_SOURCE_FILE = layout.REFERENCE_SOURCE.name
 #: The inputs whose digests the build record keeps: a run's results are theirs alone.
 DIGESTED = layout.DIGESTED
 
-
-def file_digest(path: Path) -> str:
-    """SHA-256 of a file's bytes (hex)."""
-    sha = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            sha.update(block)
-    return sha.hexdigest()
 
 
 # -- provenance ----------------------------------------------------------------------------
@@ -627,7 +619,24 @@ class RunDir:
     def write_tables(self, tables: dict[str, pd.DataFrame]) -> None:
         """Write tables as one set: all renamed into place once all are written."""
         atomic_write_set({self.table(name): t.to_csv(index=False)
-                          for name, t in tables.items()})
+                          for name, t in tables.items()},
+                         manifest=self.path / layout.TABLES_MANIFEST.name)
+
+    def check_tables(self) -> None:
+        """Refuse (FileFormatError) analysis tables that are not one whole set: a file its
+        manifest lists that is missing or changed, or, in a folder built by a wadsim that
+        writes manifests (its record carries a digest), tables without one. Folders from
+        before manifests are read as they are."""
+        manifest = self.path / layout.TABLES_MANIFEST.name
+        if manifest.is_file():
+            check_manifest(manifest)
+            return
+        tables = [e.name for e in layout.ANALYSIS_SET if (self.path / e.name).is_file()]
+        if tables and self.is_built() and \
+                RECORD_DIGEST in json.loads(self.record_file.read_text() or "{}"):
+            raise FileFormatError(f"{self.path} holds {tables[0]} without the manifest "
+                                  f"of its set ({manifest.name}): the write that made it did "
+                                  "not finish; analyse the run again")
 
     def read_table(self, name: str) -> pd.DataFrame:
         path = self.table(name)

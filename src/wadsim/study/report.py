@@ -11,6 +11,7 @@ figures show), Fig. 2 (l_c vs ρ) and Fig. 4 (S vs ρ) as PNG and PDF, and a tex
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import warnings
@@ -25,6 +26,7 @@ from ..analysis.cycles import CYCLE_COLUMNS, CYCLE_STAGES, cycles_table
 from ..analysis.scaling import (combine_realizations, detect_regimes, fit_power_law,
                                 fit_stress, local_slopes)
 from ..errors import FileFormatError, InputError
+from ..fileio import atomic_write_text, file_digest
 from ..fibres.parameters import derived_defaults
 from ..protocol.frames import LOAD_BEARING_TRANSMISSION, load_bearing_from, transmission
 from ..rundir import RESULTS_CSV, THRESHOLDS_CSV, RunDir
@@ -52,6 +54,8 @@ INFERENCE_CSV = "inference.csv"
 REALIZATIONS_CSV = "realizations.csv"
 LOCAL_SLOPES_CSV = "local_slopes.csv"
 PAIRED_CSV = "paired.csv"
+#: Every file of one report and its SHA-256, written last (see write_output_set).
+REPORT_MANIFEST = "report.sha256.json"
 #: The l_c slope for each load-bearing threshold (the analysis' sensitivity table) and for
 #: all crossings: how much the claim depends on which contacts count as carrying load.
 THRESHOLD_FITS_CSV = "threshold_fits.csv"
@@ -110,6 +114,7 @@ def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
     onset its ρ0 was set from as ``onset_density``, or None)."""
     run_dir = RunDir(out)
     run_dir.check_inputs(archived=True)     # the report needs the tables, not the wad
+    run_dir.check_tables()                  # and those of one analysis, whole
     table = run_dir.read_table(RESULTS_CSV)
     missing = set(_NEEDED_COLUMNS) - set(table.columns)
     if missing:
@@ -682,8 +687,14 @@ def write_output_set(folder: Path, tables: dict[str, str], figures) -> None:
             plt.close(ax.figure)
         for name, text in tables.items():
             (staging / name).write_text(text)
+        # The old set's manifest first, the new one last: a report killed while moving
+        # its files in leaves no manifest beside a mixed set.
+        manifest = folder / REPORT_MANIFEST
+        manifest.unlink(missing_ok=True)
+        digests = {p.name: file_digest(p) for p in sorted(staging.iterdir())}
         for path in sorted(staging.iterdir()):
             os.replace(path, folder / path.name)
+        atomic_write_text(manifest, json.dumps(digests, indent=1, sort_keys=True))
 
 
 def _detected_regimes(fits: pd.DataFrame, case: Case) -> int:
