@@ -25,7 +25,7 @@ from wadsim.study.attribution import attribution
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("-o", "--out", required=True, help="folder for the tables and figure")
     parser.add_argument("--condition", nargs="+", action="append", required=True,
                         metavar=("NAME", "RUN"),

@@ -307,7 +307,7 @@ def _pareto(table: pd.DataFrame) -> pd.Series:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("-o", "--output", type=Path, required=True)
     parser.add_argument("--preset", default="smoke", help="base scene (default: smoke)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

@@ -88,7 +88,7 @@ with tempfile.TemporaryDirectory() as tmp:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 50_000, 200_000])
     parser.add_argument("--density", type=float, default=0.03,
                         help="ρ·d² the generated wads are squeezed to (default 0.03)")

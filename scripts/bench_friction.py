@@ -58,7 +58,7 @@ def measure(folder: Path, scene: Scene) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--mu", type=float, nargs="+", default=[0.0, 0.1, 0.3])
     parser.add_argument("--compaction", type=float, default=1.5)
     parser.add_argument("--same-timestep", action="store_true")

@@ -35,7 +35,7 @@ print(json.dumps({"beads": wad.n_beads, "fibres": wad.n_fibres, "wall_s": wall,
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 50_000, 200_000])
     parser.add_argument("--persistence-length", type=float, default=50.0)
     parser.add_argument("--bead-spacing", type=float, default=0.5)

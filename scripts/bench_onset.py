@@ -38,7 +38,7 @@ SCENES = {
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("-o", "--output", type=Path, required=True, help="folder of the scans")
     parser.add_argument("--scenes", nargs="+", choices=list(SCENES), default=list(SCENES))
     parser.add_argument("--out", type=Path, default=Path("docs/bench/onset/onset_sizes.csv"))

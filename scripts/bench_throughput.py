@@ -128,7 +128,7 @@ def _measure(folder: Path, deck_text: str, seconds: float, ranks: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 50_000, 200_000])
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--min-steps", type=int, default=500)

@@ -93,7 +93,7 @@ def repeat_share(run: Path, frames: pd.Series) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("runs", type=Path, nargs="+",
                         help="run folders or archives of one case (results.csv)")
     parser.add_argument("-o", "--out", type=Path, help="CSV to write (default: none)")

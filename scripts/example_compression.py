@@ -19,7 +19,7 @@ from wadsim.lammps.dumps import read_atoms_dump  # noqa: E402
 from wadsim.rundir import RunDir  # noqa: E402
 from wadsim.study.plotting import plot_segment_length, plot_stress, plot_wad  # noqa: E402
 
-parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
 parser.add_argument("outdir", nargs="?", default="runs/smoke",
                     help="run folder: the smoke preset is built there unless the folder holds "
                          "a build, and run unless complete (default: %(default)s)")

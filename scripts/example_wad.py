@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from wadsim.fibres.generate import generate_wad  # noqa: E402
 from wadsim.study.plotting import plot_wad  # noqa: E402
 
-parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
 parser.add_argument("outdir", nargs="?", default="runs/example",
                     help="folder for wad.npz and wad.png (default: %(default)s)")
 out = Path(parser.parse_args().outdir)

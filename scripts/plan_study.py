@@ -27,7 +27,7 @@ from wadsim.study.plan import best, plan, scene_settings
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--budget-core-hours", type=float, required=True)
     parser.add_argument("--preset", default="small",
                         help="the protocol and model to cost (default: small)")

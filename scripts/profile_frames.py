@@ -20,7 +20,7 @@ from wadsim.fileio import atomic_write_text
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("run", type=Path, help="run folder (with frames/atoms.*.dump)")
     parser.add_argument("--slabs", type=int, default=10, help="slabs of the gap (default 10)")
     parser.add_argument("-o", "--out", type=Path, help="CSV to write (default: none)")

@@ -123,7 +123,7 @@ def wait_for_reference(source: Path, out: Path, poll_s: float = 60.0,
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("-o", "--output", type=Path, required=True, help="study folder")
     parser.add_argument("--preset", default="paper",
                         help=", ".join(PRESETS))

@@ -40,7 +40,7 @@ def folder(out: Path, mu: float, seed: int) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("-o", "--out", type=Path, required=True)
     parser.add_argument("--mu", type=float, nargs="+", default=[0.0, 0.1, 0.3])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])

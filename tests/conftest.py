@@ -112,3 +112,18 @@ def stop_after_checkpoint(out: Path, k: int, timeout: float = 300.0) -> None:
     assert proc.returncode == EXIT_INTERRUPTED, message
     assert "stopped on request" in message and "resumes it" in message, message
     assert RunDir(out).resume_point() >= k
+
+
+@pytest.fixture(autouse=True)
+def _lammps_only_with_its_marker(request, monkeypatch):
+    """A test that runs a LAMMPS deck must say so with the ``lammps`` marker, so that
+    ``-m "not lammps"`` runs without LAMMPS' styles: here any deck run from a test
+    without it fails, naming the test."""
+    if request.node.get_closest_marker("lammps") is not None:
+        return
+    from wadsim.lammps.runner import LammpsRunner
+
+    def refuse(self, *args, **kwargs):
+        pytest.fail(f"{request.node.nodeid} runs a LAMMPS deck without the lammps marker")
+
+    monkeypatch.setattr(LammpsRunner, "run", refuse)
