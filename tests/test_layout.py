@@ -222,3 +222,25 @@ def test_a_table_set_killed_between_two_renames_is_refused(built, monkeypatch):
     (built / layout.SEGMENTS.name).write_text("frame,v\n0,3.0\n")
     with pytest.raises(FileFormatError, match="segments.csv is not the file its set"):
         run_dir.check_tables()
+
+
+def test_damaged_inputs_of_a_reader_are_one_line(tmp_path, monkeypatch):
+    """A truncated or binary snapshot, and a WADSIM_LMP with an unbalanced quote: one
+    line naming the file or the variable, no traceback."""
+    from wadsim.errors import FileFormatError
+    from wadsim.lammps.dumps import read_atoms_dump
+    from wadsim.lammps.runner import default_lmp_command
+
+    header = ("ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n4\nITEM: BOX BOUNDS ff ff ff\n"
+              "0 1\n0 1\n0 1\nITEM: ATOMS id mol type x y z radius\n")
+    truncated = tmp_path / "atoms.0000.dump"
+    truncated.write_text(header + "1 1 1 0.1 0.1 0.1 0.5\n2 1 1 0.2 0.2")
+    with pytest.raises(FileFormatError, match="atoms.0000.dump is truncated"):
+        read_atoms_dump(truncated)
+    binary = tmp_path / "atoms.0001.dump"
+    binary.write_bytes(bytes(range(256)) * 8)
+    with pytest.raises(FileFormatError, match="atoms.0001.dump is not a text dump"):
+        read_atoms_dump(binary)
+    monkeypatch.setenv("WADSIM_LMP", "mpiexec -n 2 'lmp")
+    with pytest.raises(InputError, match="WADSIM_LMP .* check its quotes"):
+        default_lmp_command()

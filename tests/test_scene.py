@@ -308,6 +308,8 @@ def test_the_unsettled_advice_fits_how_the_holds_ended():
     assert "raise relax_steps" not in stalled and "stall_wave_periods" in stalled
     capped = unsettled_warning(table(["cap"]))
     assert "1 reached the hold's cap: raise relax_steps" in capped
+    unloaded = unsettled_warning(table(["cap"]).assign(force_mismatch=np.inf))
+    assert "inf%" not in unloaded and "the top punch felt no force" in unloaded
     both = unsettled_warning(table(["cap", "stalled"]))
     assert "raise relax_steps" in both and "1 stalled" in both
 

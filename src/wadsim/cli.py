@@ -56,6 +56,17 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK if bad.empty else EXIT_MISSING
 
 
+def _file_of(exc: BaseException) -> str | None:
+    """The path a decoding error came from, where a frame of its traceback holds one."""
+    tb, found = exc.__traceback__, None
+    while tb is not None:
+        for value in tb.tb_frame.f_locals.values():
+            if isinstance(value, Path) and value.is_file():
+                found = str(value)
+        tb = tb.tb_next
+    return found
+
+
 def _scene_from_args(args: argparse.Namespace):
     from .scene import Scene
 
@@ -305,8 +316,9 @@ def _dispatch(args: argparse.Namespace) -> int:
         print(f"wadsim: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except UnicodeDecodeError as exc:
-        print(f"wadsim: error: a file is not UTF-8 text ({exc.reason} at byte {exc.start})",
-              file=sys.stderr)
+        # The decoder does not know the file; the innermost frame that read does.
+        print(f"wadsim: error: {_file_of(exc) or 'a file'} is not UTF-8 text ({exc.reason} "
+              f"at byte {exc.start})", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as exc:
         # A full disk, a read-only folder, -o naming a file: the cause and the file.

@@ -493,6 +493,11 @@ def _universe(run_dir: RunDir, atom_dumps: list[Path]):
     import MDAnalysis as mda
 
     record, wad = run_dir.record(), run_dir.wad()
+    for path in atom_dumps:
+        # MDAnalysis meets a truncated or binary dump with EOFError, or later with an
+        # AttributeError of its ChainReader: read each with wadsim's own reader first,
+        # which names the file.
+        read_atoms_dump(path)
     universe = mda.Universe(str(run_dir.data), [str(p) for p in atom_dumps],
                             format="LAMMPSDUMP", dt=float(record.timestep),
                             atom_style=MDANALYSIS_ATOM_STYLE[record.coefficients.representation])

@@ -81,6 +81,9 @@ def _read(path: str | os.PathLike, count_item: str, data_item: str):
             body = fh.read()
     except OSError as exc:
         raise FileFormatError(f"cannot read dump file {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise FileFormatError(f"dump file {path} is not a text dump (binary or damaged: "
+                              f"{exc.reason} at byte {exc.start})") from exc
     step, box, count, columns = _header(path, [h for h in head if h], count_item, data_item)
     if body.count("ITEM:"):
         raise FileFormatError(f"dump file {path} holds more than one frame; wadsim writes "

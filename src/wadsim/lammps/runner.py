@@ -343,11 +343,20 @@ class LammpsRunner(ABC):
         """
 
 
+def _split(command: str, name: str) -> list[str]:
+    """A command line split like a shell would, or one line naming what cannot be."""
+    try:
+        return shlex.split(command)
+    except ValueError as exc:          # an unbalanced quote, say
+        raise InputError(f"{name} {command!r} cannot be split like a shell command "
+                         f"line ({exc}): check its quotes") from None
+
+
 def default_lmp_command() -> list[str]:
     """``WADSIM_LMP`` split like a shell would, else the ``lmp`` next to this Python."""
     env = os.environ.get(ENV_LMP, "").strip()
     if env:
-        return shlex.split(env)
+        return _split(env, ENV_LMP)
     beside = Path(sys.executable).parent / "lmp"
     if beside.is_file():
         return [str(beside)]
@@ -475,7 +484,7 @@ class SubprocessRunner(_ChildProcessRunner):
         if lmp_command is None:
             self.command = default_lmp_command()
         elif isinstance(lmp_command, str):
-            self.command = shlex.split(lmp_command)
+            self.command = _split(lmp_command, "lmp_command")
         else:
             self.command = list(lmp_command)
         if not self.command:

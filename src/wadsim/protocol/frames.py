@@ -236,9 +236,11 @@ def unsettled_warning(table: pd.DataFrame) -> str | None:
         return None
     mismatch = bad["force_mismatch"]
     worst = np.nanmax(mismatch.to_numpy()) if mismatch.notna().any() else np.nan
+    apart = f"punch forces up to {worst:.0%} apart" if np.isfinite(worst) else \
+        "the top punch felt no force at some" if np.isinf(worst) else "punch forces unknown"
     message = (f"{len(bad)} of {len(loaded)} frames from rho0 on did not settle (frames "
-               f"{', '.join(str(int(k)) for k in bad['frame'])}; punch forces up to "
-               f"{worst:.0%} apart): they are not quasi-static; " + _unsettled_advice(bad))
+               f"{', '.join(str(int(k)) for k in bad['frame'])}; {apart}): they are not "
+               "quasi-static; " + _unsettled_advice(bad))
     periods = bad["hold_over_wave_period"] if "hold_over_wave_period" in bad else None
     if periods is not None and (periods < 1).any():
         short = bad[periods < 1]
