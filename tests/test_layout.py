@@ -244,3 +244,28 @@ def test_damaged_inputs_of_a_reader_are_one_line(tmp_path, monkeypatch):
     monkeypatch.setenv("WADSIM_LMP", "mpiexec -n 2 'lmp")
     with pytest.raises(InputError, match="WADSIM_LMP .* check its quotes"):
         default_lmp_command()
+
+
+def test_a_build_does_not_die_of_recording_the_lammps_version(tmp_path, monkeypatch):
+    """Starting LAMMPS (and MPI) to record its build happens in a child; where the child
+    fails, as MPI does under some limits, the build goes on with the module's version."""
+    import subprocess
+
+    from wadsim import rundir
+
+    real_run = subprocess.run
+
+    def failing(args, *a, **k):
+        if args[:2] == [rundir.sys.executable, "-c"] and "lammps" in args[2]:
+            return subprocess.CompletedProcess(args, 134, "", "UCX ERROR: no space\n")
+        return real_run(args, *a, **k)
+
+    rundir._lammps_build.cache_clear()
+    monkeypatch.setattr(rundir.subprocess, "run", failing)
+    try:
+        record = build(Scene.preset("smoke"), tmp_path / "run")
+    finally:
+        rundir._lammps_build.cache_clear()
+    assert record.provenance.lammps_version.isdigit()
+    assert "not probed" in record.provenance.lammps_build
+    assert "UCX ERROR" in record.provenance.lammps_build

@@ -33,6 +33,7 @@ and the runner (:mod:`wadsim.lammps.runner`); this module joins them to a folder
 from __future__ import annotations
 
 import datetime
+import functools
 import hashlib
 import json
 import os
@@ -130,19 +131,41 @@ def _git_commit() -> str:
     return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
+#: Asked of the LAMMPS Python module in a child process (:func:`_lammps_build`).
+_PROBE = """
+import json
+from wadsim.lammps.env import import_lammps
+lammps = import_lammps()
+with lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"]) as lmp:
+    print(json.dumps({"lammps_version": str(lmp.version()), "lammps_build": " | ".join([
+        " ".join(lmp.get_os_info().split()), "MPI" if lmp.has_mpi_support else "serial",
+        "packages: " + " ".join(lmp.installed_packages)])}))
+"""
+
+
+@functools.lru_cache(maxsize=1)
 def _lammps_build() -> dict[str, str]:
+    """The LAMMPS module's version and build, asked in a child process: starting LAMMPS
+    starts MPI, which under some limits (a file-size ulimit, a missing network device)
+    aborts its process with pages of errors; a build must not die of recording a version.
+    Where the child fails, the version comes from the module alone and the build says
+    why it is not known. Once per process."""
+    try:
+        child = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True,
+                               text=True, timeout=120)
+        if child.returncode == 0:
+            return json.loads(child.stdout.strip().splitlines()[-1])
+        why = (child.stderr.strip().splitlines() or [f"exit {child.returncode}"])[-1]
+    except (OSError, subprocess.TimeoutExpired, json.JSONDecodeError, IndexError) as exc:
+        why = str(exc)
     from .lammps.env import import_lammps
 
     try:
-        lammps = import_lammps()
-        with lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"]) as lmp:
-            version = str(lmp.version())
-            build = " | ".join([" ".join(lmp.get_os_info().split()),
-                                "MPI" if lmp.has_mpi_support else "serial",
-                                "packages: " + " ".join(lmp.installed_packages)])
+        version = str(getattr(import_lammps(), "__version__", "unknown"))
     except DependencyError as exc:
-        version, build = "unavailable", str(exc)
-    return {"lammps_version": version, "lammps_build": build}
+        return {"lammps_version": "unavailable", "lammps_build": str(exc)}
+    return {"lammps_version": version,
+            "lammps_build": f"not probed (starting LAMMPS failed: {why[:200]})"}
 
 
 # -- the build record ----------------------------------------------------------------------
