@@ -517,10 +517,12 @@ def summary(cases: list[Case], fits: pd.DataFrame,
             paired: pd.DataFrame | None = None) -> str:
     lines = []
     for case in cases:
-        lines.append(f"{case.label}: {len(case.runs)} realization(s), "
-                     f"{case.frames_after_rho0 - case.unsettled} of "
-                     f"{case.frames_after_rho0} frames after rho0 settled in every "
-                     f"realization; paper: "
+        one = len(case.runs) == 1
+        lines.append(f"{case.label}: " + ("one realization, " if one else
+                                          f"{len(case.runs)} realizations, ")
+                     + f"{case.frames_after_rho0 - case.unsettled} of "
+                     f"{case.frames_after_rho0} frames after rho0 settled"
+                     + ("" if one else " in every realization") + "; paper: "
                      f"{PAPER_CLAIMS.get(case.reference, '')}")
         if case.unsettled:
             lines.append(f"  the {case.unsettled} unsettled frame(s) are "
@@ -532,7 +534,8 @@ def summary(cases: list[Case], fits: pd.DataFrame,
             if flag is not None:
                 lines.append(f"  protocol check: the {what} of {int(flag.sum())} of "
                              f"{len(case.table)} frames differs between relaxation methods "
-                             "by more than between realizations")
+                             + ("(one realization: no scatter between wads to compare "
+                                "with)" if one else "by more than between realizations"))
         for cycle, group in case.cycles.groupby("cycle"):
             mean = group.mean(numeric_only=True)
             set_runs = int(group["rho_set_d2"].notna().sum())
