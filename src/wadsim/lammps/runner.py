@@ -31,7 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
-from tqdm.auto import tqdm
+# The plain bar, in notebooks too: tqdm.auto wants ipywidgets there and warns without them.
+from tqdm.std import tqdm
 
 from ..errors import DependencyError, InputError, LammpsRunError, RunInterrupted
 from .. import layout
