@@ -16,7 +16,7 @@ from typing import Any
 
 from .errors import FileFormatError, InputError
 from .presets import PRESETS
-from .fibres.parameters import GenerationParameters, derived_defaults
+from .fibres.parameters import WAD_KEYS, GenerationParameters, derived_defaults
 from .model.calibration import ModelParameters
 from .protocol.onset import (ONSET_SPACING, ONSET_STALL_FRACTION, ONSET_START_FACTOR,
                              scan_densities)
@@ -43,9 +43,7 @@ EXTENDS_KEY = "extends"
 #: ``--set key=none`` (``key = "none"`` in a file) clears a key: its default, or its
 #: derived value, then applies. No key takes these words as a value.
 NONE_WORDS = ("none", "None", "null")
-#: Generation keys that make the wad: an onset measured on one wad is not another's.
-WAD_KEYS = ("persistence_length", "box_side", "total_length", "bead_spacing", "step_length",
-            "generation_density", "max_fibre_length", "self_exclusion_length")
+
 
 
 def _fields(cls) -> list[str]:

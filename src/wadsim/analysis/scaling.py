@@ -25,6 +25,9 @@ from ..errors import InputError
 
 #: Confidence level of every interval reported here.
 CONFIDENCE = 0.95
+#: Local slopes are fitted over this many consecutive frames (the report's regimes and
+#: its realization-level local slopes alike).
+SLOPE_WINDOW = 3
 
 
 def combine_realizations(tables: list[pd.DataFrame], columns: list[str]) -> pd.DataFrame:

@@ -191,3 +191,11 @@ class GenerationParameters:
     def from_dict(cls, data: dict[str, Any]) -> "GenerationParameters":
         reject_unknown("generation parameter", data, {f.name for f in fields(cls)})
         return cls(**data)
+
+
+#: Generation keys that place ρ0 but do not make the wad.
+REFERENCE_KEYS = ("reference_density", "reference_over_onset", "onset_density")
+#: The generation keys that make the wad (with the seed): two scenes that agree on these
+#: hold the same wad seed by seed, and an onset measured on one wad is not another's.
+WAD_KEYS = tuple(f.name for f in fields(GenerationParameters)
+                 if f.name not in REFERENCE_KEYS and f.name != "seed")

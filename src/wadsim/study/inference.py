@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import functools
 import itertools
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -38,23 +37,16 @@ from ..analysis.cycles import CYCLE_STAGES
 from ..analysis.realizations import (breakpoint_test, clustered_fit, paired_difference,
                                      realization_fits, realization_local_slopes,
                                      t_interval)
-from ..analysis.scaling import CONFIDENCE, fit_stress
+from ..analysis.scaling import CONFIDENCE, SLOPE_WINDOW, fit_stress
 from ..builder import built_wad
 from ..errors import WadsimError
-from ..fibres.parameters import GenerationParameters
+from ..fibres.parameters import WAD_KEYS
 from ..rundir import RunDir
 
 #: (quantity, estimator, results.csv column) of every l_c estimator the study reports.
 LC_ESTIMATORS = (("lc", "paper", "lc_over_d"), ("lc", "poisson ML", "lc_count_over_d"))
 #: The stress exponent, fitted per realization as ΔS = K·(ρ^n − ρ0^n) with n free.
 STRESS_ESTIMATOR = ("S", "n free", "S_over_Ef")
-#: Local slopes are fitted over this many consecutive frames (as the report's regimes).
-SLOPE_WINDOW = 3
-#: Generation keys that place ρ0 but do not change the wad: cases that differ only in
-#: these (and the protocol and model) hold the same wads, seed by seed.
-REFERENCE_KEYS = ("reference_density", "reference_over_onset", "onset_density")
-WAD_KEYS = tuple(f.name for f in fields(GenerationParameters)
-                 if f.name not in REFERENCE_KEYS and f.name != "seed")
 
 GROUP_COLUMNS = ("lc0_over_d", "lc0_network", "fibre_length_mean_over_d",
                  "fibre_length_mean_over_lc0", "fibre_length_median_over_lc0",

@@ -23,8 +23,8 @@ import numpy as np
 import pandas as pd
 
 from ..analysis.cycles import CYCLE_COLUMNS, CYCLE_STAGES, cycles_table
-from ..analysis.scaling import (combine_realizations, detect_regimes, fit_power_law,
-                                fit_stress, local_slopes)
+from ..analysis.scaling import (SLOPE_WINDOW, combine_realizations, detect_regimes,
+                                fit_power_law, fit_stress, local_slopes)
 from ..errors import FileFormatError, InputError
 from ..fileio import atomic_write_text, file_digest
 from ..fibres.parameters import derived_defaults
@@ -32,8 +32,6 @@ from ..protocol.frames import LOAD_BEARING_TRANSMISSION, load_bearing_from, tran
 from ..rundir import RESULTS_CSV, THRESHOLDS_CSV, RunDir
 from .inference import (GROUP_COLUMNS, case_comparisons, case_groups, case_inference)
 
-#: Local slopes are fitted over this many consecutive frames.
-SLOPE_WINDOW = 3
 FITS_CSV = "fits.csv"
 CYCLES_CSV = "cycles.csv"
 CURVES_CSV = "curves.csv"
