@@ -457,11 +457,11 @@ def _inference_lines(rows: pd.DataFrame) -> list[str]:
                          + better)
             continue
         pooled = _interval(r.exponent_pooled, r.exponent_pooled_lo, r.exponent_pooled_hi)
+        pooled = f"pooled, errors clustered by realization: {pooled}; " if k > 1 else ""
         lines.append(
             f"    l_c slope, {r.estimator} estimator: "
-            f"{_interval(r.exponent_mean, r.exponent_lo, r.exponent_hi)} (pooled, errors "
-            f"clustered by realization: {pooled}; residuals' lag-1 autocorrelation "
-            f"{r.residual_lag1:.2f})")
+            f"{_interval(r.exponent_mean, r.exponent_lo, r.exponent_hi)} ({pooled}"
+            f"residuals' lag-1 autocorrelation {r.residual_lag1:.2f})")
         if not np.isfinite(r.curvature):
             continue
         bend = (f"curvature {_interval(r.curvature, r.curvature_lo, r.curvature_hi)}, "
