@@ -89,6 +89,11 @@ def test_a_run_kept_as_its_tables_can_be_reported_but_not_changed(finished, tmp_
     for name in ("scene.toml", "build.json", "frames.csv", "results.csv", "segments.csv",
                  "thresholds.csv"):
         shutil.copy(finished / name, kept / name)
+    # Tables picked by hand are not the analysis' set: refused, with the way to keep one.
+    line = _one_line_error(_cli("report", kept, "-o", tmp_path / "figs"))
+    assert "without the manifest" in line and "wadsim archive" in line
+    for name in ("crossings.csv", "tables.sha256.json"):     # the whole set, and its list
+        shutil.copy(finished / name, kept / name)
     proc = _cli("report", kept, "-o", tmp_path / "figs")
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "figs" / "fig4_delta_stress.png").is_file()
@@ -110,7 +115,13 @@ def test_archive_keeps_what_report_reads_and_only_a_finished_run(finished, tmp_p
     kept = tmp_path / "kept"
     proc = _cli("archive", finished, "-o", kept)
     assert proc.returncode == 0, proc.stderr
-    assert sorted(p.name for p in kept.iterdir()) == sorted([*ARCHIVED_TABLES, PROFILE_CSV])
+    assert sorted(p.name for p in kept.iterdir()) == \
+        sorted([*ARCHIVED_TABLES, PROFILE_CSV, "tables.sha256.json"])
+    # The archive is one set: its manifest lists every file it keeps.
+    from wadsim.fileio import check_manifest
+
+    assert check_manifest(kept / "tables.sha256.json") == \
+        sorted([*ARCHIVED_TABLES, PROFILE_CSV])
     wadsim.report([finished], tmp_path / "from_run")
     wadsim.report([kept], tmp_path / "from_archive")
     for name in ("fits.csv", "curves.csv"):

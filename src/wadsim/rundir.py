@@ -658,8 +658,9 @@ class RunDir:
         if tables and self.is_built() and \
                 RECORD_DIGEST in json.loads(self.record_file.read_text() or "{}"):
             raise FileFormatError(f"{self.path} holds {tables[0]} without the manifest "
-                                  f"of its set ({manifest.name}): the write that made it did "
-                                  "not finish; analyse the run again")
+                                  f"of its set ({manifest.name}): a write that did not finish, "
+                                  "or tables picked by hand; analyse the run again, or keep "
+                                  "a run's tables with `wadsim archive`")
 
     def read_table(self, name: str) -> pd.DataFrame:
         path = self.table(name)
