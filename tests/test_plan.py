@@ -14,6 +14,9 @@ from wadsim.protocol.onset import MEASURED_ONSET_CONTACTS
 from wadsim.scene import Scene
 from wadsim.study.plan import LC_RANDOM_CONTACT_RATIO, best, plan, run_steps
 
+#: Fibre per L_p of the planned test wads (the paper's is 1500): enough that the densest
+#: frame leaves the punches more than a pressed fibre apart (with 60, 0.62 d: refused).
+FIBRE_PER_LP = 150
 BASE = Scene.preset("smoke").with_settings(["protocol_check=false", "n_frames=4",
                                            "relax_steps=2000", "compaction_relax_steps=500"])
 
@@ -58,7 +61,7 @@ def test_the_fair_estimate_is_within_the_spread_of_its_committed_runs(settings, 
 
 
 def test_plan_rows_follow_the_dimensionless_groups():
-    table = plan(1e9, BASE, [8, 12], fibre_per_lp=60, reference_over_onset=1.2)
+    table = plan(1e9, BASE, [8, 12], fibre_per_lp=FIBRE_PER_LP, reference_over_onset=1.2)
     n_hi = MEASURED_ONSET_CONTACTS[1]
     for _, row in table.iterrows():
         assert row["box_side"] == 5 * row["persistence_length"]
@@ -76,19 +79,19 @@ def test_plan_rows_follow_the_dimensionless_groups():
 
 def test_fibres_too_short_for_a_loaded_reference_are_marked_not_run():
     # L_p = 2 d: fibres of ~8 d would need ρ0 above the densest a scene allows.
-    (row,) = plan(1e9, BASE, [2], fibre_per_lp=60).to_dict("records")
+    (row,) = plan(1e9, BASE, [2], fibre_per_lp=FIBRE_PER_LP).to_dict("records")
     assert not row["feasible"] and not row["fits_budget"]
     assert "reference_density" in row["note"] and math.isnan(row["study_core_hours"])
 
 
 def test_best_is_the_longest_segments_within_budget():
-    table = plan(1e9, BASE, [8, 12], fibre_per_lp=60)
+    table = plan(1e9, BASE, [8, 12], fibre_per_lp=FIBRE_PER_LP)
     assert table["study_core_hours"].iloc[1] > table["study_core_hours"].iloc[0]
     between = float(table["study_core_hours"].mean())
-    tight = plan(between, BASE, [8, 12], fibre_per_lp=60)
+    tight = plan(between, BASE, [8, 12], fibre_per_lp=FIBRE_PER_LP)
     assert tight["fits_budget"].tolist() == [True, False]
     assert best(tight)["persistence_length"] == 8
-    assert best(plan(1e-9, BASE, [8], fibre_per_lp=60)) is None
+    assert best(plan(1e-9, BASE, [8], fibre_per_lp=FIBRE_PER_LP)) is None
     with pytest.raises(InputError, match="budget_core_hours"):
         plan(0, BASE, [8])
 
@@ -96,7 +99,7 @@ def test_best_is_the_longest_segments_within_budget():
 def test_the_proposed_keys_build_a_scene_squeezed_affinely():
     from wadsim.study.plan import scene_settings
 
-    (row,) = plan(1e9, BASE, [12], fibre_per_lp=60).to_dict("records")
+    (row,) = plan(1e9, BASE, [12], fibre_per_lp=FIBRE_PER_LP).to_dict("records")
     settings = scene_settings(row, reference_over_onset=1.5)
     scene = BASE.with_settings(settings + [f"onset_density={row['onset_density']!r}"])
     assert scene.protocol.compaction_drive == "affine"

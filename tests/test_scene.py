@@ -401,3 +401,30 @@ def test_scenes_that_cannot_run_are_refused_at_build(tmp_path, settings, message
         with pytest.raises(InputError, match=re.escape(message)):
             build(Scene.preset("smoke").with_settings(settings), tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def test_punches_closer_than_a_pressed_fibre_allows_are_refused(tmp_path):
+    """One fibre of b = d/2 pressed between the punches: a gap of 0.9 d is a Hertz squeeze
+    (tests/test_punch_energy.py), 0.3 d would overlap each punch by 0.35 d, deeper than the
+    overlap guard lets a sound run go (0.5·(d − b/√2) = 0.32 d): refused at build."""
+    from wadsim.fibres.wad import Wad
+    from wadsim.protocol.parameters import min_gap
+
+    assert min_gap(0.5) == pytest.approx(1 - (1 - 0.5 / np.sqrt(2)), rel=1e-12)
+    n, b, side = 19, 0.5, 10.0
+    x = 0.5 + np.arange(n) * b
+    wad = Wad.from_fibres([np.column_stack([x, np.full(n, side / 2), np.full(n, 0.5)])],
+                          box=[side, side, 1.0], bead_spacing=b)
+    length = (n - 1) * b
+
+    def scene(final_gap):
+        return Scene().with_settings([
+            "persistence_length=10", f"box_side={side}", f"total_length={length}",
+            f"bead_spacing={b}", f"reference_density={length / (side**2 * 0.98)}",
+            f"generation_density={length / (side**2 * 1.3)}",
+            f"compaction_ratio={0.98 / final_gap}", "n_frames=3", "n_compaction_frames=1"])
+
+    build(scene(0.9), tmp_path / "squeeze", wad=wad)
+    with pytest.raises(InputError, match="below 0.354 d"):
+        build(scene(0.3), tmp_path / "through", wad=wad)
+    assert not (tmp_path / "through").exists()

@@ -212,7 +212,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
     top_start = float(wad.positions[:, 2].max()) + 0.5 + PUNCH_CLEARANCE
     total_length = wad.total_length
     frames = schedule(total_length, side, top_start, g.reference_density, scene.protocol,
-                      coeffs.timestep)
+                      coeffs.timestep, g.bead_spacing)
     energy_floor = initial_energy(wad, coeffs) + 0.4 * wall_stiffness(coeffs) * \
         ENERGY_ALLOWANCE_OVERLAP**2.5 + affine_energy_bound(frames, coeffs, wad.n_beads,
                                                            wad.n_fibres)

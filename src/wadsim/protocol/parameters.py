@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from ..errors import InputError
+from ..lammps.deck import max_overlap
 from ..validation import check_choice, check_int, check_range
 
 REFERENCES = ("unrelaxed", "relaxed")
@@ -314,9 +315,6 @@ MAX_RUN_STEPS = 2**31 - 1
 #: The most frames a schedule may have: each is a block of the deck and a pair of
 #: snapshots; more is a typo (n_cycles = 100 with cycle_frames = 1000 is 200,000 frames).
 MAX_FRAMES = 5000
-#: The narrowest punch gap a schedule may reach [d]: below one fibre diameter no fibre
-#: fits between the punches, and the run blows up.
-MIN_GAP = 1.0
 
 
 def _steps(duration: float, timestep: float) -> int:
@@ -377,8 +375,16 @@ def gap_for_density(total_length: float, side: float, density: float) -> float:
     return total_length / (density * side * side)
 
 
+def min_gap(bead_spacing: float) -> float:
+    """The narrowest punch gap a schedule may reach [d]: one fibre diameter less twice
+    the deepest overlap a sound run may reach (:func:`wadsim.lammps.deck.max_overlap`),
+    the gap at which a lone fibre pressed between the punches trips the overlap guard."""
+    return 1.0 - 2.0 * max_overlap(bead_spacing)
+
+
 def schedule(total_length: float, side: float, start_gap: float, reference_density: float,
-             protocol: ProtocolParameters, timestep: float) -> list[Frame]:
+             protocol: ProtocolParameters, timestep: float,
+             bead_spacing: float = 1.0) -> list[Frame]:
     """Frames from the start gap down to ρ_max (see the module docstring)."""
     rho_start = total_length / (side * side * start_gap)
     rho0 = reference_density
@@ -395,11 +401,13 @@ def schedule(total_length: float, side: float, start_gap: float, reference_densi
                          "n_frames + 2 x n_cycles x cycle_frames), more than "
                          f"{MAX_FRAMES:,}: lower n_cycles or cycle_frames")
     gap_max = gap_for_density(total_length, side, rho_max)
-    if gap_max < MIN_GAP:
+    if gap_max < min_gap(bead_spacing):
         raise InputError(f"compaction_ratio {protocol.compaction_ratio:g} brings the punches "
-                         f"to {gap_max:.3g} d apart at rho_max, less than one fibre diameter "
-                         f"({MIN_GAP:g} d): no fibre fits; lower compaction_ratio or "
-                         "reference_density, or give the wad more room (box_side)")
+                         f"to {gap_max:.3g} d apart at rho_max, below "
+                         f"{min_gap(bead_spacing):.3g} d: a fibre pressed between them would "
+                         "overlap each punch deeper than a sound run may (the run would "
+                         "stop as blown up); lower compaction_ratio or reference_density, "
+                         "or give the wad more room (box_side)")
     before = np.geomspace(rho_start, rho0, protocol.n_compaction_frames + 2)[1:-1]
     after = np.geomspace(rho0, rho_max, protocol.n_frames)
     frames = []

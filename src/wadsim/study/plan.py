@@ -76,7 +76,7 @@ def run_steps(scene: Scene, fraction: float | None = None) -> int:
     coeffs = calibrate(g.bead_spacing, scene.model)
     top = g.height + 0.5 + PUNCH_CLEARANCE
     frames = schedule(g.total_length, g.box_side, top, g.reference_density, scene.protocol,
-                      coeffs.timestep)
+                      coeffs.timestep, g.bead_spacing)
     deck = compression_deck(scene.protocol, coeffs, g.box_side, top, g.total_length, frames,
                             energy_floor=0.0)
     return expected_steps(frames, deck.total_steps,
