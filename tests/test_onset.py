@@ -206,6 +206,7 @@ TINY = Scene.preset("smoke").with_settings([
     "onset_density=0.1", "protocol_check=false"])
 
 
+@pytest.mark.lammps
 @pytest.mark.slow
 def test_build_measures_the_onset_it_needs(tmp_path):
     unresolved = TINY.without_onset()
@@ -231,6 +232,7 @@ def test_build_measures_the_onset_it_needs(tmp_path):
     assert RunDir(out).record().onset == {"density": 0.1, "source": "given"}
 
 
+@pytest.mark.lammps
 @pytest.mark.slow
 def test_the_onset_scan_agrees_with_the_full_run(smoke_run, tmp_path):
     """The scan of the smoke wad against the transmission curve of the smoke preset's own
