@@ -197,11 +197,18 @@ def breakpoint_test(points: pd.DataFrame, alpha: float = ALPHA) -> dict:
         return out
     out["bic_line"] = _bic(np.sum((y - np.polyval(np.polyfit(x, y, 1), x)) ** 2), n, 2)
     out["bic_quadratic"] = _bic(np.sum((y - np.polyval(np.polyfit(x, y, 2), x)) ** 2), n, 3)
-    with warnings.catch_warnings(), np.errstate(all="ignore"):
-        warnings.simplefilter("ignore")
-        fit = piecewise_regression.Fit(x, y, n_breakpoints=1, verbose=False,
-                                       n_boot=BOOTSTRAP_RESTARTS)
-        result = fit.get_results()
+    # Its bootstrap restarts draw from numpy's global generator: seeded here (and the
+    # caller's state put back) so that a report is the same every time it is drawn.
+    state = np.random.get_state()
+    try:
+        np.random.seed(0)
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            fit = piecewise_regression.Fit(x, y, n_breakpoints=1, verbose=False,
+                                           n_boot=BOOTSTRAP_RESTARTS)
+            result = fit.get_results()
+    finally:
+        np.random.set_state(state)
     out["davies_p"] = float(result["davies"])
     if result["converged"] and result["estimates"]:
         est = result["estimates"]
