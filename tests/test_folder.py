@@ -109,7 +109,6 @@ def test_a_run_kept_as_its_tables_can_be_reported_but_not_changed(finished, tmp_
 def test_archive_keeps_what_report_reads_and_only_a_finished_run(finished, tmp_path):
     """`wadsim archive` is the kept-as-tables folder above made by a command: the report
     of the archive is the report of the run, byte for byte in its fits and curves."""
-    from wadsim.analysis.profile import profile_table
     from wadsim.archive import ARCHIVED_TABLES, PROFILE_CSV
 
     kept = tmp_path / "kept"
