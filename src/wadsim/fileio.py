@@ -116,7 +116,7 @@ def check_manifest(manifest: str | os.PathLike) -> list[str]:
     for name, digest in sorted(listed.items()):
         path = manifest.parent / name
         try:
-            ok = hashlib.sha256(path.read_bytes()).hexdigest() == digest
+            ok = file_digest(path) == digest
         except OSError:
             ok = False
         if not ok:
