@@ -26,7 +26,7 @@ from wadsim.study.attribution import attribution
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("-o", "--out", required=True, help="folder for the tables and figure")
+    parser.add_argument("-o", "--output", "--out", required=True, help="folder for the tables and figure")
     parser.add_argument("--condition", nargs="+", action="append", required=True,
                         metavar=("NAME", "RUN"),
                         help="a condition's name, then its run folders (repeatable)")
@@ -41,7 +41,7 @@ def main() -> int:
             return 2
         conditions[name] = runs
     try:
-        table = attribution(conditions, args.out, baseline=args.baseline, scale=args.scale)
+        table = attribution(conditions, args.output, baseline=args.baseline, scale=args.scale)
     except WadsimError as exc:
         print(f"attribution: {exc}", file=sys.stderr)
         return 2

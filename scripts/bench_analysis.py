@@ -12,7 +12,7 @@ phantoms would and a frame holds more, deeper bead contacts than a relaxed netwo
 same density does — an upper bound on the work per frame. The contacts dump is written
 from the frame's own Hertz forces in LAMMPS' format.
 
-    python scripts/bench_analysis.py [--out bench_results/bench_analysis.csv]
+    python scripts/bench_analysis.py [-o bench_results/bench_analysis.csv]
 """
 
 from __future__ import annotations
@@ -93,7 +93,7 @@ def main() -> None:
     parser.add_argument("--density", type=float, default=0.03,
                         help="ρ·d² the generated wads are squeezed to (default 0.03)")
     parser.add_argument("--bead-spacing", type=float, default=0.5)
-    parser.add_argument("--out", type=Path, default=Path("bench_results/bench_analysis.csv"))
+    parser.add_argument("-o", "--output", "--out", type=Path, default=Path("bench_results/bench_analysis.csv"))
     args = parser.parse_args()
     rows = []
     for n in args.sizes:
@@ -105,7 +105,7 @@ def main() -> None:
                      **json.loads(out.stdout.splitlines()[-1])})
     table = pd.DataFrame(rows)
     table["under_5s"] = table["frame_s"] < 5
-    report(table, args.out)
+    report(table, args.output)
 
 if __name__ == "__main__":
     main()

@@ -62,7 +62,7 @@ def main() -> None:
     parser.add_argument("--mu", type=float, nargs="+", default=[0.0, 0.1, 0.3])
     parser.add_argument("--compaction", type=float, default=1.5)
     parser.add_argument("--same-timestep", action="store_true")
-    parser.add_argument("--out", type=Path, default=Path("bench_results/bench_friction.csv"))
+    parser.add_argument("-o", "--output", "--out", type=Path, default=Path("bench_results/bench_friction.csv"))
     args = parser.parse_args()
     base = Scene.preset("smoke").with_settings([f"compaction_ratio={args.compaction!r}",
                                                 "protocol_check=false"])
@@ -84,7 +84,7 @@ def main() -> None:
     plain = table[(table["mu"] == 0)].iloc[0]
     table["cost_per_step_ratio"] = plain["atom_steps_per_s"] / table["atom_steps_per_s"]
     table["run_cost_ratio"] = table["lammps_s"] / plain["lammps_s"]
-    report(table, args.out)
+    report(table, args.output)
 
 
 if __name__ == "__main__":

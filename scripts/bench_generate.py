@@ -3,7 +3,7 @@
 Target (issue 3): 200k beads in under 60 s on the project's 2-core machine. Each size runs
 in a fresh process so that peak memory (ru_maxrss) belongs to that size alone.
 
-    python scripts/bench_generate.py [--out bench_results/bench_generate.csv]
+    python scripts/bench_generate.py [-o bench_results/bench_generate.csv]
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 50_000, 200_000])
     parser.add_argument("--persistence-length", type=float, default=50.0)
     parser.add_argument("--bead-spacing", type=float, default=0.5)
-    parser.add_argument("--out", type=Path, default=Path("bench_results/bench_generate.csv"))
+    parser.add_argument("-o", "--output", "--out", type=Path, default=Path("bench_results/bench_generate.csv"))
     args = parser.parse_args()
     rows = []
     for n in args.sizes:
@@ -49,7 +49,7 @@ def main() -> None:
                      "bead_spacing": args.bead_spacing, **json.loads(out.stdout)})
     table = pd.DataFrame(rows)
     table["under_60s"] = table["wall_s"] < 60
-    report(table, args.out)
+    report(table, args.output)
 
 if __name__ == "__main__":
     main()

@@ -4,10 +4,10 @@ scene and seed (``wadsim onset``), and the onset in contacts per fibre.
 Scenes are the smoke wad (L_p 10 d, box 20 d, 800 d of fibre, b = d) and the same model and
 protocol with longer fibres: a 40 d box at L_p 10 and 20 d, and a 100 d box at L_p 20 d
 (a mat, generated at two densities).
-Each scan is a resumable run folder (``OUT/<scene>/seed_<n>``), so the benchmark can be
+Each scan is a resumable run folder (``WORKDIR/<scene>/seed_<n>``), so the benchmark can be
 stopped and started again; a complete scan is read, not run again.
 
-    python scripts/bench_onset.py -o OUT [--scenes smoke lp20_box40] [--out CSV]
+    python scripts/bench_onset.py --workdir WORKDIR [--scenes smoke lp20_box40] [-o CSV]
 """
 
 from __future__ import annotations
@@ -39,27 +39,30 @@ SCENES = {
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("-o", "--output", type=Path, required=True, help="folder of the scans")
+    parser.add_argument("--workdir", type=Path, required=True,
+                        help="folder of the scans (resumable run folders)")
     parser.add_argument("--scenes", nargs="+", choices=list(SCENES), default=list(SCENES))
-    parser.add_argument("--out", type=Path, default=Path("docs/bench/onset/onset_sizes.csv"))
+    parser.add_argument("-o", "--output", "--out", type=Path,
+                        default=Path("docs/bench/onset/onset_sizes.csv"),
+                        help="CSV of the onsets (default: %(default)s)")
     args = parser.parse_args()
     tables = []
     try:
         for name in args.scenes:
             settings, seeds = SCENES[name]
             scene = Scene.preset("smoke").with_settings(settings)
-            table = measure_onset(scene, args.output / name, seeds=seeds, ranks=1)
+            table = measure_onset(scene, args.workdir / name, seeds=seeds, ranks=1)
             g = scene.generation
             tables.append(table.assign(
                 scene=name, persistence_length=g.persistence_length, box_side=g.box_side,
                 total_length=g.total_length, generation_density=g.generation_density,
-                run=[str(Path(r).relative_to(args.output)) for r in table["run"]]))
+                run=[str(Path(r).relative_to(args.workdir)) for r in table["run"]]))
     except WadsimError as exc:
         print(f"bench_onset: {exc}", file=sys.stderr)
         return 2
     front = ["scene", "persistence_length", "box_side", "total_length", "generation_density"]
     table = pd.concat(tables, ignore_index=True)
-    report(table[front + [c for c in table.columns if c not in front]], args.out)
+    report(table[front + [c for c in table.columns if c not in front]], args.output)
     return 0
 
 

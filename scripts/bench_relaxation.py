@@ -579,7 +579,7 @@ def plot_creep(out: Path, folder: Path) -> Path:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("-o", "--out", type=Path, required=True)
+    parser.add_argument("-o", "--output", "--out", type=Path, required=True)
     parser.add_argument("--scene", choices=("segment", "wad", "woodpile", "preset",
                                             "study_a"),
                         nargs="+", default=["segment", "wad", "woodpile", "preset"])
@@ -596,7 +596,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     for name in set(METHODS) - set(args.methods):
         del METHODS[name]
-    out = args.out
+    out = args.output
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(args.jobs) as pool:

@@ -135,7 +135,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--ablation", action="store_true",
                         help="also time the wadsim deck without each of its extras")
-    parser.add_argument("--out", type=Path, default=Path("bench_results/bench_throughput.csv"))
+    parser.add_argument("-o", "--output", "--out", type=Path, default=Path("bench_results/bench_throughput.csv"))
     args = parser.parse_args()
     rows = []
     for n in args.sizes:
@@ -183,7 +183,7 @@ def main() -> None:
             print(pd.DataFrame(measured)[["beads", "deck", "ranks", "atom_steps_per_s",
                                           "ratio_to_bare_1rank"]].to_string(index=False),
                   flush=True)
-    report(pd.DataFrame(rows), args.out)
+    report(pd.DataFrame(rows), args.output)
 
 
 if __name__ == "__main__":

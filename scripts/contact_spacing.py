@@ -96,7 +96,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("runs", type=Path, nargs="+",
                         help="run folders or archives of one case (results.csv)")
-    parser.add_argument("-o", "--out", type=Path, help="CSV to write (default: none)")
+    parser.add_argument("-o", "--output", "--out", type=Path, help="CSV to write (default: none)")
     args = parser.parse_args(argv)
     try:
         tables = [spacing_table(run) for run in args.runs]
@@ -118,9 +118,9 @@ def main(argv=None) -> int:
               f"  {row.crossing_excess:6.2f}  {row.rho_lcount_d:5.3f}"
               f"  {row.count_excess:12.2f}  {row.repeat_share:7.3f}"
               f"  {row.crossings_over_affine:11.2f}  {row.affine_repeat_share:14.3f}")
-    if args.out:
-        atomic_write_text(args.out, table.to_csv(index=False))
-        print(f"wrote {args.out}")
+    if args.output:
+        atomic_write_text(args.output, table.to_csv(index=False))
+        print(f"wrote {args.output}")
     return 0
 
 

@@ -39,14 +39,16 @@ squashed = Wad(positions=read_atoms_dump(run_dir.snapshot("atoms", int(last["fra
                box=[wad.box[0], wad.box[1], last["h_over_d"]], bead_spacing=wad.bead_spacing,
                centreline=wad.centreline[:0], centreline_fibre=wad.centreline_fibre[:0])
 fig, (ax_wad, ax_last, ax_s, ax_l) = plt.subplots(
-    1, 4, figsize=(19, 4.5), gridspec_kw={"width_ratios": [1, 1, 1.3, 1.3]})
+    1, 4, figsize=(19, 4.8), gridspec_kw={"width_ratios": [0.8, 1.3, 1.3, 1.3]})
 plot_wad(wad, ax=ax_wad, projection="xz")
-ax_wad.set_title("generated: " + ax_wad.get_title())
+ax_wad.set_title(f"generated, ρ·d² = {wad.density:.3g}\n{wad.n_fibres} fibres, "
+                 f"{wad.n_beads} beads", fontsize=10)
+# The squashed wad at its own height (on the generated wad's scale it would fill a
+# tenth of its panel): the title says how far it was squeezed.
 plot_wad(squashed, ax=ax_last, projection="xz")
-ax_last.set_ylim(ax_wad.get_ylim())
-ax_last.set_title(f"frame {int(last['frame'])}: " + ax_last.get_title())
+ax_last.set_title(f"frame {int(last['frame'])}, ρ·d² = {last['rho_d2']:.3g}\n"
+                  f"h = {wad.box[2]:.3g} d → {last['h_over_d']:.3g} d", fontsize=10)
 plot_stress(results, ax=ax_s)
-ax_s.set_title("hollow: frame not settled")
 plot_segment_length(results, ax=ax_l)
 fig.tight_layout()
 fig.savefig(out / "compression.png", dpi=120)

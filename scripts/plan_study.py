@@ -10,7 +10,7 @@ It prints the table, writes it as CSV, and names the candidate with the longest
 segments at ρ0 that fits the budget, with the ``--set`` keys to build it.
 
     python scripts/plan_study.py --budget-core-hours 100 [--preset small]
-        [--set protocol_check=true] [--lp 10 20 40 80] [--out plan.csv]
+        [--set protocol_check=true] [--lp 10 20 40 80] [-o plan.csv]
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def main() -> int:
     parser.add_argument("--memory-gib", type=float, help="memory of the machine to fit")
     parser.add_argument("--max-volume-fraction", type=float, default=0.5,
                         help="densest state to compress to (0.37 for b = d: docs/limits.md)")
-    parser.add_argument("--out", type=Path, default=Path("plan_study.csv"))
+    parser.add_argument("-o", "--output", "--out", type=Path, default=Path("plan_study.csv"))
     args = parser.parse_args()
     try:
         base = Scene.preset(args.preset).with_settings(args.set)
@@ -54,7 +54,7 @@ def main() -> int:
     except WadsimError as exc:
         print(f"plan_study: error: {exc}", file=sys.stderr)
         return 2
-    report(table, args.out)
+    report(table, args.output)
     row = best(table)
     if row is None:
         print(f"no candidate fits {args.budget_core_hours:g} core-hours: the cheapest "

@@ -23,7 +23,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("run", type=Path, help="run folder (with frames/atoms.*.dump)")
     parser.add_argument("--slabs", type=int, default=10, help="slabs of the gap (default 10)")
-    parser.add_argument("-o", "--out", type=Path, help="CSV to write (default: none)")
+    parser.add_argument("-o", "--output", "--out", type=Path, help="CSV to write (default: none)")
     args = parser.parse_args(argv)
     try:
         if args.slabs < 1:
@@ -37,9 +37,9 @@ def main(argv=None) -> int:
         first = rows.iloc[0]
         print(f"{k:5d}  {first['rho_d2']:.4f}  {first['zcm_over_h']:.3f}  "
               + " ".join(f"{v:4.2f}" for v in rows["rho_slab_over_mean"]))
-    if args.out:
-        atomic_write_text(args.out, table.to_csv(index=False))
-        print(f"wrote {args.out}")
+    if args.output:
+        atomic_write_text(args.output, table.to_csv(index=False))
+        print(f"wrote {args.output}")
     return 0
 
 

@@ -41,7 +41,7 @@ def folder(out: Path, mu: float, seed: int) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("-o", "--out", type=Path, required=True)
+    parser.add_argument("-o", "--output", "--out", type=Path, required=True)
     parser.add_argument("--mu", type=float, nargs="+", default=[0.0, 0.1, 0.3])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--compaction", type=float, default=1.5, help="rho_max / rho0")
@@ -55,18 +55,18 @@ def main(argv: list[str] | None = None) -> int:
         for mu, seed in runs:
             start = time.perf_counter()
             try:
-                run(folder(args.out, mu, seed), scene(mu, seed, args), quiet=True)
+                run(folder(args.output, mu, seed), scene(mu, seed, args), quiet=True)
             except WadsimError as exc:
                 print(f"mu {mu:g} seed {seed}: {exc}", file=sys.stderr, flush=True)
                 continue
             print(f"mu {mu:g} seed {seed}: {time.perf_counter() - start:.0f} s", flush=True)
-    done = [folder(args.out, mu, seed) for mu, seed in runs
-            if (folder(args.out, mu, seed) / "results.csv").is_file()]
+    done = [folder(args.output, mu, seed) for mu, seed in runs
+            if (folder(args.output, mu, seed) / "results.csv").is_file()]
     if not done:
         print("no complete run to report", file=sys.stderr)
         return 1
-    report(done, args.out / "report")
-    print((args.out / "report" / SUMMARY_TXT).read_text())
+    report(done, args.output / "report")
+    print((args.output / "report" / SUMMARY_TXT).read_text())
     return 0
 
 

@@ -147,6 +147,15 @@ TINY = SMOKE.with_settings(["box_side=12.0", "total_length=300.0", "onset_densit
                             "n_compaction_frames=1", "compaction_ratio=2.0"])
 
 
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """The TINY scene run once (build, LAMMPS on one rank, analysis) for the tests that
+    compare other runs of it against it."""
+    out = tmp_path_factory.mktemp("tiny") / "serial"
+    run(out, TINY, quiet=True)
+    return out
+
+
 def _punch_stresses_from_snapshots(out):
     """S_top, S_bottom of every recorded frame recomputed from its atom snapshot: each bead
     within d/2 of a punch pushes with the Hertz law of a sphere of radius R = d/2 on a
@@ -164,9 +173,9 @@ def _punch_stresses_from_snapshots(out):
     return np.array(top), np.array(bottom)
 
 
-def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path, mpiexec, lmp_exe):
-    run(tmp_path / "serial", TINY, quiet=True)
-    serial = RunDir(tmp_path / "serial").frames()
+def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path, mpiexec, lmp_exe,
+                                                                     tiny_run):
+    serial = RunDir(tiny_run).frames()
     mpi_out = tmp_path / "mpi"
     # Frames, checkpoints and reloads, and the analysis with its check against LAMMPS'
     # pair dump (under MPI each pair must be listed once) all run on two ranks.
@@ -181,7 +190,7 @@ def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path,
     # networks): what MPI can break outright is the sum over ranks. Each punch's stress
     # must be the Hertz force of the beads touching it in the frame's snapshot, on two
     # ranks as on one (a force summed on one rank only would miss the other's beads).
-    for out, frames in ((tmp_path / "serial", serial), (mpi_out, table)):
+    for out, frames in ((tiny_run, serial), (mpi_out, table)):
         top, bottom = _punch_stresses_from_snapshots(out)
         assert top[-1] > 0 and bottom[-1] > 0
         np.testing.assert_allclose(frames["S_top_over_Ef"], top, rtol=1e-9, atol=1e-15)
@@ -195,11 +204,10 @@ def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path,
         assert (again / name).read_bytes() == (mpi_out / name).read_bytes()
 
 
-def test_atom_snapshots_end_at_the_punch_and_carry_forces_on_request(tmp_path):
+def test_atom_snapshots_end_at_the_punch_and_carry_forces_on_request(tmp_path, tiny_run):
     from wadsim.lammps.dumps import read_atoms_dump
 
-    plain, forced = tmp_path / "plain", tmp_path / "forces"
-    run(plain, TINY, quiet=True, analyse=False)
+    plain, forced = tiny_run, tmp_path / "forces"
     run(forced, TINY.with_settings(["dump_forces=true"]), quiet=True, analyse=False)
     # Writing snapshots touches no state: the run is the same to the last bit.
     for name in (compression.FRAMES_FILE, deckmod.THERMO_FILE):

@@ -28,6 +28,15 @@ def test_the_scene_key_table_is_generated_from_the_scene():
     assert keys == set(Scene().to_flat()) == {row["key"] for row in key_table()}
 
 
+def test_the_command_line_reference_is_rendered_from_the_parser():
+    from wadsim.cli import reference_markdown
+
+    text = (ROOT / "docs" / "cli.md").read_text()
+    begin, end = "<!-- cli:begin -->\n", "<!-- cli:end -->"
+    # Regenerate with: python -c "from wadsim.cli import reference_markdown as r; print(r())"
+    assert text[text.index(begin) + len(begin):text.index(end)] == reference_markdown()
+
+
 def test_the_code_map_lists_every_module_and_only_modules_that_exist():
     """docs/code.md names every module of the package once it exists, and no other."""
     package = ROOT / "src" / "wadsim"

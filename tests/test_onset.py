@@ -241,7 +241,11 @@ def test_the_onset_scan_agrees_with_the_full_run(smoke_run, tmp_path):
     spacing of the coarser of the two, the full run's, or the onset is not a property of
     the wad."""
     scene = RunDir(smoke_run).scene()
-    table = measure_onset(scene, tmp_path / "scan")
+    # The scan ends at 0.25, above the full run's onset (0.13-0.15) by more than two of
+    # its frame spacings: its denser frames cost the most, and leaving them out could
+    # only lower the onset if one of them lost load again, which the comparison with the
+    # full run's frames (to 0.39) would show.
+    table = measure_onset(scene, tmp_path / "scan", max_density=0.25)
     scan = float(table["onset_density"].iloc[0])
     frames = RunDir(smoke_run).frames()
     frames = frames.assign(transmission=transmission(frames))

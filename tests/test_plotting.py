@@ -112,3 +112,58 @@ def test_delta_stress_figure_draws_what_the_law_fits():
     marks = {ln.get_label(): ln.get_xdata()[0] for ln in ax.lines
              if str(ln.get_label()).startswith(("$\\rho_0$", "load-bearing onset"))}
     assert sorted(marks.values()) == [0.07, 0.1]
+
+
+def _results(rho, settled):
+    import pandas as pd
+
+    rho = np.asarray(rho, float)
+    return pd.DataFrame({"rho_d2": rho, "stage": ["reference"] + ["compression"] * (len(rho) - 1),
+                         "settled": settled, "S_top_over_Ef": 1e-6 * (rho / rho[0]) ** 2,
+                         "S_bottom_over_Ef": 1e-6 * (rho / rho[0]) ** 2,
+                         "lc_over_d": 5.0 * (rho / rho[0]) ** -0.6,
+                         "lc_geom_over_d": 4.8 * (rho / rho[0]) ** -0.6})
+
+
+def test_rho0_is_drawn_apart_from_the_slope_guides_and_hollow_is_named():
+    from wadsim.study.plotting import plot_segment_length
+
+    ax = plot_segment_length(_results([0.2, 0.25, 0.3, 0.4], [False, True, True, True]))
+    styles = {line.get_label(): (line.get_linestyle(), line.get_color())
+              for line in ax.lines if not line.get_label().startswith("_")}
+    guides = {styles["slope -1"], styles["slope -0.5"]}
+    # ρ0 is neither guide's style: a reader cannot take one for the other.
+    assert styles[r"$\rho_0$"] not in guides and styles[r"$\rho_0$"][0] == "-"
+    labels = ax.get_legend().get_texts()
+    assert "frame not settled" in [t.get_text() for t in labels]
+
+
+@pytest.mark.parametrize("rho", [[0.05, 0.1, 0.2, 0.4], [0.2, 0.25, 0.3, 0.4]])
+def test_log_ticks_over_less_than_two_decades_are_plain_and_not_crowded(rho):
+    from matplotlib.ticker import NullFormatter
+
+    from wadsim.study.plotting import plot_stress
+
+    ax = plot_stress(_results(rho, True))
+    ax.figure.canvas.draw()
+    lo, hi = ax.get_xlim()
+    shown = [(t.get_position()[0], t.get_text()) for t in ax.get_xticklabels()
+             if t.get_text() and lo <= t.get_position()[0] <= hi]
+    # Two to five labels, each a plain number (no 10^k) that is its own position.
+    assert 2 <= len(shown) <= 5, shown
+    assert all(float(text) == pytest.approx(x) for x, text in shown)
+    # In display space, no two labels within a label's width of each other.
+    boxes = sorted((t.get_window_extent() for t in ax.get_xticklabels() if t.get_text()
+                    and lo <= t.get_position()[0] <= hi), key=lambda b: b.x0)
+    assert all(a.x1 < b.x0 for a, b in zip(boxes, boxes[1:]))
+    assert isinstance(ax.xaxis.get_minor_formatter(), NullFormatter)
+
+
+def test_case_labels_keep_four_digits_of_a_measured_value():
+    from wadsim.study.report import _case_labels
+
+    base = {"seed": 1, "reference": "unrelaxed", "reference_density": 0.2775,
+            "persistence_length": 10.0, "bead_spacing": 1.0}
+    labels = _case_labels([{**base, "onset_density": 0.184997211355817},
+                           {**base, "onset_density": 0.1308}])
+    assert labels[0].endswith("onset_density = 0.185") and len(labels[0]) < 60

@@ -42,6 +42,15 @@ def test_unknown_key_suggests_the_closest():
         Scene().with_settings(["persistance_length=5"])
 
 
+def test_an_unknown_key_error_is_short_and_points_at_the_table():
+    # Fifty key names on one line were the old message; now the table's page is named.
+    with pytest.raises(InputError) as caught:
+        Scene().with_settings(["relax=1"])
+    message = str(caught.value)
+    assert "did you mean 'relaxation'?" in message and "docs/keys.md" in message
+    assert len(message) < 150 and "wall_friction" not in message
+
+
 def test_bad_values_and_files_are_one_line_errors(tmp_path):
     with pytest.raises(InputError, match="reference must be one of 'unrelaxed', 'relaxed'"):
         Scene().with_settings(['reference="half"'])
@@ -428,3 +437,20 @@ def test_punches_closer_than_a_pressed_fibre_allows_are_refused(tmp_path):
     with pytest.raises(InputError, match="below 0.354 d"):
         build(scene(0.3), tmp_path / "through", wad=wad)
     assert not (tmp_path / "through").exists()
+
+
+def test_bond_damping_is_derived_where_a_viscous_hold_meets_b_below_d():
+    # The smoke preset holds each frame a second time with viscous drag (protocol_check):
+    # at b = d/2 that hold grew the chains' zig-zag until the guard stopped seed 3, and
+    # ζ = 0.05 ran it through (docs/limits.md); at b = d the preset keeps none.
+    smoke = Scene.preset("smoke")
+    assert smoke.model.bond_damping is None
+    assert smoke.resolved_model().bond_damping == 0.0
+    half = smoke.with_settings(["bead_spacing=0.5"])
+    assert half.resolved_model().bond_damping == pytest.approx(0.05)
+    # Without a viscous hold nothing derives it; a value given is kept, 0 included.
+    cundall = half.with_settings(["protocol_check=false"])
+    assert cundall.resolved_model().bond_damping == 0.0
+    assert half.with_settings(["bond_damping=0"]).resolved_model().bond_damping == 0.0
+    # Kept unset in the scene: back at b = d it derives 0 again.
+    assert half.with_settings(["bead_spacing=1.0"]).resolved_model().bond_damping == 0.0

@@ -205,7 +205,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
                          f"bead_spacing {g.bead_spacing:g}")
     if wad.n_beads == 0:
         raise InputError("the wad has no fibre: raise total_length")
-    coeffs = calibrate(g.bead_spacing, scene.model)
+    coeffs = calibrate(g.bead_spacing, scene.resolved_model())
     _warn_about_timestep(coeffs)
     check_spin_drag(scene.protocol, coeffs.timestep)
     side = float(wad.box[0])

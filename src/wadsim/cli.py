@@ -1,9 +1,7 @@
 """Command line: ``python -m wadsim SUBCOMMAND``.
 
-Exit codes: 0 success; 1 a check failed (a required LAMMPS style is missing, a
-verification is not as expected, or the analysis disagrees with LAMMPS' own contact
-forces); 2 bad input, a missing dependency or an unreadable file; 3 a LAMMPS run failed;
-130 interrupted. User errors print one line, no traceback.
+User errors print one line, no traceback, and exit with one of :data:`EXIT_CODES`
+(docs/cli.md is rendered from this parser by :func:`reference_markdown`).
 """
 
 from __future__ import annotations
@@ -27,7 +25,11 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from .lammps.runner import ENV_LMP
 
     external = args.external or bool(os.environ.get(ENV_LMP))
-    text, ok = info(external=external)
+    text, ok = info(external=external, verbose=args.verbose)
+    if args.quiet:          # the verdict, and only the styles that are missing
+        lammps, *styles = text.splitlines()[2:]
+        missing = [line for line in styles if line.endswith("MISSING")]
+        text = "\n".join([lammps + (" with every required style" if ok else ""), *missing])
     print(text)
     if not ok:
         print("wadsim: some required LAMMPS styles are missing (see above)", file=sys.stderr)
@@ -81,7 +83,10 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
     record = build_scene(_scene_from_args(args), args.output, force=args.force,
                          quiet=args.quiet)
-    print(record.summary())
+    if not args.quiet:
+        print(record.summary())
+    if args.verbose:
+        print(_schedule_table(record.frames))
     deck = layout.DECK.name
     print(f"wrote {args.output}/{deck}; run it with: cd {args.output} && lmp -in {deck}")
     return EXIT_OK
@@ -94,13 +99,29 @@ def _cmd_run(args: argparse.Namespace) -> int:
     table = run(args.output, _scene_from_args(args) if given else None,
                 backend=args.backend, ranks=args.ranks, quiet=args.quiet,
                 reference_from=args.reference_from)
-    _print_results(table)
+    _print_results(table, args)
     print(f"frames table written to {args.output}/{layout.FRAMES_TABLE.name}, results to "
           f"{args.output}/{layout.RESULTS.name}")
     return EXIT_OK
 
 
-def _print_results(table) -> None:
+def _schedule_table(frames) -> str:
+    """The frame schedule a build wrote: what ``-v`` adds to build's summary."""
+    import pandas as pd
+
+    rows = [{"frame": f.index, "stage": f.stage, "drive": f.drive, "rho_d2": f.density,
+             "gap_over_d": f.gap, "ramp_steps": f.ramp_steps, "hold_steps_cap": f.hold_steps}
+            for f in frames]
+    return pd.DataFrame(rows).to_string(index=False, float_format=lambda v: f"{v:.4g}")
+
+
+def _print_results(table, args: argparse.Namespace) -> None:
+    """The results table: its main columns, every column with ``-v``, none with ``-q``."""
+    if args.quiet:
+        return
+    if args.verbose:
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        return
     columns = ["frame", "stage", "rho_d2", "S_top_over_Ef", "S_bottom_over_Ef", "settled",
                "hold_end", "n_load_contacts", "lc_over_d", "n_geom_contacts",
                "lc_geom_over_d"]
@@ -122,7 +143,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
                     else args.floor_fraction,
                     verbose=not args.quiet and sys.stderr.isatty(),
                     distributions=args.distributions)
-    _print_results(table)
+    _print_results(table, args)
     beside = [layout.SEGMENTS, layout.CROSSINGS, layout.THRESHOLDS] + \
         ([layout.NONAFFINITY] if args.distributions else [])
     print(f"results written to {args.output}/{layout.RESULTS.name} "
@@ -136,9 +157,10 @@ def _cmd_onset(args: argparse.Namespace) -> int:
     table = measure_onset(_scene_from_args(args), args.output, seeds=args.seeds,
                           max_density=args.max_density, ranks=args.ranks,
                           quiet=args.quiet)
-    print(table.drop(columns=["run"]).to_string(index=False,
-                                                 float_format=lambda v: f"{v:.4g}"))
-    print(onset_summary(table))
+    if not args.quiet:
+        print(table.drop(columns=["run"]).to_string(index=False,
+                                                     float_format=lambda v: f"{v:.4g}"))
+        print(onset_summary(table))
     print(f"onset table written to {args.output}/{ONSET_CSV}, the scans beside it")
     return EXIT_OK
 
@@ -149,7 +171,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
     ranges = [tuple(r) for r in args.experiment_range or []]
     report(args.runs, args.output, experiment=args.experiment, experiment_ranges=ranges,
            include_unsettled=args.include_unsettled, load_bearing_only=args.load_bearing_only)
-    print((Path(args.output) / SUMMARY_TXT).read_text(), end="")
+    if not args.quiet:
+        print((Path(args.output) / SUMMARY_TXT).read_text(), end="")
     cycles = ", the cycles (cycles.csv)" if (Path(args.output) / CYCLES_CSV).is_file() else ""
     print(f"fits, figures{cycles} and the runs used (runs.csv) written to {args.output}")
     return EXIT_OK
@@ -175,13 +198,22 @@ def _add_scene_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m wadsim", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m wadsim",
+        description="Build, run and analyse the compression of a wad of crimped fibres.",
+        epilog="exit codes: " + "; ".join(f"{code} {meaning.split(':')[0].split(' (')[0]}"
+                                          for code, meaning in EXIT_CODES)
+               + ". Every subcommand's options: python -m wadsim SUBCOMMAND --help; all "
+                 "of them in docs/cli.md.")
     parser.add_argument("--version", action="version", version=f"wadsim {__version__}")
     # -q/-v on every subcommand: quiet hides progress bars and the log, verbose shows more.
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("-q", "--quiet", action="store_true",
-                        help="no progress bars, only warnings and errors")
-    common.add_argument("-v", "--verbose", action="store_true", help="log more detail")
+                        help="no progress bars, summaries or tables: only where the output "
+                             "went, warnings and errors")
+    common.add_argument("-v", "--verbose", action="store_true",
+                        help="more detail: build's frame schedule, every column of a "
+                             "results table, info's package versions, debug log lines")
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", parents=[common],
                           help="versions, and a check of every LAMMPS style wadsim needs")
@@ -276,6 +308,54 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_CODES = ((EXIT_OK, "success"),
+              (EXIT_MISSING, "a check failed: a required LAMMPS style is missing, a "
+                             "verification is not as expected, or the analysis disagrees with "
+                             "LAMMPS' own contact forces"),
+              (EXIT_BAD_INPUT, "bad input, a missing dependency, an unreadable, truncated or "
+                               "changed file, a folder in use, a full disk"),
+              (EXIT_RUN_FAILED, "a LAMMPS run failed (it blew up: NaN, lost atoms, fibres "
+                                "passing through each other, energy from nowhere)"),
+              (EXIT_INTERRUPTED, "interrupted (Ctrl-C or SIGTERM); a run resumes with "
+                                 "`run -o OUT`"))
+
+
+def reference_markdown() -> str:
+    """Every subcommand, its arguments and the exit codes, as Markdown (docs/cli.md's),
+    rendered from the parser itself so that the page cannot drift from the code."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    helps = {a.dest: a.help for a in sub._choices_actions}
+    common = {"-q", "-v", "-h"}          # every subcommand's; listed once, first
+
+    def row(action) -> str:
+        flags = ", ".join(f"`{f}`" for f in action.option_strings) or f"`{action.dest}`"
+        if action.metavar and action.option_strings:
+            flags += f" `{action.metavar}`"
+        meaning = (action.help or "").replace("|", "\\|")
+        if action.choices and not isinstance(action.choices, dict):
+            meaning += f" (one of {', '.join(map(str, action.choices))})"
+        if action.required and action.option_strings:
+            meaning += " (required)"
+        return f"| {flags} | {meaning} |"
+
+    first = next(iter(sub.choices.values()))
+    lines = ["### Every subcommand", "", "| argument | meaning |", "|---|---|",
+             *(row(a) for a in first._actions if set(a.option_strings) & common - {"-h"}),
+             ""]
+    for name, command in sub.choices.items():
+        lines += [f"### `{name}`", "", f"{helps[name]}.", "", "| argument | meaning |",
+                  "|---|---|"]
+        for action in command._actions:
+            if set(action.option_strings) & common:
+                continue
+            lines.append(row(action))
+        lines.append("")
+    lines += ["### Exit codes", "", "| code | meaning |", "|---|---|",
+              *(f"| {code} | {meaning} |" for code, meaning in EXIT_CODES), ""]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logger = logging.getLogger("wadsim")
@@ -311,6 +391,12 @@ def _dispatch(args: argparse.Namespace) -> int:
         return EXIT_RUN_FAILED
     except RunInterrupted as exc:
         print(f"wadsim: {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except KeyboardInterrupt:
+        # Outside a LAMMPS run (which stops at its next check and says so): tables are
+        # written as whole sets, so an interrupted build or analysis left none half-written.
+        print("wadsim: interrupted; tables are written as whole sets, so none was left "
+              "half-written", file=sys.stderr)
         return EXIT_INTERRUPTED
     except WadsimError as exc:
         print(f"wadsim: error: {exc}", file=sys.stderr)

@@ -14,6 +14,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
+from . import layout
 from .errors import FileFormatError, InputError
 from .presets import PRESETS
 from .fibres.parameters import WAD_KEYS, GenerationParameters, derived_defaults
@@ -44,6 +45,23 @@ EXTENDS_KEY = "extends"
 #: derived value, then applies. No key takes these words as a value.
 NONE_WORDS = ("none", "None", "null")
 
+
+
+#: The bond damping ratio a scene that sets none gets where its chains' zig-zag can grow:
+#: b < d with a viscous hold (``relaxation``, ``ramp_relaxation`` or the protocol check's
+#: second hold). The smoke wad at b = d/2, seed 3, grew it in the check's viscous hold
+#: until the overlap-force guard stopped the run; ζ = 0.05 ran it to the end
+#: (docs/limits.md). At b = d the smoke runs never grew it, and the fair preset, whose
+#: viscous holds at dt = 0.4·b did, sets 0.05 itself (docs/relaxation.md (vi)).
+DERIVED_BOND_DAMPING = 0.05
+
+
+def derived_bond_damping(bead_spacing: float, representation: str, protocol) -> float:
+    """The bond damping ratio of a scene whose ``bond_damping`` is not set."""
+    viscous = (protocol.protocol_check or protocol.relaxation == "viscous"
+               or protocol.ramp_relaxation == "viscous")
+    return DERIVED_BOND_DAMPING if (representation == "bpm" and bead_spacing < 1.0
+                                    and viscous) else 0.0
 
 
 def _fields(cls) -> list[str]:
@@ -104,7 +122,8 @@ class Scene:
                   "model": (ModelParameters, base.model),
                   "protocol": (ProtocolParameters, base.protocol)}
         known = {name for klass, _ in groups.values() for name in _fields(klass)}
-        reject_unknown("scene key", set(flat) - {"rho_max_d2"}, known)
+        reject_unknown("scene key", set(flat) - {"rho_max_d2"}, known,
+                       listed_in=f"docs/keys.md (and in OUT/{layout.SCENE.name} of any run)")
         # A hold given in steps replaces one the base gave in time, and the other way round
         # (a preset's relax_time would otherwise silently win over a user's relax_steps).
         for steps_key, time_key in HOLD_KEYS:
@@ -128,6 +147,15 @@ class Scene:
                                                   if k in _fields(klass)}}
             built[group] = klass(**values)
         return cls(**built)
+
+    def resolved_model(self) -> ModelParameters:
+        """The fibre model as a run uses it: a ``bond_damping`` left unset takes
+        :func:`derived_bond_damping`'s value (kept unset in the scene itself, so that a
+        changed bead spacing or relaxation derives it again)."""
+        if self.model.bond_damping is not None:
+            return self.model
+        return replace(self.model, bond_damping=derived_bond_damping(
+            self.generation.bead_spacing, self.model.representation, self.protocol))
 
     @classmethod
     def preset(cls, name: str) -> "Scene":

@@ -37,11 +37,17 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:
     return value
 
 
-def reject_unknown(kind: str, given, known) -> None:
-    """Raise for keys not in ``known``, suggesting the closest known key."""
+def reject_unknown(kind: str, given, known, listed_in: str | None = None) -> None:
+    """Raise for keys not in ``known``: the closest known keys as suggestions, and where
+    the whole list is (``listed_in``) rather than fifty names on one line."""
     unknown = sorted(set(given) - set(known))
     if unknown:
         key = unknown[0]
-        close = difflib.get_close_matches(key, sorted(known), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise InputError(f"unknown {kind} {key!r}{hint}; known: {', '.join(sorted(known))}")
+        close = difflib.get_close_matches(key, sorted(known), n=3, cutoff=0.6)
+        # Beside the best, only names as close as a typo (not every *_length).
+        close = close[:1] + [c for c in close[1:]
+                             if difflib.SequenceMatcher(None, key, c).ratio() >= 0.8]
+        hint = f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
+        where = f"every key is in {listed_in}" if listed_in \
+            else f"known: {', '.join(sorted(known))}"
+        raise InputError(f"unknown {kind} {key!r}{hint}; {where}")

@@ -168,9 +168,13 @@ def max_overlap(bead_spacing: float, diameter: float = 1.0) -> float:
 
 def overlap_force_limit(coeffs, overlap: float) -> float:
     """Force component above which a bead must be in a contact deeper than ``overlap``:
-    the bead-pair Hertz force at that overlap (R_eff = d/4, :mod:`wadsim.model.calibration`) over √3."""
+    the bead-pair Hertz force at that overlap (R_eff = d/4, :mod:`wadsim.model.calibration`)
+    over √3, times √(1 + μ²) with friction (the larger of ``friction`` and
+    ``wall_friction``): a sound contact may carry a tangential force up to μ times its
+    normal one, and released at once (a slip) all of it acts on the bead."""
+    mu = max(coeffs.friction, coeffs.wall_friction)
     return hertz_force(overlap, BEAD_PAIR_RADIUS, coeffs.contact_modulus,
-                       coeffs.poisson_ratio) / 3**0.5
+                       coeffs.poisson_ratio) / 3**0.5 * (1.0 + mu**2) ** 0.5
 
 
 def overlap_guard_lines(limit: float, force_limit: float, every: int = OVERLAP_EVERY,

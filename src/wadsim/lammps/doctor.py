@@ -103,12 +103,32 @@ def format_report(report: LammpsReport) -> str:
     return "\n".join(lines)
 
 
-def info(external: bool) -> tuple[str, bool]:
+#: The distributions whose versions ``info -v`` lists (what a bug report needs).
+REPORTED_PACKAGES = ("numpy", "scipy", "pandas", "MDAnalysis", "statsmodels",
+                     "piecewise-regression", "matplotlib", "lammps", "mpich")
+
+
+def package_versions(names: tuple[str, ...] = REPORTED_PACKAGES) -> list[str]:
+    """``name version`` lines of the installed distributions (``not installed`` where not)."""
+    from importlib import metadata
+
+    lines = []
+    for name in names:
+        try:
+            version = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            version = "not installed"
+        lines.append(f"  {name:22s} {version}")
+    return lines
+
+
+def info(external: bool, verbose: bool = False) -> tuple[str, bool]:
     """Text of ``wadsim info`` and whether every required style is present.
 
     ``external`` checks the executable the subprocess backend would start instead of the
-    in-process module.
+    in-process module; ``verbose`` adds the versions of the packages wadsim uses.
     """
     head = [f"wadsim  {__version__}", f"python  {platform.python_version()}"]
     report = inspect_executable() if external else inspect_module()
-    return "\n".join([*head, format_report(report)]), report.ok
+    tail = ["packages", *package_versions()] if verbose else []
+    return "\n".join([*head, format_report(report), *tail]), report.ok

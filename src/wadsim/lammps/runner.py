@@ -15,6 +15,7 @@ MPI launcher can be used.
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import shlex
@@ -178,6 +179,33 @@ def _find_error(*texts: str) -> str | None:
     return None
 
 
+#: How LAMMPS (through the C library's strerror) says that a write found no room.
+_NO_SPACE = re.compile(r"No space left on device|Disk quota exceeded|File too large")
+_NAMED_FILE = re.compile(r"file\s+['\"]?([^\s'\":]+)")
+#: Less free space than this where a run failed: the disk, not the physics, stopped it.
+_FULL_DISK_BYTES = 1 << 20
+
+
+def _raise_if_out_of_space(workdir: Path, error_line: str, *texts: str) -> None:
+    """A failed run that found its disk full is an OS error (the file and the cause, exit
+    status 2), not a run that blew up: LAMMPS names ENOSPC in the ERROR line of a file it
+    could not open, and a write that failed silently leaves the disk (nearly) full."""
+    said = next((m for m in (_NO_SPACE.search(t) for t in (error_line, *texts)) if m), None)
+    try:
+        full = shutil.disk_usage(workdir).free < _FULL_DISK_BYTES
+    except OSError:
+        full = False
+    if said is None and not full:
+        return
+    named = _NAMED_FILE.search(error_line)
+    where = workdir / named.group(1) if named else workdir
+    cause = said.group(0) if said else "No space left on device"
+    raise OSError(errno.EFBIG if cause == "File too large" else
+                  errno.EDQUOT if cause.startswith("Disk quota") else errno.ENOSPC,
+                  f"{cause} (LAMMPS stopped: {error_line}); free space and resume with "
+                  f"`python -m wadsim run -o {workdir}`", str(where))
+
+
 #: Why each guard of :mod:`wadsim.lammps.deck` halts a run (``{at}``: " at step N").
 _HALT_REASONS = {
     deckmod.NONFINITE_FIX: "kinetic energy or force became NaN/inf{at} (reduce the "
@@ -195,6 +223,38 @@ _HALT_REASONS = {
                              "produce{at}, so the integration is creating energy (reduce "
                              "the timestep or punch_speed)",
 }
+
+
+#: A guard halt with the bottom punch below this share of the top one's force, and the
+#: walls' friction holding more than half of it, is a jam against the walls.
+_JAM_TRANSMISSION = 0.05
+
+
+def _is_guard_halt(error_line: str) -> bool:
+    return any(f"fix-id {fix_id} met" in error_line
+               for fix_id in (deckmod.OVERLAP_FIX, deckmod.OVERLAP_FORCE_FIX))
+
+
+def _friction_jam(thermo_path: Path) -> str | None:
+    """Why a run with wall friction stopped, where the walls held the wad: the lateral
+    walls' friction screens the punch's load within ~L/(4·μ_wall) of it (Janssen), so the
+    punch compacts the layer under it until a bead is driven into another, at the same
+    punch position at any speed. None where the last thermo row does not show that."""
+    try:
+        last = read_thermo(thermo_path).iloc[-1]
+    except (OSError, IndexError, ValueError, KeyError):
+        return None
+    if "S_walls_over_Ef" not in last.index:
+        return None
+    top, bottom, walls = (float(last[c]) for c in ("S_top_over_Ef", "S_bottom_over_Ef",
+                                                   "S_walls_over_Ef"))
+    if not (top > 0 and bottom < _JAM_TRANSMISSION * top and walls > 0.5 * top):
+        return None
+    return ("the run jammed against the walls: their friction holds the wad (the bottom "
+            f"punch felt {bottom / top:.0%} of the top one's force, the lateral walls "
+            f"{walls / top:.0%}), so the top punch compacted the layer under it until a "
+            "bead was driven into another; a slower punch jams at the same place: lower "
+            "wall_friction (docs/limits.md)")
 
 
 def _explain(error_line: str) -> str:
@@ -306,8 +366,10 @@ class LammpsRunner(ABC):
         error_line = _find_error(failure or "", log_text, screen)
         if failure is not None or error_line is not None:
             error_line = error_line or (failure.strip().splitlines() or [""])[-1]
+            _raise_if_out_of_space(workdir, error_line, failure or "", screen)
+            jam = _friction_jam(thermo_path) if _is_guard_halt(error_line) else None
             raise LammpsRunError(
-                f"{_explain(error_line)}: {error_line} (log: {log_path})",
+                f"{jam or _explain(error_line)}: {error_line} (log: {log_path})",
                 error_line=error_line, log_path=log_path, step=last_step(thermo_path))
 
         thermo = self._checked_thermo(thermo_path, log_path, require_thermo)

@@ -98,17 +98,20 @@ class ModelParameters:
         μ·N, with its contact history; the default timestep is then halved. Range [0, 10].
     wall_friction : float
         The same between fibres and the punches and lateral walls. Range [0, 10].
-    bond_damping : float
-        Damping ratio ζ of each bpm bond's four springs (stretch, shear, bend, twist):
-        a drag on the relative motion of the two beads it joins, which vanishes at rest
-        and leaves a fibre's rigid motion and its slow bending free. The bead chain's
-        fastest modes, a zig-zag of neighbouring beads, are otherwise damped only by the
-        relaxation; a drag weak enough for the wad's slowest wave leaves them free, and
-        on the fair scene one of them grew within a hold until its beads were driven
-        into each other (ρ·d² 0.164, viscous holds, at dt 0.4·b and at 0.2·b alike;
-        ζ ≈ 0.05 damped it, docs/relaxation.md). 0 (the default) adds none. ``bpm``
-        only. Range [0, 0.2]: at ζ ≈ 0.5 a bond's damping itself went unstable at
-        dt = 0.4·b within ten steps.
+    bond_damping : float or None
+        Damping ratio ζ of each bpm bond's four springs (stretch, shear, bend, twist);
+        ``None`` means 0.05 for b < d with a viscous hold (``relaxation``,
+        ``ramp_relaxation`` or the protocol check's second hold), else 0
+        (``wadsim.scene.derived_bond_damping``; here, outside a scene, 0). A drag on the
+        relative motion of the two beads a bond joins, it vanishes at rest and leaves a
+        fibre's rigid motion and its slow bending free. The bead chain's fastest modes,
+        a zig-zag of neighbouring beads, are otherwise damped only by the relaxation; a
+        drag weak enough for the wad's slowest wave leaves them free, and one of them
+        grew within a hold until its beads were driven into each other (the fair scene at
+        ρ·d² 0.164, viscous holds, dt 0.4·b and 0.2·b alike; the smoke wad at b = d/2,
+        seed 3, in the protocol check's viscous hold); ζ = 0.05 damped it
+        (docs/relaxation.md, docs/limits.md). ``bpm`` only. Range [0, 0.2]: at ζ ≈ 0.5
+        a bond's damping itself went unstable at dt = 0.4·b within ten steps.
     """
 
     representation: str = "bpm"
@@ -120,7 +123,7 @@ class ModelParameters:
     allow_inexact: bool = False
     friction: float = 0.0
     wall_friction: float = 0.0
-    bond_damping: float = 0.0
+    bond_damping: float | None = None
 
     def __post_init__(self) -> None:
         if self.representation not in REPRESENTATIONS:
@@ -138,8 +141,9 @@ class ModelParameters:
             raise InputError(f"allow_inexact must be true or false, got {self.allow_inexact!r}")
         mu = _check_range("friction", self.friction, 0.0, 10.0)
         mu_wall = _check_range("wall_friction", self.wall_friction, 0.0, 10.0)
-        zeta = _check_range("bond_damping", self.bond_damping, 0.0, MAX_BOND_DAMPING)
-        if zeta > 0 and self.representation != "bpm":
+        zeta = None if self.bond_damping is None else _check_range(
+            "bond_damping", self.bond_damping, 0.0, MAX_BOND_DAMPING)
+        if zeta and self.representation != "bpm":
             raise InputError("bond_damping needs representation = 'bpm' (the angle "
                              f"representation's bonds have no damping), got {zeta}")
         for name, value in [("friction", mu), ("wall_friction", mu_wall),
@@ -239,7 +243,7 @@ def calibrate(bead_spacing: float, params: ModelParameters | None = None) -> Coe
         timestep=p.timestep if p.timestep is not None else p.timestep_fraction * b * (
             FRICTION_TIMESTEP_FACTOR if p.friction > 0 or p.wall_friction > 0 else 1.0),
         friction=p.friction, wall_friction=p.wall_friction,
-        **bond_damping_coefficients(p.bond_damping, b, mass, springs["bond_kr"],
+        **bond_damping_coefficients(p.bond_damping or 0.0, b, mass, springs["bond_kr"],
                                     springs["bond_ks"], springs["bond_kb"],
                                     springs["bond_kt"]))
 

@@ -73,7 +73,7 @@ def run_steps(scene: Scene, fraction: float | None = None) -> int:
                          "the scene does not give (reference_over_onset without "
                          "onset_density); give onset_density, or measure it (wadsim onset)")
     g = scene.generation
-    coeffs = calibrate(g.bead_spacing, scene.model)
+    coeffs = calibrate(g.bead_spacing, scene.resolved_model())
     top = g.height + 0.5 + PUNCH_CLEARANCE
     frames = schedule(g.total_length, g.box_side, top, g.reference_density, scene.protocol,
                       coeffs.timestep, g.bead_spacing)

@@ -43,7 +43,8 @@ def plot_wad(wad: Wad, ax=None, projection: str = "xz", max_fibres: int | None =
 def plot_stress(results, ax=None, label: str | None = None, settled_only: bool = False):
     """S/E_f from both punches against ρ·d² (log–log) from a results table
     (:func:`wadsim.analysis.analyze`, ``results.csv``). Unsettled frames are hollow; frames
-    whose bottom punch feels no load are marked at the foot of the axis; ρ0 is dotted."""
+    whose bottom punch feels no load are marked at the foot of the axis; ρ0 is a light
+    solid line."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -62,15 +63,20 @@ def plot_stress(results, ax=None, label: str | None = None, settled_only: bool =
         ax.plot(unloaded["rho_d2"], np.full(len(unloaded), 0.02), "v", color=colour,
                 mfc="none", transform=ax.get_xaxis_transform(),
                 label=None if label else "bottom punch: no load")
-    _settled_markers(ax, loaded, "S_top_over_Ef", colour)
+    _settled_markers(ax, loaded, "S_top_over_Ef", colour, legend=label is None)
     return _log_log(ax, "$S/E_f$", rho0=_reference_density(results))
 
 
-def _settled_markers(ax, table, column: str, colour) -> None:
+def _settled_markers(ax, table, column: str, colour, legend: bool = True) -> None:
+    """Filled markers at settled frames, hollow ones (named in the legend, once an axes)
+    at frames that did not settle."""
     settled = table["settled"].to_numpy(dtype=bool)
     ax.plot(table["rho_d2"][settled], table[column][settled], "o", color=colour)
+    named = ax.__dict__.setdefault("_wadsim_unsettled_named", [False])
+    show = legend and (~settled).any() and not named[0]
     ax.plot(table["rho_d2"][~settled], table[column][~settled], "o", mfc="none",
-            color=colour)
+            color=colour, label="frame not settled" if show else None)
+    named[0] = named[0] or show
 
 
 def plot_segment_length(results, ax=None, label: str | None = None, geometric: bool = True,
@@ -87,7 +93,7 @@ def plot_segment_length(results, ax=None, label: str | None = None, geometric: b
     line, = ax.plot(shown["rho_d2"], shown["lc_over_d"], "-",
                     label=label or "load-bearing contacts")
     colour = line.get_color()
-    _settled_markers(ax, shown, "lc_over_d", colour)
+    _settled_markers(ax, shown, "lc_over_d", colour, legend=label is None)
     if geometric:
         ax.plot(results["rho_d2"], results["lc_geom_over_d"], ":", color=colour,
                 label=None if label else "all contacts")
@@ -115,7 +121,9 @@ def _reference_density(results) -> float | None:
 def _log_log(ax, ylabel: str, xlabel: str = r"$\rho d^2$", fontsize=None,
              rho0: float | None = None):
     if rho0 is not None:
-        ax.axvline(rho0, color="0.6", linewidth=0.8, linestyle=":", label=r"$\rho_0$")
+        # Solid and light: the slope guides are the dashed and dotted grey lines.
+        ax.axvline(rho0, color="0.75", linewidth=1.5, linestyle="-", zorder=0,
+                   label=r"$\rho_0$")
     ax.set_xscale("log")
     # Marks (axvline) are in axes coordinates along y: only the data's lines count.
     ys = [np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines()
@@ -129,11 +137,35 @@ def _log_log(ax, ylabel: str, xlabel: str = r"$\rho d^2$", fontsize=None,
                 transform=ax.transAxes, ha="center", va="center", color="0.4")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
+    for axis in (ax.xaxis, ax.yaxis):
+        _readable_log_ticks(axis)
     # A study's legend (cases, fits, marks) would cover its data: beside the axes.
     many = len(ax.get_legend_handles_labels()[1]) > 6
     ax.legend(fontsize=fontsize, **({"loc": "upper left", "bbox_to_anchor": (1.02, 1.0)}
                                     if many else {}))
     return ax
+
+
+def _readable_log_ticks(axis) -> None:
+    """Ticks a reader can read on a log axis: over less than ~1.5 decades (where the
+    default labels every minor tick, 2·10⁻¹ 3·10⁻¹ 4·10⁻¹ ... crowded together) labels at
+    1, 2 and 5 times a power of ten as plain numbers; over more, the decades alone."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
+
+    if axis.get_scale() != "log":
+        return
+    lo, hi = sorted(abs(v) for v in axis.get_view_interval())
+    if not (lo > 0 and np.isfinite(hi)):
+        return
+    if np.log10(hi / lo) < 1.5:
+        decades = 10.0 ** np.arange(np.floor(np.log10(lo)), np.ceil(np.log10(hi)) + 1)
+        series = np.outer(decades, [1.0, 2.0, 5.0]).ravel()
+        inside = int(((series >= lo) & (series <= hi)).sum())
+        # Less than about half a decade holds one or two of 1-2-5: linear steps then.
+        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)) if inside >= 3
+                               else MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]))
+        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def plot_network(positions, fibre_id, crossings, ax=None, projection: str = "xz",
@@ -189,7 +221,7 @@ def plot_study_lc(cases, ax=None, guides: bool = True, fits=None):
         err = t["lc_over_d_err"].where(np.isfinite(t["lc_over_d_err"]), 0)
         bars = ax.errorbar(t["rho_d2"], t["lc_over_d"], yerr=err, marker=_MARKERS[k % 6],
                            linestyle="-", capsize=2,
-                           label=f"{case.label} ({len(case.runs)} runs)")
+                           label=f"{case.label} ({_runs(case)})")
         _unsettled_hollow(ax, t, "lc_over_d", _MARKERS[k % 6], bars)
         for fit in _regime_fits(fits, case.label, "lc", "power law"):
             rho = np.geomspace(fit["rho_lo"], fit["rho_hi"], 20)
@@ -227,7 +259,7 @@ def plot_study_stress(cases, ax=None, fits=None, delta: bool = False):
         t = t[t["S_over_Ef"] > 0]
         bars = ax.errorbar(t["rho_d2"], t["S_over_Ef"], yerr=t["S_over_Ef_err"],
                            marker=_MARKERS[k % 6], linestyle="-", capsize=2,
-                           label=f"{case.label} ({len(case.runs)} runs)")
+                           label=f"{case.label} ({_runs(case)})")
         _unsettled_hollow(ax, t, "S_over_Ef", _MARKERS[k % 6], bars)
         _mark_reference(ax, case, bars.lines[0].get_color())
         for fit in _regime_fits(fits, case.label, "S", "n free"):
@@ -272,18 +304,23 @@ def plot_study_cycles(cases, ax=None):
     return ax
 
 
+def _runs(case) -> str:
+    return f"{len(case.runs)} run" + ("" if len(case.runs) == 1 else "s")
+
+
 def _mark_reference(ax, case, colour) -> None:
-    """Vertical lines at the case's ρ0 (dotted) and at the load-bearing onset it was set
-    from (dash-dotted), if it was, in the case's colour; a density already marked on
+    """Vertical lines at the case's ρ0 (solid, light) and at the load-bearing onset it was
+    set from (dash-dotted), if it was, in the case's colour; a density already marked on
     ``ax`` (cases that share ρ0 or onset) is not marked again."""
     marked = ax.__dict__.setdefault("_wadsim_marked", set())
     onset = getattr(case, "onset", None)
-    for rho, style, label in ((case.rho0, ":", rf"$\rho_0$ = {case.rho0:.3g}"),
+    for rho, style, label in ((case.rho0, "-", rf"$\rho_0$ = {case.rho0:.3g}"),
                               (onset, "-.", f"load-bearing onset {onset or 0:.3g}")):
         if rho is None or (style, round(rho, 12)) in marked:
             continue
         marked.add((style, round(rho, 12)))
-        ax.axvline(rho, color=colour, linewidth=0.8, linestyle=style, label=label)
+        ax.axvline(rho, color=colour, linewidth=1.2 if style == "-" else 0.8,
+                   alpha=0.45 if style == "-" else 1.0, linestyle=style, label=label)
 
 
 def _regime_fits(fits, case: str, quantity: str, model: str) -> list[dict]:

@@ -120,7 +120,11 @@ def _read_run(out: Path) -> tuple[dict, pd.DataFrame, dict]:
                               f"analyse the run again (`python -m wadsim analyze {out}`)")
     record = run_dir.record()
     onset = (record.onset or {}).get("density")
-    return run_dir.scene().to_flat(), table, {**asdict(record.provenance),
+    scene = run_dir.scene()
+    # Keys a scene derives when they are left unset count by the value the run used, so
+    # that a run that left one unset and a run that gave the same value are one case.
+    flat = {**scene.to_flat(), "bond_damping": scene.resolved_model().bond_damping}
+    return flat, table, {**asdict(record.provenance),
                                               "onset_density": onset,
                                               "area_d2": record.side ** 2}
 
@@ -264,6 +268,14 @@ def with_protocol_uncertainty(combined: pd.DataFrame,
     return out
 
 
+def _short(value) -> str:
+    """A key's value as a legend shows it: floats to 4 significant digits (a measured
+    onset has 15), strings and the rest as TOML would write them."""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return repr(value)
+
+
 def _case_labels(scenes: list[dict]) -> list[str]:
     """A label per case: its reference state and ρ0, then every other scene key in which
     the cases differ (the seed aside, and values that only follow ρ0 as their defaults
@@ -279,7 +291,7 @@ def _case_labels(scenes: list[dict]) -> list[str]:
 
     def label(s: dict, short: bool) -> str:
         return ", ".join([f"{s['reference']}, rho0·d² = {float(s['reference_density']):.3g}"]
-                         + [f"{k} = {s[k]!r}" for k in keys if not short
+                         + [f"{k} = {_short(s[k])}" for k in keys if not short
                             or s["reference"] == "relaxed" or k not in RELAXED_ONLY_KEYS])
 
     short = [label(s, True) for s in scenes]
@@ -555,8 +567,15 @@ def summary(cases: list[Case], fits: pd.DataFrame,
         lines.append(f"  load-bearing (bottom punch >= {LOAD_BEARING_TRANSMISSION:g} of "
                      "the top one's force) " + ("at no frame up to the last" if rho is None
                                                 else f"from rho·d² {rho:.3g} on"))
+        spans = {}
         for regime, group in fits[fits["case"] == case.label].groupby("regime", sort=False):
             lc = group[group["quantity"] == "lc"].iloc[0]
+            span = (lc["rho_lo"], lc["rho_hi"], lc["n_points"])
+            if regime != "all" and spans.get("all") == span:
+                lines.append(f"  regime {regime}: the whole range (the regime detector "
+                             "found one regime)")
+                continue
+            spans[regime] = span
             stress = group[group["quantity"] == "S"].set_index("model")
             free = stress.loc["n free"]
             lines.append(
