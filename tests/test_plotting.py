@@ -167,3 +167,23 @@ def test_case_labels_keep_four_digits_of_a_measured_value():
     labels = _case_labels([{**base, "onset_density": 0.184997211355817},
                            {**base, "onset_density": 0.1308}])
     assert labels[0].endswith("onset_density = 0.185") and len(labels[0]) < 60
+
+
+def test_legends_name_a_case_by_as_few_keys_as_tell_the_cases_apart():
+    from wadsim.study.report import _case_labels, _legend_labels
+
+    base = {"seed": 1, "reference_density": 0.0281, "persistence_length": 25.0,
+            "bead_spacing": 1.0, "compaction_ratio": 7.0}
+    # The paper's three cases: reference and ρ0 tell them apart; the keys that follow
+    # from them (compaction ratio, relaxation's own keys) stay in the tables' labels.
+    cases = [{**base, "reference": "unrelaxed"},
+             {**base, "reference": "relaxed", "relax_iterations": 2},
+             {**base, "reference": "relaxed", "relax_iterations": 2,
+              "reference_density": 0.0562, "compaction_ratio": 3.5}]
+    assert _legend_labels(cases) == ["unrelaxed, rho0·d² = 0.0281",
+                                     "relaxed, rho0·d² = 0.0281", "relaxed, rho0·d² = 0.0562"]
+    assert any("compaction_ratio" in label for label in _case_labels(cases))
+    # Cases that differ in one key alone are named by it.
+    mu = [{**base, "reference": "unrelaxed", "friction": f} for f in (0.1, 0.3)]
+    assert _legend_labels(mu) == ["unrelaxed, rho0·d² = 0.0281, friction = 0.1",
+                                  "unrelaxed, rho0·d² = 0.0281, friction = 0.3"]

@@ -221,7 +221,7 @@ def plot_study_lc(cases, ax=None, guides: bool = True, fits=None):
         err = t["lc_over_d_err"].where(np.isfinite(t["lc_over_d_err"]), 0)
         bars = ax.errorbar(t["rho_d2"], t["lc_over_d"], yerr=err, marker=_MARKERS[k % 6],
                            linestyle="-", capsize=2,
-                           label=f"{case.label} ({_runs(case)})")
+                           label=f"{case.legend} ({_runs(case)})")
         _unsettled_hollow(ax, t, "lc_over_d", _MARKERS[k % 6], bars)
         for fit in _regime_fits(fits, case.label, "lc", "power law"):
             rho = np.geomspace(fit["rho_lo"], fit["rho_hi"], 20)
@@ -259,7 +259,7 @@ def plot_study_stress(cases, ax=None, fits=None, delta: bool = False):
         t = t[t["S_over_Ef"] > 0]
         bars = ax.errorbar(t["rho_d2"], t["S_over_Ef"], yerr=t["S_over_Ef_err"],
                            marker=_MARKERS[k % 6], linestyle="-", capsize=2,
-                           label=f"{case.label} ({_runs(case)})")
+                           label=f"{case.legend} ({_runs(case)})")
         _unsettled_hollow(ax, t, "S_over_Ef", _MARKERS[k % 6], bars)
         _mark_reference(ax, case, bars.lines[0].get_color())
         for fit in _regime_fits(fits, case.label, "S", "n free"):
@@ -292,7 +292,7 @@ def plot_study_cycles(cases, ax=None):
                 part = path.iloc[max(a - 1, 0):b]
                 ax.plot(part["rho_d2"], part["S_top_over_Ef"], color=colour,
                         linestyle=styles.get(branch[a], "-"), linewidth=1.2,
-                        label=case.label if n == 0 and a == 0 else None)
+                        label=case.legend if n == 0 and a == 0 else None)
             settled = path["settled"].astype(bool).to_numpy()
             ax.scatter(path["rho_d2"], path["S_top_over_Ef"], s=14,
                        facecolors=np.where(settled, colour, "none"), edgecolors=colour)
@@ -359,7 +359,7 @@ def plot_experiment(data, cases=(), ax=None):
     for k, case in enumerate(cases):
         t = case.table[case.table["S_over_Ef"] > 0]
         ax.plot(t["rho_d2"] / case.rho0, t["S_over_Ef"] / t["S_over_Ef"].max(),
-                marker=_MARKERS[k % 6], linestyle="-", label=case.label)
+                marker=_MARKERS[k % 6], linestyle="-", label=case.legend)
     return _log_log(ax, r"$S/S_\mathrm{max}$", xlabel=r"$\rho/\rho_0$", fontsize=7)
 
 
@@ -389,12 +389,12 @@ def plot_study_mechanism(cases, axes=None):
 
     for k, case in enumerate(cases):
         t = case.table
-        line = draw(ax_n, t, "nonaffinity", "-", case.label)
+        line = draw(ax_n, t, "nonaffinity", "-", case.legend)
         colour = line.lines[0].get_color()
         draw(ax_n, t, "nonaffinity_load", "--", None, colour)
-        draw(ax_o, t, "orientation_zz", "-", case.label, colour)
+        draw(ax_o, t, "orientation_zz", "-", case.legend, colour)
         draw(ax_o, t, "orientation_max", "--", None, colour)
-        draw(ax_r, t, "formation_rate_d2", "-", case.label, colour)
+        draw(ax_r, t, "formation_rate_d2", "-", case.legend, colour)
         ax_r.plot(t["rho_d2"], t["lc_regime_rate_d2"], "-.", color=colour, linewidth=0.8)
         if k == 0:
             ax_r.plot(t["rho_d2"], t["random_contact_rate_d2"], ":", color="grey",

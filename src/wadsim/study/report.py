@@ -100,6 +100,12 @@ class Case:
     #: run's; the others differ in the seed only).
     seeds: list[int] = field(default_factory=list)
     scene: dict = field(default_factory=dict)
+    #: The figures' name for it: the reference state and ρ0, and only as many of the
+    #: keys that tell the cases apart as it takes (``label`` names them all).
+    legend: str = ""
+
+    def __post_init__(self) -> None:
+        self.legend = self.legend or self.label
 
 
 #: Columns of results.csv the report reads.
@@ -179,8 +185,9 @@ def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False
                                  f"seed {scene['seed']}: the same realization twice")
             by_seed[scene["seed"]] = out
     labels = _case_labels([members[0][1] for members in groups.values()])
+    legends = _legend_labels([members[0][1] for members in groups.values()])
     cases = []
-    for members, label in zip(groups.values(), labels):
+    for members, label, legend in zip(groups.values(), labels, legends):
         scene = members[0][1]
         reference, rho0 = scene["reference"], float(scene["reference_density"])
         start = "relaxed" if reference == "relaxed" else "reference"
@@ -226,7 +233,7 @@ def load_cases(outs: list[str | os.PathLike], *, include_unsettled: bool = False
         cases.append(Case(label, reference, rho0, [m[0] for m in members], combined,
                           [m[3] for m in members], onset, paths, cycles, after_rho0,
                           unsettled, include_unsettled, sensitivity,
-                          [int(m[1]["seed"]) for m in members], scene))
+                          [int(m[1]["seed"]) for m in members], scene, legend))
     return sorted(cases, key=lambda c: (c.reference != "unrelaxed", c.rho0))
 
 
@@ -296,6 +303,24 @@ def _case_labels(scenes: list[dict]) -> list[str]:
 
     short = [label(s, True) for s in scenes]
     return short if len(set(short)) == len(short) else [label(s, False) for s in scenes]
+
+
+def _legend_labels(scenes: list[dict]) -> list[str]:
+    """The shortest unique names: the reference state and ρ0, then the differing keys one
+    at a time, those that tell the most cases apart first, until no two names agree."""
+    full = _case_labels(scenes)
+    parts = [label.split(", ") for label in full]
+    head = 2                                    # "<reference>", "rho0·d² = ..."
+    names = [", ".join(p[:head]) for p in parts]
+    extra = sorted({q for p in parts for q in p[head:]},
+                   key=lambda q: -sum(q in p for p in parts))
+    for key in extra:
+        if len(set(names)) == len(names):
+            break
+        keyname = key.split(" = ")[0]
+        names = [n + "".join(f", {q}" for q in p[head:] if q.split(" = ")[0] == keyname)
+                 for n, p in zip(names, parts)]
+    return names if len(set(names)) == len(names) else full
 
 
 def curves(cases: list[Case]) -> pd.DataFrame:
