@@ -126,7 +126,7 @@ def test_the_checks_see_a_backward_import_and_a_cycle():
 
 def test_the_flat_api_is_the_stages_own_objects():
     from wadsim.analysis import analyze, open_run
-    from wadsim.pipeline import build_scene as build    # builder.build, onset measured first
+    from wadsim.builder import build_scene as build      # builder.build, or the onset stage first
     from wadsim.scene import Scene
     from wadsim.study.report import report
 

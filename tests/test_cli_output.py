@@ -73,9 +73,9 @@ def test_ctrl_c_outside_a_run_is_one_line_and_exit_130(tmp_path):
     # An interrupt while the wad is being generated (before any LAMMPS run): SIGINT
     # raised in the process itself, as a terminal's Ctrl-C would.
     code = ("import os, signal, sys\n"
-            "from wadsim import cli, pipeline\n"
+            "from wadsim import cli, builder\n"
             "def interrupted(*a, **k): os.kill(os.getpid(), signal.SIGINT)\n"
-            "pipeline.build_scene = interrupted\n"
+            "builder.build_scene = interrupted\n"
             f"sys.exit(cli.main(['build', '--preset', 'smoke', '-o', {str(tmp_path / 'o')!r}]))")
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

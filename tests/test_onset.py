@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 import wadsim
+from wadsim.builder import OnsetPending, pending_scene
 from wadsim.errors import InputError
 from wadsim.onset import measure_onset, onset_summary
 from wadsim.protocol.frames import load_bearing_from, transmission
@@ -206,17 +207,50 @@ TINY = Scene.preset("smoke").with_settings([
     "onset_density=0.1", "protocol_check=false"])
 
 
+def test_build_runs_no_dynamics_for_a_scene_that_waits_for_its_onset(tmp_path, monkeypatch):
+    # build only writes files: LAMMPS started from anywhere in the package fails this test.
+    def no_lammps(*args, **kwargs):
+        raise AssertionError("build started LAMMPS")
+
+    import wadsim.lammps.runner as runner
+    import wadsim.pipeline as pipeline
+
+    monkeypatch.setattr(runner, "run_deck", no_lammps)
+    monkeypatch.setattr(pipeline, "run_deck", no_lammps)
+    unresolved = TINY.without_onset()
+    out = tmp_path / "run"
+    pending = wadsim.build(unresolved, out)
+    assert isinstance(pending, OnsetPending) and pending.scan_dir == out / "onset"
+    scan = RunDir(out / "onset")
+    assert scan.scene() == unresolved.onset_scan() and not scan.has_run()
+    # The folder waits: no build record, and scene.toml is the scene as given, read back.
+    assert not RunDir(out).is_built()
+    assert pending_scene(RunDir(out)) == unresolved
+    # Built again before the scan has run: the same wait, the scan left as it was.
+    digest = scan.record().inputs_digest
+    assert isinstance(wadsim.build(unresolved, out), OnsetPending)
+    assert RunDir(out / "onset").record().inputs_digest == digest
+    # Another scene's scan is not taken for this one's.
+    with pytest.raises(InputError, match="onset scan of another scene"):
+        wadsim.build(unresolved.with_settings(["seed=8"]), out)
+
+
 @pytest.mark.lammps
 @pytest.mark.slow
-def test_build_measures_the_onset_it_needs(tmp_path):
+def test_run_measures_the_onset_its_build_waits_for(tmp_path):
     unresolved = TINY.without_onset()
-    assert not unresolved.resolved
     out = tmp_path / "run"
-    record = wadsim.build(unresolved, out)
+    assert isinstance(wadsim.build(unresolved, out), OnsetPending)
+    # `run -o OUT` with no scene: the scene the build waits with.
+    wadsim.pipeline.run_compression(out, quiet=True, warn=False)
     scan = RunDir(out / "onset")
     assert scan.is_complete()
     onset = onset_from_frames(scan.frames(), scan.record().total_length /
                               scan.record().n_fibres)
+    # The stage's artefact, and build.json's record of it.
+    artefact = json.loads((out / "onset" / "onset.json").read_text())["onset"]
+    assert artefact["density"] == pytest.approx(onset.density, rel=1e-12)
+    record = RunDir(out).record()
     assert record.onset["source"] == "scan of this wad"
     assert record.onset["density"] == pytest.approx(onset.density, rel=1e-12)
     assert record.reference_density == pytest.approx(1.2 * onset.density, rel=1e-12)

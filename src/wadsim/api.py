@@ -14,7 +14,7 @@ import os
 import pandas as pd
 
 from .analysis import DEFAULT_FLOOR_FRACTION, DEFAULT_THRESHOLD, analyze, open_run
-from .pipeline import build_scene as build
+from .builder import build_scene as build
 from .pipeline import run_compression
 from .scene import Scene, require_scene
 from .study.report import report

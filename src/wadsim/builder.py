@@ -7,16 +7,20 @@ so a build that fails on its input leaves nothing behind.
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import shutil
 import tempfile
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import layout
 from .errors import FileFormatError, FolderInUseError, InputError, PhysicsWarning
+from .fileio import atomic_write_text
 from .fibres.generate import generate_wad
 from .fibres.shape import wad_shape
 from .fibres.wad import Wad
@@ -25,6 +29,7 @@ from .model.beadpairs import near_pairs
 from .model.calibration import Coefficients, calibrate
 from .model.hertz import ContactLaw, wall_stiffness
 from .protocol.compression import affine_energy_bound, compression_deck
+from .protocol.onset import Onset, onset_from_frames
 from .protocol.parameters import PUNCH_CLEARANCE, Frame, schedule
 from .rundir import LOCK_FILE, BuildRecord, Provenance, RunDir, file_digest
 from .scene import Scene, require_scene
@@ -175,7 +180,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
     must fit the scene's box side and bead spacing. A folder that holds a run's frames is
     refused unless ``force``, which removes that run first (and nothing else in the folder).
     A scene whose ρ0 follows an onset still to be measured is built by
-    :func:`wadsim.pipeline.build_scene`, which measures it and passes its record as
+    :func:`build_scene`, which reads it off the onset scan and passes its record as
     ``onset``.
 
     Raises
@@ -189,8 +194,8 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
     check_folder(run_dir, force)
     if not scene.resolved:
         raise InputError("reference_over_onset without onset_density: the onset must be "
-                         "measured first (`python -m wadsim build` and wadsim.pipeline."
-                         "build_scene do, `python -m wadsim onset` measures it alone)")
+                         "measured first (`python -m wadsim run` and wadsim.run do, "
+                         "`python -m wadsim onset` measures it alone)")
     g = scene.generation
     if scene.protocol.reference == "relaxed" and scene.model.representation != "bpm":
         raise InputError("reference = 'relaxed' needs representation = 'bpm': only bpm bonds "
@@ -253,6 +258,92 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
                 path.unlink(missing_ok=True)
         raise
     return record
+
+
+@dataclass(frozen=True)
+class OnsetPending:
+    """A build waiting for its onset (``reference_over_onset`` without ``onset_density``):
+    the onset scan of the very wad the run will compress is built in ``out/onset`` (its
+    build record: ``scan``), and ``out/scene.toml`` holds the scene as given. Nothing has
+    run: ``python -m wadsim run -o OUT`` (:func:`wadsim.run`) runs the scan, then builds
+    and runs the compression; by hand, ``cd OUT/onset && lmp -in in.wad``, then ``build``
+    again builds the compression from the onset read off the scan."""
+
+    out: Path
+    scan: BuildRecord
+
+    @property
+    def scan_dir(self) -> Path:
+        return self.out / layout.ONSET_DIR.name
+
+    def summary(self) -> str:
+        return (f"rho0 follows the load-bearing onset, not measured yet: built its scan in "
+                f"{self.scan_dir} ({self.scan.summary()})")
+
+
+def scan_onset_of(scan_dir: RunDir) -> Onset | None:
+    """The onset read off a complete onset scan's frames (None: its densest frame bears no
+    load), written to the scan's :data:`~wadsim.layout.ONSET_RESULT` as the stage's
+    artefact. Analysis only: nothing runs."""
+    scan_dir.require_complete()
+    record = scan_dir.record()
+    onset = onset_from_frames(scan_dir.frames(), record.total_length / record.n_fibres)
+    found = None if onset is None else \
+        {k: None if isinstance(v, float) and math.isnan(v) else v
+         for k, v in onset.to_dict().items()}
+    atomic_write_text(scan_dir.table(layout.ONSET_RESULT.name),
+                      json.dumps({"onset": found}, indent=1) + "\n")
+    return onset
+
+
+def build_scene(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
+                force: bool = False) -> BuildRecord | OnsetPending:
+    """:func:`build`, also for a scene whose ρ0 follows an onset it does not give, in two
+    stages, neither of which runs LAMMPS: first the onset scan of the very wad the run
+    will compress, in ``out/onset`` (returned as :class:`OnsetPending`); once that scan has
+    run, the compression, with ρ0 from the onset read off its frames (:func:`scan_onset_of`),
+    which build.json records."""
+    require_scene(scene)
+    if scene.resolved:
+        return build(scene, out, wad, force=force)
+    run_dir = RunDir(out)
+    check_folder(run_dir, force)
+    if force:
+        run_dir.clear()
+    scan_dir, scan = RunDir(run_dir.onset_dir), scene.onset_scan()
+    if scan_dir.is_built() and scan_dir.scene() != scan:
+        raise InputError(f"{scan_dir.path} holds the onset scan of another scene: build "
+                         "into another folder, or give --force (force=True) to start over")
+    if not (scan_dir.is_built() and scan_dir.is_complete()):
+        record = scan_dir.record() if scan_dir.is_built() else \
+            build(scan, scan_dir.path, wad)
+        atomic_write_text(run_dir.scene_file, scene.to_toml())
+        return OnsetPending(run_dir.path, record)
+    onset = scan_onset_of(scan_dir)
+    if onset is None:
+        raise InputError(f"the wad carries no load up to the onset scan's densest frame "
+                         f"(see {scan_dir.path / layout.FRAMES_TABLE.name}), so "
+                         "reference_over_onset has no onset to multiply: give "
+                         "reference_density, or a wad with more contacts per fibre (longer "
+                         "fibres, a denser start)")
+    if math.isnan(onset.lower):
+        warnings.warn(f"the wad carries load from the onset scan's first frame, rho·d² "
+                      f"{onset.density:.4g}: its onset lies at or below it, and rho0 is set "
+                      "from that bound (generate the wad looser, a lower "
+                      "generation_density, to measure it)", PhysicsWarning, stacklevel=2)
+    return build(scene.with_onset(onset.density), out, scan_dir.wad(),
+                 onset={**onset.to_dict(), "source": "scan of this wad",
+                        "scan": run_dir.onset_dir.name,
+                        "lower": None if math.isnan(onset.lower) else onset.lower})
+
+
+def pending_scene(run_dir: RunDir) -> Scene | None:
+    """The scene a folder's build waits to build once its onset scan has run (see
+    :class:`OnsetPending`), or None if it waits for nothing."""
+    if run_dir.is_built() or not run_dir.scene_file.is_file() or \
+            not RunDir(run_dir.onset_dir).is_built():
+        return None
+    return run_dir.scene()
 
 
 def resume_deck(run_dir: RunDir, after: int) -> tuple[str, int]:

@@ -79,10 +79,16 @@ def _scene_from_args(args: argparse.Namespace):
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from .pipeline import build_scene
+    from .builder import OnsetPending, build_scene
 
-    record = build_scene(_scene_from_args(args), args.output, force=args.force,
-                         quiet=args.quiet)
+    record = build_scene(_scene_from_args(args), args.output, force=args.force)
+    if isinstance(record, OnsetPending):
+        if not args.quiet:
+            print(record.summary())
+        print(f"wrote the onset scan to {record.scan_dir}; `python -m wadsim run -o "
+              f"{args.output}` runs it, then the compression it sets rho0 for (by hand: cd "
+              f"{record.scan_dir} && lmp -in {layout.DECK.name}, then this build again)")
+        return EXIT_OK
     if not args.quiet:
         print(record.summary())
     if args.verbose:

@@ -109,6 +109,8 @@ RESULTS = Entry("results.csv", "table", "one row per frame: ρ, S, l_c, contacts
 SEGMENTS = Entry("segments.csv", "table", "every segment between load-bearing contacts")
 CROSSINGS = Entry("crossings.csv", "table", "every fibre crossing of every frame")
 THRESHOLDS = Entry("thresholds.csv", "table", "l_c for each load-bearing threshold")
+ONSET_RESULT = Entry("onset.json", "table",
+                     "an onset scan's onset, read off its frames (wadsim.builder.scan_onset_of)")
 NONAFFINITY = Entry("nonaffinity.csv", "table", "per-bead nonaffinity (on request)")
 PROFILE = Entry("profile.csv", "table", "density profiles between the punches")
 TABLES_MANIFEST = Entry("tables.sha256.json", "record",
@@ -127,7 +129,8 @@ LOG = Entry("log.lammps", "log", "LAMMPS' log")
 SCREEN = Entry("screen.lammps", "log", "what LAMMPS printed")
 KILLED_LOG = Entry("log.killed.{n}.lammps", "log", "the log of the n-th killed run")
 LOCK = Entry("wadsim.lock", "lock", "present while a process runs or analyses the folder")
-ONSET_DIR = Entry("onset", "folder", "the onset scan that set ρ0 (a run folder)")
+ONSET_DIR = Entry("onset", "folder", "the onset scan that sets ρ0 (a run folder of its "
+                  "own); until it has run, scene.toml is the scene as given")
 
 ENTRIES = tuple(v for v in dict(globals()).values() if isinstance(v, Entry))
 #: The tables one analysis writes as one set, under :data:`TABLES_MANIFEST`.

@@ -2,9 +2,9 @@
 seeds, by an onset scan (:mod:`wadsim.protocol.onset`).
 
 Each seed's scan is a run folder of its own (``OUT/seed_<n>``: built, run, resumable
-like any other) and ``OUT/onset.csv`` tabulates the onsets. ``build`` scans
-the wad it builds (:func:`wadsim.pipeline.build_scene`) when a scene sets ρ0 relative
-to an onset it does not give.
+like any other, with its onset in ``onset.json``) and ``OUT/onset.csv`` tabulates the
+onsets. A scene that sets ρ0 relative to an onset it does not give has the same scan of
+the wad it compresses as its first stage (:func:`wadsim.builder.build_scene`).
 """
 
 from __future__ import annotations

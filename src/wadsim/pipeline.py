@@ -4,29 +4,28 @@ Idempotent: a folder whose frames are complete is not run again (signac-flow sty
 exists on disk decides what runs), and a run that was killed resumes from the checkpoint
 of its last recorded frame (:meth:`wadsim.rundir.RunDir.resume_point`), with every later
 output of the killed run removed first, so that the folder never mixes frames of two runs.
-The analysis of the frames is the next stage (:mod:`wadsim.analysis`); :func:`wadsim.run`
-chains both.
+A scene whose ρ0 follows an onset it does not give runs in two stages here: the onset
+scan that :func:`wadsim.builder.build_scene` built, then the compression it builds from
+the onset read off that scan (``build`` itself never runs LAMMPS). The analysis of the
+frames is the next stage (:mod:`wadsim.analysis`); :func:`wadsim.run` chains both.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import os
-import warnings
 
 import pandas as pd
 
-from . import layout
-from .builder import build, check_folder, resume_deck
-from .errors import FileFormatError, InputError, PhysicsWarning, RunInterrupted, warn_physics
-from .fibres.generate import generate_wad
+from .builder import OnsetPending, build, build_scene, pending_scene, resume_deck, \
+    scan_onset_of
+from .errors import FileFormatError, InputError, RunInterrupted, warn_physics
 from .fibres.wad import Wad
 from .fileio import atomic_write_text
 from .lammps.runner import (ENV_LMP, MPI_MIN_BEADS, busy_cores, default_ranks, mpi_command,
                             run_deck)
 from .protocol.frames import physics_warnings
-from .protocol.onset import Onset, onset_from_frames
+from .protocol.onset import Onset
 from .rundir import FRAMES_CSV, RESETS_CSV, BuildRecord, RunDir
 from .validation import check_int
 from .scene import Scene, require_scene
@@ -93,12 +92,20 @@ def _run_locked(run_dir: RunDir, scene: Scene | None, *, backend, lmp_command, r
                 (scene.resolved or run_dir.scene().without_onset() != scene):
             raise InputError(f"{out} already holds a different scene; choose another output "
                              "folder, or start over with `python -m wadsim build ... --force`")
-    elif scene is None:
-        raise InputError(f"{out} holds no build: give a scene file or --preset (e.g. "
-                         f"`python -m wadsim run --preset smoke -o {out}`)")
     else:
-        build_scene(scene, out, backend=backend, lmp_command=lmp_command, ranks=ranks,
-                    quiet=quiet)
+        scene = scene if scene is not None else pending_scene(run_dir)
+        if scene is None:
+            raise InputError(f"{out} holds no build: give a scene file or --preset (e.g. "
+                             f"`python -m wadsim run --preset smoke -o {out}`)")
+        if isinstance(build_scene(scene, out), OnsetPending):
+            # The onset stage: the scan of this very wad, then the compression built
+            # from the onset read off it.
+            log.info("rho0 is %g x the load-bearing onset, which the scene does not give: "
+                     "measuring it by a compaction of this wad in %s",
+                     scene.generation.reference_over_onset, run_dir.onset_dir)
+            run_compression(run_dir.onset_dir, scene.onset_scan(), backend=backend,
+                            lmp_command=lmp_command, ranks=ranks, quiet=quiet, warn=False)
+            build_scene(scene, out)
     record = run_dir.record()
     if not run_dir.is_complete():
         if reference_from is not None:
@@ -173,42 +180,6 @@ def scan_onset(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
     run_dir = RunDir(out)
     if not run_dir.is_built():
         build(scan, out, wad=wad)
-    frames = run_compression(out, scan, backend=backend, lmp_command=lmp_command,
-                             ranks=ranks, quiet=quiet, warn=False)
-    record = run_dir.record()
-    return onset_from_frames(frames, record.total_length / record.n_fibres)
-
-
-def build_scene(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
-                force: bool = False, **run_options) -> BuildRecord:
-    """:func:`wadsim.build`, first measuring the onset a scene's ρ0 follows where the scene
-    does not give it (``reference_over_onset`` without ``onset_density``): a scan of the
-    very wad the run will compress, in ``out/onset`` (LAMMPS runs: minutes), whose
-    onset build.json records. ``run_options`` go to :func:`scan_onset`."""
-    require_scene(scene)
-    if scene.resolved:
-        return build(scene, out, wad, force=force)
-    run_dir = RunDir(out)
-    check_folder(run_dir, force)
-    if force:
-        run_dir.clear()
-    wad = wad if wad is not None else generate_wad(scene.generation)
-    log.info("rho0 is %g x the load-bearing onset, which the scene does not give: "
-             "measuring it by a compaction of this wad in %s",
-             scene.generation.reference_over_onset, run_dir.onset_dir)
-    onset = scan_onset(scene, run_dir.onset_dir, wad, **run_options)
-    if onset is None:
-        raise InputError(f"the wad carries no load up to the onset scan's densest frame "
-                         f"(see {run_dir.onset_dir / layout.FRAMES_TABLE.name}), so "
-                         "reference_over_onset "
-                         "has no onset to multiply: give reference_density, or a wad with "
-                         "more contacts per fibre (longer fibres, a denser start)")
-    if math.isnan(onset.lower):
-        warnings.warn(f"the wad carries load from the onset scan's first frame, rho·d² "
-                      f"{onset.density:.4g}: its onset lies at or below it, and rho0 is set "
-                      "from that bound (generate the wad looser, a lower "
-                      "generation_density, to measure it)", PhysicsWarning, stacklevel=2)
-    return build(scene.with_onset(onset.density), out, wad,
-                 onset={**onset.to_dict(), "source": "scan of this wad",
-                        "scan": run_dir.onset_dir.name,
-                        "lower": None if math.isnan(onset.lower) else onset.lower})
+    run_compression(out, scan, backend=backend, lmp_command=lmp_command, ranks=ranks,
+                    quiet=quiet, warn=False)
+    return scan_onset_of(run_dir)

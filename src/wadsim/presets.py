@@ -74,7 +74,7 @@ PRESETS: dict[str, dict] = {
     # measured onset (expected at 0.005-0.013, from the onsets measured in contacts per
     # fibre: rho0 2.5-7x the paper's), generated below that. Measure the onset first
     # (`python scripts/reproduce_paper.py --preset paper_loaded --onset-only`: hours here)
-    # and give it as onset_density, or build measures it on each wad. Its holds are still
+    # and give it as onset_density, or run measures it on each wad. Its holds are still
     # Cundall's, which near the onset do not settle a wad (docs/relaxation.md); the fair
     # preset's holds run at b = d/2 too (relaxation.md (viii)), but need a cap above the
     # wave period at rho0, unmeasured at this L_p: take it from a first run.

@@ -325,7 +325,7 @@ def _reconcile_reference(flat: dict, base: GenerationParameters) -> None:
 def _drop_inherited_onset(flat: dict, base: GenerationParameters) -> None:
     """A base's measured onset belongs to its wad: where ``flat`` changes a key that makes
     the wad (:data:`WAD_KEYS`) and gives no onset of its own, the onset is cleared, so that
-    ``build`` measures it on the new wad (and says so) instead of placing ρ0 at another
+    ``run`` measures it on the new wad (and says so) instead of placing ρ0 at another
     wad's onset."""
     if base.onset_density is None or "onset_density" in flat:
         return
