@@ -6,6 +6,7 @@ fibre model, so they run in well under a second each.
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -114,16 +115,52 @@ def stop_after_checkpoint(out: Path, k: int, timeout: float = 300.0) -> None:
     assert RunDir(out).resume_point() >= k
 
 
+#: What a test without the ``lammps`` marker finds in place of LAMMPS.
+_ABSENT = "LAMMPS is absent here: the test that started it lacks the lammps marker"
+
+
+@pytest.fixture(scope="session")
+def _absent_lammps(tmp_path_factory) -> Path:
+    """A folder with a ``lammps`` package that cannot be imported and ``lmp`` and
+    ``mpiexec`` programs that fail: LAMMPS as a machine without its styles has it."""
+    root = tmp_path_factory.mktemp("absent_lammps")
+    (root / "lammps").mkdir()
+    (root / "lammps" / "__init__.py").write_text(f"raise ImportError({_ABSENT!r})\n")
+    (root / "bin").mkdir()
+    for name in ("lmp", "mpiexec"):
+        program = root / "bin" / name
+        program.write_text(f"#!/bin/sh\necho {_ABSENT!r} >&2\nexit 1\n")
+        program.chmod(0o755)
+    return root
+
+
 @pytest.fixture(autouse=True)
-def _lammps_only_with_its_marker(request, monkeypatch):
-    """A test that runs a LAMMPS deck must say so with the ``lammps`` marker, so that
-    ``-m "not lammps"`` runs without LAMMPS' styles: here any deck run from a test
-    without it fails, naming the test."""
+def _lammps_only_with_its_marker(request, monkeypatch, _absent_lammps):
+    """A test that runs LAMMPS must say so with the ``lammps`` marker, so that
+    ``-m "not lammps"`` runs on a machine without LAMMPS' styles. Every other test runs as
+    on such a machine: a deck run in this process fails, naming the test; child processes
+    (the command line, the version probe) find a ``lammps`` module that cannot be imported
+    and an ``lmp`` that fails."""
     if request.node.get_closest_marker("lammps") is not None:
+        yield
         return
-    from wadsim.lammps.runner import LammpsRunner
+    from wadsim import rundir
+    from wadsim.lammps import doctor, env, runner
 
     def refuse(self, *args, **kwargs):
         pytest.fail(f"{request.node.nodeid} runs a LAMMPS deck without the lammps marker")
 
-    monkeypatch.setattr(LammpsRunner, "run", refuse)
+    def absent():
+        raise env.DependencyError(_ABSENT)
+
+    monkeypatch.setattr(runner.LammpsRunner, "run", refuse)
+    for module in (env, doctor, runner):
+        monkeypatch.setattr(module, "import_lammps", absent)
+    paths = [str(_absent_lammps), os.environ.get("PYTHONPATH", "")]
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(p for p in paths if p))
+    monkeypatch.setenv("PATH", os.pathsep.join([str(_absent_lammps / "bin"),
+                                                os.environ.get("PATH", "")]))
+    # The version probe is cached per process: neither kind of test may see the other's.
+    rundir._lammps_build.cache_clear()
+    yield
+    rundir._lammps_build.cache_clear()

@@ -153,3 +153,22 @@ def test_every_package_folder_is_installed():
     packages = set(listed["tool"]["setuptools"]["packages"])
     folders = {_module_name(p) for p in ROOT.rglob("__init__.py")}
     assert folders <= packages
+
+
+def test_a_test_without_the_lammps_marker_runs_as_without_lammps(tmp_path):
+    """``-m "not lammps"`` must pass where LAMMPS' styles are absent: conftest gives every
+    unmarked test such a machine, so a test that needs LAMMPS and lacks the marker fails
+    in every run, not only on that machine."""
+    import subprocess
+    import sys
+
+    from wadsim.errors import DependencyError
+    from wadsim.lammps.env import import_lammps
+
+    with pytest.raises(DependencyError, match="lacks the lammps marker"):
+        import_lammps()
+    child = subprocess.run([sys.executable, "-c", "import lammps"], capture_output=True,
+                           text=True)
+    assert child.returncode != 0 and "lacks the lammps marker" in child.stderr
+    lmp = subprocess.run(["lmp", "-h"], capture_output=True, text=True)
+    assert lmp.returncode != 0

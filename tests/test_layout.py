@@ -260,12 +260,18 @@ def test_a_build_does_not_die_of_recording_the_lammps_version(tmp_path, monkeypa
             return subprocess.CompletedProcess(args, 134, "", "UCX ERROR: no space\n")
         return real_run(args, *a, **k)
 
+    from types import SimpleNamespace
+
+    from wadsim.lammps import env
+
     rundir._lammps_build.cache_clear()
     monkeypatch.setattr(rundir.subprocess, "run", failing)
+    # The module, imported without starting LAMMPS, is all the fallback reads.
+    monkeypatch.setattr(env, "import_lammps", lambda: SimpleNamespace(__version__=20250722))
     try:
         record = build(Scene.preset("smoke"), tmp_path / "run")
     finally:
         rundir._lammps_build.cache_clear()
-    assert record.provenance.lammps_version.isdigit()
+    assert record.provenance.lammps_version == "20250722"
     assert "not probed" in record.provenance.lammps_build
     assert "UCX ERROR" in record.provenance.lammps_build

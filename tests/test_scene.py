@@ -371,6 +371,7 @@ def test_a_build_refused_on_its_wad_leaves_the_folder_as_it_was(tmp_path):
         assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
+@pytest.mark.lammps
 def test_the_build_record_says_where_it_came_from(tmp_path):
     import datetime
     import subprocess
@@ -454,3 +455,22 @@ def test_bond_damping_is_derived_where_a_viscous_hold_meets_b_below_d():
     assert half.with_settings(["bond_damping=0"]).resolved_model().bond_damping == 0.0
     # Kept unset in the scene: back at b = d it derives 0 again.
     assert half.with_settings(["bead_spacing=1.0"]).resolved_model().bond_damping == 0.0
+
+
+def test_bond_damping_is_derived_where_the_zig_zag_mode_grew():
+    """b < d with viscous holds (the protocol check's count) grew a chain's zig-zag mode
+    until the guard stopped the smoke run at b = d/2 (docs/limits.md, relaxation.md (vi));
+    there an unset bond_damping is 0.05, elsewhere 0, and a value given is kept."""
+    smoke = Scene.preset("smoke")                        # protocol_check: viscous holds
+    assert smoke.protocol.protocol_check
+    half = smoke.with_settings(["bead_spacing=0.5"])
+    assert half.model.bond_damping is None               # unset in the scene itself
+    assert half.resolved_model().bond_damping == 0.05
+    assert smoke.resolved_model().bond_damping == 0.0    # b = d: the mode did not grow
+    cundall = half.with_settings(["protocol_check=false"])
+    assert cundall.protocol.relaxation != "viscous"
+    assert cundall.resolved_model().bond_damping == 0.0  # Cundall damps every component
+    given = half.with_settings(["bond_damping=0"])
+    assert given.resolved_model().bond_damping == 0.0
+    # bead spacing changed back: derived again, not carried over
+    assert half.with_settings(["bead_spacing=1"]).resolved_model().bond_damping == 0.0
