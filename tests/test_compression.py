@@ -45,11 +45,29 @@ def _compression(table):
     return table[table["stage"].isin(["reference", "relaxed", "compression"])]
 
 
-def test_stress_rises_with_density(unrelaxed):
-    _, table = unrelaxed
+def test_punch_stress_is_the_hertz_force_of_the_beads_it_touches(unrelaxed):
+    """Each frame's S_top and S_bottom, recomputed from the atom snapshot alone: a bead at
+    height z touches the top punch (at h) with overlap δ = z + d/2 − h and the bottom one
+    with δ = d/2 − z, each pushing with the Hertz sphere–flat force (4/3)·E*·√(d/2)·δ^{3/2},
+    E* = E_f/(2(1−ν²)) (both bodies of the fibre's material). The snapshot and the frames
+    table are written at the same step; positions are printed to 17 digits, the punch
+    force is summed from them in LAMMPS in another order, hence 1e-8."""
+    from wadsim.lammps.dumps import read_atoms_dump
+
+    out, table = unrelaxed
+    run_dir = RunDir(out)
+    area = run_dir.record().side ** 2
+    nu = SMOKE.model.poisson_ratio
+    k_hertz = 4.0 / 3.0 * 1.0 / (2 * (1 - nu**2)) * math.sqrt(0.5)
+    for row in table.itertuples():
+        z = read_atoms_dump(run_dir.snapshot("atoms", row.frame)).positions[:, 2]
+        top = np.clip(z + 0.5 - row.h_over_d, 0.0, None)
+        bottom = np.clip(0.5 - z, 0.0, None)
+        assert np.sum(k_hertz * top**1.5) / area == pytest.approx(row.S_top_over_Ef, rel=1e-8)
+        assert np.sum(k_hertz * bottom**1.5) / area == pytest.approx(row.S_bottom_over_Ef,
+                                                                     rel=1e-8)
     comp = table[table["stage"].isin(["reference", "compression"])]
     assert np.all(np.diff(comp["rho_d2"]) > 0)
-    assert np.all(np.diff(comp["S_top_over_Ef"]) > 0)
     assert comp["S_top_over_Ef"].iloc[-1] > 0
 
 
@@ -247,8 +265,17 @@ def test_run_writes_results_checked_against_lammps(unrelaxed):
     last = results.iloc[-1]
     assert last["n_geom_contacts"] > ref["n_geom_contacts"]
     assert last["n_load_contacts"] <= last["n_geom_contacts"]
-    assert np.isfinite(last["lc_over_d"]) and last["lc_over_d"] > 0
-    assert last["rho_lc_d"] == pytest.approx(last["rho_d2"] * last["lc_over_d"])
+    # l_c again from the crossings table alone: the load-bearing crossings' contact
+    # points along each fibre, sorted; the gaps between neighbours are the segments (two
+    # crossings at one bead make a gap of 0, counted as the analysis counts it).
+    crossings = pd.read_csv(out / "crossings.csv")
+    loaded = crossings[(crossings["frame"] == last["frame"]) & crossings["load_bearing"]]
+    points = pd.concat([loaded[["fibre_a", "s_a_over_d"]].set_axis(["fibre", "s"], axis=1),
+                        loaded[["fibre_b", "s_b_over_d"]].set_axis(["fibre", "s"], axis=1)])
+    gaps = np.concatenate([np.diff(np.sort(g["s"].to_numpy()))
+                           for _, g in points.groupby("fibre")])
+    assert len(gaps) == last["n_segments"]
+    assert gaps.mean() == pytest.approx(last["lc_over_d"], rel=1e-12)
     segments = pd.read_csv(out / "segments.csv")
     load_last = segments[(segments["frame"] == last["frame"]) & (segments["network"] == "load")]
     assert len(load_last) == last["n_segments"]

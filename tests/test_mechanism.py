@@ -111,12 +111,32 @@ def test_bonds_in_load_bearing_segments():
         [False, True, True, False, True, False, False, False]
 
 
+def _random_rod_count(squeeze: float, n_boxes: int = 16):
+    """Crossings of random rods (tests/random_rods.py): 500 rods 20 d long in a 50 d cube
+    (ρ·d² 0.08), ~12,000 pairs over 16 boxes, so a standard error of ~1.1 %. Returns the
+    long-fibre crossings per box (the ends' share taken off), the others' density ρ·d²,
+    the wad's total length and the rods' ⟨t_z²⟩."""
+    from random_rods import count_crossings, end_contacts
+
+    rng = np.random.default_rng(1949)
+    length, box, n_rods = 20.0, 50.0, 500
+    counts = [count_crossings(n_rods, length, box, rng, squeeze=squeeze)
+              for _ in range(n_boxes)]
+    pairs = np.mean([c for c, _ in counts])
+    others = (n_rods - 1) / box**3
+    long_pairs = pairs - n_rods / 2 * end_contacts(others, length)
+    return long_pairs, others * length, n_rods * length, np.mean([z for _, z in counts])
+
+
 def test_reference_formation_rates():
-    # Random contacts: N = (π/4)·d·L·ρ crossings; the l_c regime: N ∝ ρ^{1/2}.
-    random_rate, lc_rate = reference_rates(total_length=1000.0, n_crossings=40,
+    # Random contacts: N = (π/4)·d·L·ρ crossings, so dN/dρ = (π/4)·d·L at fixed L; checked
+    # against a count of random rods (5 %: four standard errors). The l_c regime: N ∝ ρ^{1/2},
+    # so dN/dρ = N/(2ρ), exactly.
+    pairs, rho, total_length, _ = _random_rod_count(1.0)
+    random_rate, lc_rate = reference_rates(total_length=total_length, n_crossings=40,
                                            rho_d2=0.2)
-    assert random_rate == pytest.approx(np.pi / 4 * 1000.0)
-    assert lc_rate == pytest.approx(40 / (2 * 0.2))
+    assert random_rate * rho == pytest.approx(pairs, rel=0.05)
+    assert lc_rate == 40 / (2 * 0.2)
 
 
 def test_random_contact_spacing_has_its_exact_limits():
@@ -125,6 +145,10 @@ def test_random_contact_spacing_has_its_exact_limits():
     assert random_contact_spacing(0.0) == pytest.approx(np.pi / 4, abs=1e-5)
     values = [random_contact_spacing(zz) for zz in (0.3, 0.2, 0.1, 0.05)]
     assert values == sorted(values)         # flatter fibres cross less often
+    # Flattened rods counted (z squeezed to 0.2: ⟨t_z²⟩ ≈ 0.055): ρ·d·l = ρ·d·L/(2N).
+    pairs, rho, total_length, zz = _random_rod_count(0.2)
+    assert random_contact_spacing(zz) == pytest.approx(rho * total_length / (2 * pairs),
+                                                       rel=0.05)
     with pytest.raises(ValueError, match="orientation_zz"):
         random_contact_spacing(0.5)
 

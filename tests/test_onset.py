@@ -33,9 +33,19 @@ def _frames(rho, share, top=1e-6):
                          "S_bottom_over_Ef": top * np.asarray(share, float)})
 
 
-def test_random_contact_law():
-    # Toll's law: L·ρ·d·π/2 contacts for a fibre of length L; 16 d at 0.1 d⁻² gives 0.8π.
-    assert contacts_per_fibre(0.1, 16.0) == pytest.approx(0.8 * math.pi, rel=1e-15)
+def test_random_contact_law_counts_the_contacts_of_random_rods():
+    """Toll's law against a count: 16 boxes of 500 isotropic rods 20 d long at ρ·d² 0.08,
+    every touching pair found by the exact segment distance (tests/random_rods.py), the
+    rods' ends' share of the excluded volume taken off. ~12,000 pairs: the mean's
+    standard error is ~1.1 %, so 5 % is four of them."""
+    from random_rods import count_crossings, end_contacts
+
+    rng = np.random.default_rng(2026)
+    length, box, n_rods, n_boxes = 20.0, 50.0, 500, 16
+    pairs = sum(count_crossings(n_rods, length, box, rng)[0] for _ in range(n_boxes))
+    others = (n_rods - 1) / box**3                  # partners' number density [d⁻³]
+    per_fibre = 2 * pairs / (n_boxes * n_rods) - end_contacts(others, length)
+    assert contacts_per_fibre(others * length, length) == pytest.approx(per_fibre, rel=0.05)
 
 
 def test_onset_is_where_every_denser_frame_carries_load():

@@ -15,8 +15,20 @@ def test_plot_wad_draws_one_line_per_fibre(tmp_path):
     segments = ax.collections[0].get_segments()
     assert len(segments) == wad.n_fibres
     np.testing.assert_array_equal(segments[0], wad.fibres()[0][:, [0, 2]])
+    # The lines reach the image: against the same figure without them, the pixels that
+    # differ are about the projected contour length in pixels (a line is ~1 px wide);
+    # crossings and lines along each other share pixels, hence half of it.
+    import matplotlib.image
+
     ax.figure.savefig(tmp_path / "wad.png")
-    assert (tmp_path / "wad.png").stat().st_size > 1000
+    ax.collections[0].remove()
+    ax.figure.savefig(tmp_path / "empty.png")
+    drawn, empty = (matplotlib.image.imread(tmp_path / n) for n in ("wad.png", "empty.png"))
+    changed = np.any(drawn != empty, axis=-1).sum()
+    to_pixels = ax.transData.transform
+    projected_px = sum(np.linalg.norm(np.diff(to_pixels(f[:, [0, 2]]), axis=0), axis=1).sum()
+                       for f in wad.fibres())
+    assert changed > 0.5 * projected_px
     with pytest.raises(ValueError, match="projection"):
         plot_wad(wad, projection="xw")
 

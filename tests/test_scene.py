@@ -148,21 +148,18 @@ def test_the_study_presets_squeeze_affinely_at_the_largest_measured_timestep(nam
         _warn_about_timestep(coeffs)
 
 
-def test_the_fair_preset_is_the_scene_of_the_committed_fair_study():
-    """docs/results.md: the runs at rho0 in docs/study_fair/bd were made with the settings
-    the preset now holds; the preset must keep giving that scene (but for the seed and the
-    reference state, which reproduce_paper sets per run), or the committed tables stop
-    being its."""
+def test_every_committed_run_can_be_run_again_from_its_own_scene():
+    """A committed study is reproduced from the scene.toml each of its runs keeps, not
+    from a preset that may have moved on: every one must still load with today's keys
+    and ranges, and say the same scene when written out and read back."""
     from pathlib import Path
 
-    study = Path(__file__).parent.parent / "docs" / "study_fair" / "bd"
-    runs = sorted(study.glob("*_rho0/seed*/scene.toml"))
-    assert runs
-    preset = Scene.preset("fair").to_flat()
-    for path in runs:
-        committed = Scene.load(path).to_flat()
-        assert committed == {**preset, "seed": committed["seed"],
-                             "reference": committed["reference"]}, path
+    docs = Path(__file__).parent.parent / "docs"
+    scenes = sorted(docs.glob("**/seed*/scene.toml"))
+    assert scenes
+    for path in scenes:
+        scene = Scene.load(path)
+        assert Scene.from_mapping(scene.to_flat()) == scene, path
 
 
 def test_relaxation_holds_of_a_relaxed_build_follow_relax_time(tmp_path):

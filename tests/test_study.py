@@ -68,6 +68,23 @@ def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
         assert row[lo] <= row[value] <= row[hi]
         if model == "n free" or quantity == "lc":
             assert row[hi] > row[lo]                         # a real interval
+    # The l_c fit again, from the runs' own results tables: each frame's l_c is the mean
+    # over the realizations, and the case's errors are one relative error for every
+    # frame, so the weighted fit in log–log is the ordinary least-squares line.
+    curves = pd.read_csv(tmp_path / "report" / "curves.csv")
+    used = pd.read_csv(tmp_path / "report" / "runs.csv")
+    for case, curve in curves.groupby("case"):
+        folders = used[used["case"] == case]["run"]
+        assert len(folders) == 3
+        runs = [pd.read_csv(Path(f) / "results.csv").set_index("frame") for f in folders]
+        # (a realization with no segment at a frame has no l_c there and is left out)
+        mean = np.nanmean([r.loc[curve["frame"], "lc_over_d"].to_numpy() for r in runs], axis=0)
+        np.testing.assert_allclose(curve["lc_over_d"], mean, rtol=1e-12)
+        ok = np.isfinite(curve["lc_over_d"]) & (curve["lc_over_d"] > 0)
+        slope = np.polyfit(np.log(curve["rho_d2"][ok]), np.log(curve["lc_over_d"][ok]), 1)[0]
+        fit = fits[(fits["case"] == case) & (fits["quantity"] == "lc")
+                   & (fits["regime"] == "all")]
+        assert fit["slope"].to_numpy() == pytest.approx(slope, rel=1e-9), case
     # Resumable: run 4 (relaxed at ρ0, seed 2) is complete, so running it again does not
     # start LAMMPS.
     log = tmp_path / "relaxed_rho0" / "seed2" / "log.lammps"
