@@ -6,6 +6,7 @@ The deck-level tests read the generated commands; the LAMMPS tests run the tests
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
@@ -116,15 +117,18 @@ def test_a_drag_shorter_than_the_timestep_is_refused_before_any_output(tmp_path,
     """At dt = 0.4 (b = d), a spin drag of 0.1 τ lost a bond within ten steps: an explicit
     drag of damping time τ < dt reverses the spin it damps. Such a drag is refused by name
     where the deck would write it (and only there), with the folder left empty; a damping
-    time equal to the timestep is allowed."""
-    scene = TINY.with_settings(["timestep_fraction=0.4", *settings])
+    time equal to the timestep is allowed. The rule joins two groups (the protocol's drag,
+    the model's timestep) and is checked when the Scene is made: no Scene breaks it."""
     if key is None:
-        build(scene, tmp_path)
+        build(TINY.with_settings(["timestep_fraction=0.4", *settings]), tmp_path)
         return
     with pytest.raises(InputError, match=rf"{key} must be at least the timestep, 0.4 time "
                                          r"units here .*, got 0\.[23]$"):
-        build(scene, tmp_path / "run")
-    assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())
+        TINY.with_settings(["timestep_fraction=0.4", *settings])
+    fine = TINY.with_settings(["timestep_fraction=0.1", *settings])     # dt 0.1: allowed
+    coarse = TINY.with_settings(["timestep_fraction=0.4"]).model
+    with pytest.raises(InputError, match=f"{key} must be at least the timestep"):
+        dataclasses.replace(fine, model=coarse)
 
 
 def test_the_protocol_check_holds_only_the_frames_from_rho0_on(tmp_path):

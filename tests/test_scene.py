@@ -176,12 +176,19 @@ def test_relaxation_holds_of_a_relaxed_build_follow_relax_time(tmp_path):
     assert built.total_steps == ramps + sum(holds) + 2 * 10000 + checked
 
 
-def test_relaxed_reference_needs_bpm(tmp_path):
-    scene = Scene.preset("smoke").with_settings(['reference="relaxed"',
-                                                 'representation="angle"',
-                                                 "allow_inexact=true"])
+def test_relaxed_reference_needs_bpm():
+    """A rule between the protocol and the model: checked when a Scene is made, however it
+    is made, so no Scene breaks it."""
+    import dataclasses
+
     with pytest.raises(InputError, match="relaxed' needs representation = 'bpm'"):
-        build(scene, tmp_path)
+        Scene.preset("smoke").with_settings(['reference="relaxed"', 'representation="angle"',
+                                             "allow_inexact=true"])
+    angle = Scene.preset("smoke").with_settings(['representation="angle"',
+                                                 "allow_inexact=true"])
+    relaxed = Scene.preset("smoke").with_settings(['reference="relaxed"'])
+    with pytest.raises(InputError, match="relaxed' needs representation = 'bpm'"):
+        dataclasses.replace(angle, protocol=relaxed.protocol)
 
 
 def test_build_writes_a_complete_run_folder(tmp_path):

@@ -74,25 +74,6 @@ def expected_steps(frames: list[Frame] | tuple[Frame, ...], total_steps: int,
     return int(round(ramps + fraction * (total_steps - ramps)))
 
 
-def check_spin_drag(protocol, timestep: float) -> None:
-    """Refuse a spin drag whose damping time is shorter than the timestep, by name.
-
-    LAMMPS applies a drag −I·ω/τ (``fix viscous/sphere``) as an explicit torque, so each
-    step scales the spin by about 1 − dt/τ: for τ < dt/2 it reverses and grows, and only
-    τ ≥ dt damps without reversing it. Measured: a spin drag of 0.1 τ at dt = 0.4 lost a
-    bond within ten steps (docs/relaxation.md (vi)). It is checked where the deck writes
-    it: viscous relaxation in holds, ramps or the protocol check. ``viscous_time`` and
-    ``drag_time`` start at 1 time unit, which no allowed timestep exceeds.
-    """
-    viscous = "viscous" in (protocol.relaxation, protocol.ramp_protocol.relaxation) or \
-        protocol.protocol_check
-    if viscous and protocol.rotation_damping_time < timestep:
-        raise InputError("rotation_damping_time must be at least the timestep, "
-                         f"{timestep:g} time units here (a shorter explicit drag reverses "
-                         "the spin it damps and blows up), got "
-                         f"{protocol.rotation_damping_time:g}")
-
-
 def initial_energy(wad: Wad, coeffs: Coefficients) -> float:
     """Hertz energy of the wad's contacts before the run [E_f·d³]: bead pairs (the model's
     exclusions, :func:`wadsim.model.beadpairs.near_pairs`) and beads against the lateral
@@ -197,9 +178,6 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
                          "measured first (`python -m wadsim run` and wadsim.run do, "
                          "`python -m wadsim onset` measures it alone)")
     g = scene.generation
-    if scene.protocol.reference == "relaxed" and scene.model.representation != "bpm":
-        raise InputError("reference = 'relaxed' needs representation = 'bpm': only bpm bonds "
-                         "take their rest shape from the data file they are re-read from")
     _check_memory(g.total_length / g.bead_spacing)
     if wad is None:
         wad = generate_wad(g)
@@ -212,7 +190,6 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
         raise InputError("the wad has no fibre: raise total_length")
     coeffs = calibrate(g.bead_spacing, scene.resolved_model())
     _warn_about_timestep(coeffs)
-    check_spin_drag(scene.protocol, coeffs.timestep)
     side = float(wad.box[0])
     top_start = float(wad.positions[:, 2].max()) + 0.5 + PUNCH_CLEARANCE
     total_length = wad.total_length

@@ -18,7 +18,7 @@ from . import layout
 from .errors import FileFormatError, InputError
 from .presets import PRESETS
 from .fibres.parameters import WAD_KEYS, GenerationParameters, derived_defaults
-from .model.calibration import ModelParameters
+from .model.calibration import ModelParameters, calibrate
 from .protocol.onset import (ONSET_SPACING, ONSET_STALL_FRACTION, ONSET_START_FACTOR,
                              scan_densities)
 from .protocol.parameters import ProtocolParameters
@@ -64,6 +64,36 @@ def derived_bond_damping(bead_spacing: float, representation: str, protocol) -> 
                                     and viscous) else 0.0
 
 
+def _relaxed_needs_bpm(scene: "Scene") -> None:
+    if scene.protocol.reference == "relaxed" and scene.model.representation != "bpm":
+        raise InputError("reference = 'relaxed' needs representation = 'bpm': only bpm bonds "
+                         "take their rest shape from the data file they are re-read from")
+
+
+def _spin_drag_at_least_the_timestep(scene: "Scene") -> None:
+    """LAMMPS applies a drag −I·ω/τ (``fix viscous/sphere``) as an explicit torque, so each
+    step scales the spin by about 1 − dt/τ: for τ < dt/2 it reverses and grows, and only
+    τ ≥ dt damps without reversing it. Measured: a spin drag of 0.1 τ at dt = 0.4 lost a
+    bond within ten steps (docs/relaxation.md (vi)). It applies where the deck writes it:
+    viscous relaxation in holds, ramps or the protocol check."""
+    protocol = scene.protocol
+    viscous = "viscous" in (protocol.relaxation, protocol.ramp_protocol.relaxation) or \
+        protocol.protocol_check
+    if not viscous:
+        return
+    timestep = calibrate(scene.generation.bead_spacing, scene.resolved_model()).timestep
+    if protocol.rotation_damping_time < timestep:
+        raise InputError("rotation_damping_time must be at least the timestep, "
+                         f"{timestep:g} time units here (a shorter explicit drag reverses "
+                         "the spin it damps and blows up), got "
+                         f"{protocol.rotation_damping_time:g}")
+
+
+#: Rules between keys of different groups, checked whenever a :class:`Scene` is made, so
+#: that no Scene breaks one (each group's own ranges are checked by its dataclass).
+CROSS_GROUP_RULES = (_relaxed_needs_bpm, _spin_drag_at_least_the_timestep)
+
+
 def _fields(cls) -> list[str]:
     return [f.name for f in fields(cls)]
 
@@ -84,6 +114,8 @@ class Scene:
     protocol: ProtocolParameters = ProtocolParameters()
 
     def __post_init__(self) -> None:
+        for rule in CROSS_GROUP_RULES:
+            rule(self)
         if not self.generation.resolved:      # checked once build has measured the onset
             return
         rho_max = self.protocol.compaction_ratio * self.generation.reference_density
