@@ -19,7 +19,7 @@ import pandas as pd
 import pytest
 
 import wadsim
-from wadsim.analysis import results_table
+from wadsim.analysis import results_table, run_results
 from wadsim.errors import PhysicsWarning
 
 pytestmark = pytest.mark.lammps
@@ -53,10 +53,18 @@ def test_open_run_gives_the_results_of_wadsim_analyze(analysed):
     universe, frames, analysis = wadsim.open_run(out, floor_fraction=FLOOR_FRACTION)
     analysis.run()
     res = analysis.results
-    api = results_table(frames, analysis)
+    api = run_results(out, frames, analysis)
     cli = pd.read_csv(out / "results.csv")
     pd.testing.assert_frame_equal(api.reset_index(drop=True), cli, check_dtype=False,
                                   rtol=1e-12)
+    # results_table is a join of what it is given and reads no file: without the check and
+    # the onset, their columns are empty and every other column is results.csv's.
+    joined = results_table(frames, analysis)
+    checked = [c for c in joined.columns if "check" in c or "protocol" in c]
+    assert joined[checked + ["rho_over_onset"]].isna().all().all()
+    rest = [c for c in joined.columns if c not in checked + ["rho_over_onset"]]
+    pd.testing.assert_frame_equal(joined[rest].reset_index(drop=True), cli[rest],
+                                  check_dtype=False, rtol=1e-12)
     crossings = pd.read_csv(out / "crossings.csv")
     np.testing.assert_array_equal(res.crossings["load_bearing"].to_numpy(),
                                   crossings["load_bearing"].to_numpy())

@@ -50,6 +50,14 @@ def test_a_reference_is_taken_only_from_a_run_that_reaches_it_alike(tmp_path):
     build(SMOKE, source.path)
     dest = RunDir(tmp_path / "relaxed")
     build(RELAXED, dest.path)
+    # Sharing compares what each build recorded: the digest of its own deck up to ρ0.
+    import hashlib
+
+    for folder in (source, dest):
+        through = compression.deck_through_frame(folder.deck.read_text(),
+                                                 folder.reference_index())
+        assert folder.record().reference_deck_digest == \
+            hashlib.sha256(through.encode()).hexdigest()
     with pytest.raises(InputError, match="has not yet recorded its reference"):
         dest.take_reference(source)
     with pytest.raises(InputError, match="the run itself"):

@@ -7,6 +7,7 @@ so a build that fails on its input leaves nothing behind.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -28,7 +29,7 @@ from .lammps.datafile import write_data
 from .model.beadpairs import near_pairs
 from .model.calibration import Coefficients, calibrate
 from .model.hertz import ContactLaw, wall_stiffness
-from .protocol.compression import affine_energy_bound, compression_deck
+from .protocol.compression import affine_energy_bound, compression_deck, deck_through_frame
 from .protocol.onset import Onset, onset_from_frames
 from .protocol.parameters import PUNCH_CLEARANCE, Frame, schedule
 from .rundir import LOCK_FILE, BuildRecord, Provenance, RunDir, file_digest
@@ -200,6 +201,8 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
                                                            wad.n_fibres)
     deck = compression_deck(scene.protocol, coeffs, side, top_start, total_length, frames,
                             energy_floor=energy_floor)
+    reference = next(f.index for f in frames if f.stage == "reference")
+    reference_deck = deck_through_frame(deck.text(), reference)
     rate = ATOM_STEPS_PER_S[coeffs.representation]
     expected = expected_steps(frames, deck.total_steps, hold_fraction(scene.protocol))
     record = BuildRecord(
@@ -213,7 +216,8 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
         estimated_memory_mib=wad.n_beads * BYTES_PER_BEAD / 2**20 + 50,
         shape=wad_shape(wad, g.persistence_length), provenance=Provenance.collect(),
         inputs_digest={}, onset=onset if onset is not None else
-        {"density": g.onset_density, "source": "given"} if g.onset_density else None)
+        {"density": g.onset_density, "source": "given"} if g.onset_density else None,
+        reference_deck_digest=hashlib.sha256(reference_deck.encode()).hexdigest())
     written = [run_dir.path, run_dir.frames_dir, run_dir.wad_file, run_dir.data,
                run_dir.deck, run_dir.scene_file, run_dir.record_file]
     existed = {path: path.exists() for path in written}

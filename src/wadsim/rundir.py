@@ -200,6 +200,11 @@ class BuildRecord:
     # (wadsim.protocol.onset.Onset fields, with "source": "scan of this wad" and "scan",
     # its folder) or {"density": ..., "source": "given"}; None for a ρ0 given directly.
     onset: dict | None = None
+    # SHA-256 of the deck's commands up to the reference's checkpoint
+    # (wadsim.protocol.compression.deck_through_frame): two runs of one wad with the same
+    # digest reach ρ0 in the same state, so one may take its reference from the other.
+    # None in records written before it.
+    reference_deck_digest: str | None = None
 
     @property
     def timestep(self) -> float:
@@ -799,8 +804,12 @@ class RunDir:
         if record.inputs_digest.get(data) != theirs.inputs_digest.get(data):
             raise InputError(f"{source.path} was built from another wad (its {data} "
                              f"differs): a reference is shared only by runs of one wad")
-        ours = compression.deck_through_frame(self.deck.read_text(), last)
-        if compression.deck_through_frame(source.deck.read_text(), last) != ours:
+        ours = record.reference_deck_digest
+        if ours is None or theirs.reference_deck_digest is None:
+            old = self.path if ours is None else source.path
+            raise InputError(f"{old} was built before build records kept the digest of the "
+                             "deck up to ρ0: build it again to share its reference")
+        if theirs.reference_deck_digest != ours:
             raise InputError(f"{source.path} reaches its reference with other commands "
                              f"than {self.path} (their {DECK_FILE} differ before frame "
                              f"{last + 1}): only runs whose scenes differ after ρ0 share it")
@@ -836,7 +845,7 @@ class RunDir:
             "source": os.path.relpath(source.path.resolve(), self.path.resolve()),
             "frames": list(range(last + 1)),
             "source_inputs_digest": theirs.inputs_digest,
-            "deck_digest": hashlib.sha256(ours.encode()).hexdigest(),
+            "deck_digest": ours,
             "taken_utc": datetime.datetime.now(datetime.timezone.utc)
             .isoformat(timespec="seconds")}, indent=1) + "\n")
         self._frames = None

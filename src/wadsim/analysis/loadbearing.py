@@ -192,8 +192,6 @@ class LoadBearingContacts(AnalysisBase):
         self.total_length = float(np.sum(self.fibre_end - self.fibre_start))
         self._first_bead = np.searchsorted(self.fibre_id,
                                            np.arange(self.fibre_id[-1] + 2))
-        #: The run folder :func:`open_run` opened this from (None for other trajectories).
-        self.run_folder: Path | None = None
 
     # -- AnalysisBase hooks -------------------------------------------------------------
     def _prepare(self):
@@ -538,7 +536,6 @@ def open_run(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
         threshold=threshold, floor_fraction=floor_fraction,
         reference_frame=int(reference[0]) if len(reference) else None, pair_dumps=pairs,
         punch_gaps=frames["h_over_d"].to_numpy(), **options)
-    analysis.run_folder = run_dir.path       # results_table finds the protocol check there
     return universe, frames, analysis
 
 
@@ -584,17 +581,14 @@ def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts",
     load-bearing crossings formed (``formation_rate_d2``), net (``net_rate_d2``), and the
     two references of :func:`wadsim.analysis.mechanism.reference_rates`.
 
-    With the protocol check (:func:`protocol_check`), each checked frame's protocol
-    uncertainty is half the difference between the two holds, |S − S_check|/2 and
-    |l_c − l_c,check|/2: where the frictionless wad has no unique equilibrium within a
+    With the protocol check (``check``, :func:`protocol_check`), each checked frame's
+    protocol uncertainty is half the difference between the two holds, |S − S_check|/2
+    and |l_c − l_c,check|/2: where the frictionless wad has no unique equilibrium within a
     hold, the two relaxations end in different states, and this is how far apart.
-    ``check`` defaults to the protocol check of the run ``analysis`` was opened from
-    (:func:`open_run`), if it has one.
 
-    ``rho_over_onset`` is ρ over the load-bearing onset the run's ρ0 was set from
-    (``onset_density``; by default its build record's, NaN for a ρ0 given directly)."""
-    if check is None and analysis.run_folder is not None:
-        check = protocol_check(analysis.run_folder, analysis, analysis.threshold)
+    ``rho_over_onset`` is ρ over ``onset_density``, the load-bearing onset ρ0 was set
+    from (NaN without one). A pure join of what it is given: :func:`run_results` gives it
+    a run folder's check and onset."""
     structure = analysis.results.frames
     force_floor, total_length = analysis.results.force_floor, analysis.total_length
     if len(frames) != len(structure) or not np.array_equal(frames["step"].to_numpy(),
@@ -633,8 +627,6 @@ def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts",
         })
     if check is None:
         check = pd.DataFrame({c: pd.Series(dtype=float) for c in CHECK_COLUMNS})
-    if onset_density is None and analysis.run_folder is not None:
-        onset_density = (RunDir(analysis.run_folder).record().onset or {}).get("density")
     table["rho_over_onset"] = rho / onset_density if onset_density else np.nan
     table = table.merge(check, on="frame", how="left", validate="one_to_one")
     table["S_protocol_uncertainty_over_Ef"] = 0.5 * (table["S_over_Ef"]
@@ -642,6 +634,17 @@ def results_table(frames: pd.DataFrame, analysis: "LoadBearingContacts",
     table["lc_protocol_uncertainty_over_d"] = 0.5 * (table["lc_over_d"]
                                                      - table["lc_check_over_d"]).abs()
     return table[list(RESULT_COLUMNS)]
+
+
+def run_results(out: str | os.PathLike, frames: pd.DataFrame,
+                analysis: "LoadBearingContacts") -> pd.DataFrame:
+    """The results table of the run folder ``out`` (``results.csv``): :func:`results_table`
+    of its ``frames`` and ``analysis`` (:func:`open_run`'s, already run), joined with the
+    run's protocol check (a second analysis, of the check's own snapshots, with the same
+    threshold and force floor) and the onset its build record gives."""
+    check = protocol_check(out, analysis, analysis.threshold)
+    onset = (RunDir(out).record().onset or {}).get("density")
+    return results_table(frames, analysis, check=check, onset_density=onset)
 
 
 def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
@@ -664,7 +667,7 @@ def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
                                        distributions=distributions)
         analysis.run(verbose=verbose)
         res = analysis.results
-        table = results_table(frames, analysis)
+        table = run_results(out, frames, analysis)
         # Trajectory index → the run's frame number (they coincide for a whole run).
         record = dict(zip(res.frames["frame"], frames["frame"]))
         # One set: results.csv never stands beside detail tables of another analysis.
@@ -684,6 +687,6 @@ def analyze(out: str | os.PathLike, *, threshold: float = DEFAULT_THRESHOLD,
     return table
 
 
-__all__ = ["LoadBearingContacts", "open_run", "analyze", "results_table",
+__all__ = ["LoadBearingContacts", "open_run", "analyze", "results_table", "run_results",
            "DEFAULT_THRESHOLD", "DEFAULT_FLOOR_FRACTION", "SENSITIVITY_THRESHOLDS",
            "RESULT_COLUMNS"]
