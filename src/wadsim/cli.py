@@ -184,6 +184,48 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    from .study.study import STUDY_FILE, Study
+
+    if args.action == "init":
+        if not args.declaration:
+            raise InputError("study init needs --file STUDY.toml, the study's declaration")
+        study = Study.load(args.declaration).create(args.folder)
+        print(f"study of {len(study.cases)} cases x {len(study.seeds)} seeds in "
+              f"{args.folder} ({STUDY_FILE}, a signac project, a job per task); "
+              f"`python -m wadsim study run {args.folder}` runs it here, `study submit` on "
+              "a cluster")
+        return EXIT_OK
+    study = Study.load(args.folder)
+    if args.action == "status":
+        table = study.status()
+        if not args.quiet:
+            print(table.to_string(index=False))
+        counts = table["state"].value_counts()
+        print(", ".join(f"{counts[s]} {s}" for s in counts.index))
+        return EXIT_OK
+    if args.action == "run":
+        chosen = [t for t in study.tasks()
+                  if (args.case is None or t.case == args.case)
+                  and (args.seed is None or t.seed == args.seed)]
+        if not chosen:
+            raise InputError(f"no task has case {args.case!r} and seed {args.seed!r}")
+        for task in study.run(chosen, quiet=args.quiet):
+            print(f"task {task.case} seed {task.seed}: {task.state()} ({task.run_dir.path})")
+        return EXIT_OK
+    if args.action == "submit":
+        from .study.flow import submit
+
+        text = submit(args.folder, scheduler=args.scheduler, pretend=args.pretend)
+        print(text, end="")
+        return EXIT_OK
+    if not args.output:
+        raise InputError("study report needs -o OUT, the folder for its fits and figures")
+    study.report(args.output, include_unsettled=args.include_unsettled)
+    print(f"report of the study's done tasks written to {args.output}")
+    return EXIT_OK
+
+
 def _cmd_archive(args: argparse.Namespace) -> int:
     from .archive import archive_run
 
@@ -303,6 +345,28 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fit and draw only the frames from the density on where the bottom "
                           "punch carries at least half of the top punch's force")
     rep.set_defaults(func=_cmd_report)
+    study = sub.add_parser("study", parents=[common],
+                           help="a study of cases x realizations in a signac data space: "
+                                "init, status, run here, submit to a cluster (signac-flow), "
+                                "report")
+    study.add_argument("action", choices=["init", "status", "run", "submit", "report"],
+                       help="init: make FOLDER the study of --file; status: each task's "
+                            "state; run: run the tasks not done, here; submit: one cluster "
+                            "job per task not done; report: fit the done tasks")
+    study.add_argument("folder", help="the study's folder")
+    study.add_argument("--file", dest="declaration", metavar="STUDY_TOML",
+                       help="init: the study's declaration (seeds, ranks, [base], [cases.NAME])")
+    study.add_argument("--case", help="run: only this case's tasks")
+    study.add_argument("--seed", type=int, help="run: only this seed's tasks")
+    study.add_argument("--scheduler", choices=["slurm", "pbs", "lsf"],
+                       help="submit: this scheduler's template (default: the cluster's, as "
+                            "signac-flow detects it)")
+    study.add_argument("--pretend", action="store_true",
+                       help="submit: print the job scripts, submit nothing")
+    study.add_argument("-o", "--output", help="report: folder for fits.csv and figures")
+    study.add_argument("--include-unsettled", action="store_true",
+                       help="report: also fit the frames that did not settle")
+    study.set_defaults(func=_cmd_study)
     keep = sub.add_parser("archive", parents=[common],
                           help="keep a finished, analysed run as its tables (scene, build "
                                "record, frames, results, segments, thresholds, profile): "

@@ -1,0 +1,289 @@
+"""A study: cases × realizations of one base scene, each task a wadsim run, kept in a
+signac data space.
+
+A study is declared in a TOML file (``study.toml``)::
+
+    seeds = [1, 2, 3]
+    ranks = 1                       # MPI ranks of each run (mpiexec -n RANKS lmp)
+
+    [base]                          # a scene, as in a scene file (extends = "..." too)
+    extends = "smoke"
+
+    [cases.unrelaxed_rho0]          # typed overrides of the base, one table per case
+    [cases.relaxed_rho0]
+    reference = "relaxed"
+
+Each task (a case and a seed) is a signac job whose state point is ``{"case", "seed"}``;
+its folder holds the task's whole scene (``scene.toml``, what the run is built from) and
+the run folder (``run/``). A task's state is read from that run folder alone, never from
+a marker of its own: ``pending`` (not built), ``built`` (built, not started), ``running``
+(a live process holds it), ``stopped`` (started, not complete: ``run`` resumes it),
+``done`` (complete and analysed), ``stale`` (built from another scene than the study's
+now). signac (Adorf et al., 2018) is the data space of the field's workflow manager,
+signac-flow, whose templates submit each task to Slurm, PBS or LSF
+(:mod:`wadsim.study.flow`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import pandas as pd
+
+from .. import layout
+from ..errors import FileFormatError, InputError
+from ..fileio import atomic_write_text
+from ..rundir import RunDir
+from ..scene import Scene
+from ..validation import reject_unknown
+
+#: The study's declaration in its folder.
+STUDY_FILE = "study.toml"
+#: A task's scene and run folder inside its signac job folder.
+TASK_SCENE = "scene.toml"
+TASK_RUN = "run"
+#: Every state a task can be in, in the order a study goes through them.
+STATES = ("pending", "built", "running", "stopped", "done", "stale")
+_STUDY_KEYS = ("seeds", "ranks", "base", "cases")
+
+
+def _toml_value(value: Any) -> str:
+    """A TOML value of a scene key's type (JSON strings are TOML basic strings)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    return repr(value)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of a study: its case, seed, whole scene and folders."""
+
+    case: str
+    seed: int
+    scene: Scene
+    folder: Path                 # the signac job's folder
+
+    @property
+    def statepoint(self) -> dict[str, Any]:
+        return {"case": self.case, "seed": self.seed}
+
+    @property
+    def run_dir(self) -> RunDir:
+        return RunDir(self.folder / TASK_RUN)
+
+    @property
+    def scene_file(self) -> Path:
+        return self.folder / TASK_SCENE
+
+    def state(self) -> str:
+        """The task's state (:data:`STATES`), read from its run folder."""
+        run_dir = self.run_dir
+        if not run_dir.is_built() and not (run_dir.path / layout.SCENE.name).is_file():
+            return "pending"
+        if run_dir.in_use():
+            return "running"
+        built = run_dir.scene()
+        wanted = self.scene
+        if not wanted.resolved:             # the run measured the onset ρ0 waits for
+            built = built.without_onset() if built.resolved else built
+        if built != wanted:
+            return "stale"
+        if run_dir.is_complete() and run_dir.table(layout.RESULTS.name).is_file():
+            return "done"
+        return "stopped" if run_dir.has_run() else "built"
+
+
+@dataclass(frozen=True)
+class Study:
+    """Cases × realizations of a base scene (see the module docstring).
+
+    ``cases`` maps a case's name to its overrides of ``base``: scene keys and values of
+    their own types (numbers, strings, booleans, None to clear a key), never ``key=value``
+    strings. ``seeds`` are the realizations; ``ranks`` the MPI ranks of each run."""
+
+    base: Scene
+    cases: dict[str, dict[str, Any]]
+    seeds: tuple[int, ...]
+    ranks: int = 1
+    folder: Path | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.cases:
+            raise InputError("cases must name at least one case")
+        for name in self.cases:
+            if not name or not all(c.isalnum() or c in "_-" for c in name):
+                raise InputError(f"case names must be letters, digits, _ and -, got {name!r}")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise InputError(f"seeds must be distinct integers, at least one, got "
+                             f"{list(self.seeds)}")
+        if any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in self.seeds):
+            raise InputError(f"seeds must be integers >= 0, got {list(self.seeds)}")
+        if isinstance(self.ranks, bool) or not isinstance(self.ranks, int) or \
+                not 1 <= self.ranks <= 100_000:
+            raise InputError(f"ranks must be an integer in [1, 100000], got {self.ranks!r}")
+        for name in self.cases:               # every case's scene must be valid now
+            self.scene(name, self.seeds[0])
+
+    # -- declaration ------------------------------------------------------------------
+    @classmethod
+    def from_mapping(cls, mapping: dict[str, Any], folder: Path | None = None) -> "Study":
+        reject_unknown("study", mapping, _STUDY_KEYS)
+        base = mapping.get("base", {})
+        extends = base.get("extends") if isinstance(base, dict) else None
+        if not isinstance(base, dict):
+            raise InputError("base must be a table of scene keys")
+        start = Scene.preset(extends) if extends else Scene()
+        base_scene = Scene.from_mapping({k: v for k, v in base.items() if k != "extends"},
+                                        base=start)
+        cases = mapping.get("cases", {})
+        if not isinstance(cases, dict) or not all(isinstance(v, dict) for v in cases.values()):
+            raise InputError("cases must be tables, one per case: [cases.NAME]")
+        seeds = mapping.get("seeds", [1])
+        if not isinstance(seeds, list):
+            raise InputError(f"seeds must be a list of integers, got {seeds!r}")
+        return cls(base_scene, {k: dict(v) for k, v in cases.items()}, tuple(seeds),
+                   mapping.get("ranks", 1), folder)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Study":
+        """A study from its file, or from the folder that holds its ``study.toml``."""
+        path = Path(path)
+        file = path / STUDY_FILE if path.is_dir() else path
+        try:
+            mapping = tomllib.loads(file.read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise InputError(f"cannot read the study {file}: {exc.strerror}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise FileFormatError(f"{file} is not valid TOML: {exc}") from exc
+        return cls.from_mapping(mapping, file.parent if path.is_dir() else None)
+
+    def to_toml(self) -> str:
+        """The declaration, the base written out whole (so that a preset that moves on
+        does not move the study)."""
+        lines = [f"seeds = {_toml_value(list(self.seeds))}", f"ranks = {self.ranks}", "",
+                 "[base]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in self.base.to_flat().items()
+                  if v is not None]
+        for name, overrides in self.cases.items():
+            lines += ["", f"[cases.{name}]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in overrides.items()
+                      if v is not None]
+            cleared = [k for k, v in overrides.items() if v is None]
+            if cleared:
+                raise InputError(f"case {name}: clearing {cleared} cannot be written to "
+                                 "TOML; give the base without them instead")
+        return "\n".join(lines) + "\n"
+
+    # -- tasks -------------------------------------------------------------------------
+    def scene(self, case: str, seed: int) -> Scene:
+        if case not in self.cases:
+            raise InputError(f"case must be one of {', '.join(self.cases)}, got {case!r}")
+        return Scene.from_mapping({**self.cases[case], "seed": seed}, base=self.base)
+
+    def _project(self):
+        import signac
+
+        if self.folder is None:
+            raise InputError("the study has no folder: create it with Study.create(folder)")
+        try:
+            return signac.get_project(str(self.folder), search=False)
+        except LookupError as exc:
+            raise InputError(f"{self.folder} is not a study folder (no signac project): "
+                             "create it with `python -m wadsim study init`") from exc
+
+    def create(self, folder: str | os.PathLike) -> "Study":
+        """Make ``folder`` this study's: its declaration, a signac project, and a job per
+        task holding the task's scene. A folder of the same study is opened as it is; one
+        of another study is refused (its runs would be relabelled)."""
+        import signac
+
+        folder = Path(folder)
+        text = self.to_toml()
+        file = folder / STUDY_FILE
+        if file.is_file():
+            if Study.load(folder) != self:
+                raise InputError(f"{folder} holds another study ({file} differs): create "
+                                 "this one in another folder")
+        else:
+            if folder.is_dir() and any(folder.iterdir()):
+                raise InputError(f"{folder} is not empty and holds no {STUDY_FILE}: create "
+                                 "the study in a new folder")
+            folder.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(file, text)
+        project = signac.init_project(str(folder))
+        study = Study(self.base, self.cases, self.seeds, self.ranks, folder)
+        for case in self.cases:
+            for seed in self.seeds:
+                job = project.open_job({"case": case, "seed": seed}).init()
+                scene_file = Path(job.fn(TASK_SCENE))
+                scene_text = study.scene(case, seed).to_toml()
+                if not scene_file.is_file() or scene_file.read_text() != scene_text:
+                    atomic_write_text(scene_file, scene_text)
+        return study
+
+    def tasks(self) -> list[Task]:
+        """Every task, case by case, seed by seed."""
+        project = self._project()
+        return [Task(case, seed, self.scene(case, seed),
+                     Path(project.open_job({"case": case, "seed": seed}).path))
+                for case in self.cases for seed in self.seeds]
+
+    def task(self, case: str, seed: int) -> Task:
+        for task in self.tasks():
+            if task.case == case and task.seed == seed:
+                return task
+        raise InputError(f"the study has no task ({case}, seed {seed}): seeds are "
+                         f"{list(self.seeds)}")
+
+    def status(self) -> pd.DataFrame:
+        """One row per task: case, seed, state, run folder."""
+        return pd.DataFrame([{"case": t.case, "seed": t.seed, "state": t.state(),
+                              "run": str(t.run_dir.path)} for t in self.tasks()])
+
+    def run_command(self, task: Task) -> list[str]:
+        """The command that runs ``task`` where it is (a cluster job runs this)."""
+        command = [sys.executable, "-m", "wadsim", "run", str(task.scene_file), "-o",
+                   str(task.run_dir.path), "--quiet"]
+        return command + ["--ranks", str(self.ranks)]
+
+    def run(self, tasks: list[Task] | None = None, *, quiet: bool = False) -> Iterator[Task]:
+        """Run ``tasks`` (default: every one not done) here, one after the other; yields
+        each as it ends. A stale task is refused: its folder holds another scene's run."""
+        from ..analysis import analyze
+        from ..pipeline import run_compression
+
+        for task in self.tasks() if tasks is None else tasks:
+            state = task.state()
+            if state == "done":
+                continue
+            if state == "stale":
+                raise InputError(f"task ({task.case}, seed {task.seed}) was built from "
+                                 f"another scene ({task.run_dir.path}): the study's "
+                                 "declaration changed; make a new study for the new scene")
+            run_compression(task.run_dir.path, task.scene, ranks=self.ranks, quiet=quiet,
+                            warn=False)
+            analyze(task.run_dir.path)
+            yield task
+
+    def report(self, out: str | os.PathLike, **options) -> pd.DataFrame:
+        """``wadsim report`` of the done tasks (each case's realizations grouped by their
+        scene, as the report does); refuses a study with no task done."""
+        from .report import report
+
+        done = [t.run_dir.path for t in self.tasks() if t.state() == "done"]
+        if not done:
+            raise InputError("no task of the study is done: run it first")
+        return report(done, out, **options)

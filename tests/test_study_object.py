@@ -1,0 +1,188 @@
+"""A study as one object (wadsim.study.study) on signac, and its cluster path on
+signac-flow (wadsim.study.flow): tasks, their states read from the run folders, the
+submission scripts, and a two-task study run end to end through a kill."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from wadsim.builder import build
+from wadsim.errors import InputError
+from wadsim.scene import Scene
+from wadsim.study.study import Study
+
+#: The smoke wad made small enough for a task in about ten seconds (as test_study's).
+TINY = """
+seeds = [1, 2]
+ranks = {ranks}
+
+[base]
+extends = "smoke"
+box_side = 12.0
+total_length = 300.0
+punch_speed = 0.02
+relax_steps = 3000
+compaction_relax_steps = 3000
+n_frames = 4
+n_compaction_frames = 1
+compaction_ratio = 2.0
+reference_density = 0.1
+protocol_check = false
+
+[cases.unrelaxed]
+"""
+
+
+def _declaration(tmp_path, ranks: int = 1, extra: str = "") -> Path:
+    path = tmp_path / "declared.toml"
+    path.write_text(TINY.format(ranks=ranks) + extra)
+    return path
+
+
+def _wadsim(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "wadsim", *map(str, args)],
+                          capture_output=True, text=True, timeout=900, cwd=cwd)
+
+
+def test_a_study_is_its_cases_and_seeds_with_typed_overrides(tmp_path):
+    study = Study.load(_declaration(tmp_path, extra='[cases.relaxed]\nreference = "relaxed"\n'))
+    assert list(study.cases) == ["unrelaxed", "relaxed"] and study.seeds == (1, 2)
+    relaxed = study.scene("relaxed", 2)
+    assert relaxed.protocol.reference == "relaxed" and relaxed.generation.seed == 2
+    assert relaxed.generation.box_side == 12.0                  # the base's, kept
+    assert study.scene("unrelaxed", 1).protocol.reference == "unrelaxed"
+    made = study.create(tmp_path / "study")
+    assert [(t.case, t.seed) for t in made.tasks()] == \
+        [("unrelaxed", 1), ("unrelaxed", 2), ("relaxed", 1), ("relaxed", 2)]
+    # Each task's folder is a signac job of state point {case, seed}, holding its scene.
+    for task in made.tasks():
+        assert Scene.load(task.scene_file) == task.scene
+        assert task.folder.name == made._project().open_job(task.statepoint).id
+    # The declaration written is the study: a preset that moves on does not move it.
+    assert Study.load(tmp_path / "study") == study
+    assert study.create(tmp_path / "study").tasks()[0].folder == made.tasks()[0].folder
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[cases.a]\nseed = 3\n[cases."b c"]\n', "case names must be"),
+    ("[cases.a]\nbox_sid = 3.0\n", "box_sid"),
+    ("[cases.a]\nbox_side = -1.0\n", "box_side must be"),
+    ("seeds = [1, 1]\n[cases.a]\n", "seeds must be distinct"),
+    ("seeds = [1]\nranks = 0\n[cases.a]\n", "ranks must be an integer"),
+    ("seed = [1]\n[cases.a]\n", "seed"),
+    ("seeds = [1]\n", "cases must name at least one case"),
+])
+def test_a_study_that_cannot_run_is_refused_by_name(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message):
+        Study.load(path)
+
+
+def test_a_study_folder_is_never_another_studys(tmp_path):
+    study = Study.load(_declaration(tmp_path))
+    study.create(tmp_path / "study")
+    other = Study.load(_declaration(tmp_path, ranks=2))
+    with pytest.raises(InputError, match="holds another study"):
+        other.create(tmp_path / "study")
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("a user's file")
+    with pytest.raises(InputError, match="not empty"):
+        study.create(tmp_path / "mine")
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "a user's file"
+    with pytest.raises(InputError, match="not a study folder|cannot read the study"):
+        Study.load(tmp_path / "mine")
+
+
+def test_task_states_are_read_from_the_run_folders(tmp_path):
+    study = Study.load(_declaration(tmp_path)).create(tmp_path / "study")
+    first, second = study.tasks()
+    assert [t.state() for t in study.tasks()] == ["pending", "pending"]
+    build(first.scene, first.run_dir.path)
+    assert first.state() == "built"
+    with first.run_dir.lock("a test"):              # a live process holds it
+        assert Study.load(tmp_path / "study").tasks()[0].state() == "running"
+    first.run_dir.frames_file.write_text("# frame\n")  # started, not complete
+    assert first.state() == "stopped"
+    # A folder built from another scene than the study's is stale: not done, not resumed.
+    build(second.scene.with_settings(["seed=7"]), second.run_dir.path)
+    assert second.state() == "stale"
+    with pytest.raises(InputError, match="built from another scene"):
+        list(study.run([second]))
+    table = study.status()
+    assert table[["case", "seed", "state"]].values.tolist() == \
+        [["unrelaxed", 1, "stopped"], ["unrelaxed", 2, "stale"]]
+
+
+def test_the_cluster_script_runs_each_task_under_the_studys_ranks(tmp_path):
+    """signac-flow's Slurm template, as ``submit --pretend`` prints it (no scheduler on
+    this machine): one job per task not done, as many tasks (MPI ranks) as the study
+    asks, the task's own command, and a wall time from the task's build estimate."""
+    study = Study.load(_declaration(tmp_path, ranks=4)).create(tmp_path / "study")
+    first, second = study.tasks()
+    record = build(first.scene, first.run_dir.path)
+    proc = _wadsim("study", "submit", tmp_path / "study", "--pretend", "--scheduler", "slurm")
+    assert proc.returncode == 0, proc.stderr
+    scripts = proc.stdout.split("#!/bin/bash")[1:]
+    assert len(scripts) == 2
+    by_job = {re.search(r"-j ([0-9a-f]{32})", s).group(1): s for s in scripts}
+    assert set(by_job) == {first.folder.name, second.folder.name}
+    for task in (first, second):
+        script = by_job[task.folder.name]
+        assert "#SBATCH --ntasks=4" in script
+        assert "-m wadsim.study.flow run -o compress" in script
+        assert f"{task.scene_file} -o {task.run_dir.path} --quiet --ranks 4" in script
+        assert f"cd {tmp_path / 'study'}" in script
+    # Built: three times build's estimate over the ranks, at least 15 min; not built: 24 h.
+    hours = max(0.25, 3.0 * record.estimated_wall_s / 3600 / 4)
+    minutes = round(hours * 60)
+    assert f"#SBATCH -t {minutes // 60:02d}:{minutes % 60:02d}:00" in by_job[first.folder.name]
+    assert "#SBATCH -t 24:00:00" in by_job[second.folder.name]
+    lsf = _wadsim("study", "submit", tmp_path / "study", "--pretend", "--scheduler", "lsf")
+    assert lsf.returncode == 0 and lsf.stdout.count("#BSUB -n 4") == 2
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_a_two_task_study_runs_end_to_end_through_a_kill(tmp_path):
+    """init, a run stopped in its first task, the second task run as a cluster job runs
+    it (signac-flow's own entry point), the study run again (the first resumes), report."""
+    from wadsim.lammps.deck import STOP_FILE
+    from wadsim.protocol.compression import CHECKPOINT
+
+    folder = tmp_path / "study"
+    assert _wadsim("study", "init", folder, "--file", _declaration(tmp_path)).returncode == 0
+    study = Study.load(folder)
+    first, second = study.tasks()
+    proc = subprocess.Popen([sys.executable, "-m", "wadsim", "study", "run", str(folder),
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    checkpoint = first.run_dir.path / CHECKPOINT.format(1)
+    deadline = time.monotonic() + 300
+    while not checkpoint.is_file() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    (first.run_dir.path / STOP_FILE).touch()
+    proc.communicate(timeout=300)
+    assert proc.returncode != 0                     # interrupted, not passed off as done
+    assert [t.state() for t in study.tasks()] == ["stopped", "pending"]
+    job = subprocess.run([sys.executable, "-m", "wadsim.study.flow", "run", "-o", "compress",
+                          "-j", second.folder.name], cwd=folder, capture_output=True,
+                         text=True, timeout=900)
+    assert job.returncode == 0, job.stderr
+    assert [t.state() for t in study.tasks()] == ["stopped", "done"]
+    again = _wadsim("study", "run", folder, "--quiet")
+    assert again.returncode == 0, again.stderr
+    status = _wadsim("study", "status", folder)
+    assert status.returncode == 0 and "2 done" in status.stdout
+    report = _wadsim("study", "report", folder, "-o", tmp_path / "report",
+                     "--include-unsettled")
+    assert report.returncode == 0, report.stderr
+    used = pd.read_csv(tmp_path / "report" / "runs.csv")
+    assert sorted(used["run"]) == sorted(str(t.run_dir.path) for t in study.tasks())
