@@ -186,3 +186,24 @@ def test_a_two_task_study_runs_end_to_end_through_a_kill(tmp_path):
     assert report.returncode == 0, report.stderr
     used = pd.read_csv(tmp_path / "report" / "runs.csv")
     assert sorted(used["run"]) == sorted(str(t.run_dir.path) for t in study.tasks())
+
+
+def test_a_shared_reference_waits_for_its_source_and_is_passed_to_the_run(tmp_path):
+    shared = '[cases.relaxed]\nreference = "relaxed"\n[share_reference]\nrelaxed = "unrelaxed"\n'
+    study = Study.load(_declaration(tmp_path, extra=shared))
+    assert study.share_reference == {"relaxed": "unrelaxed"}
+    made = study.create(tmp_path / "study")
+    assert Study.load(tmp_path / "study") == study
+    tasks = {(t.case, t.seed): t for t in made.tasks()}
+    taker, source = tasks[("relaxed", 2)], tasks[("unrelaxed", 2)]
+    assert taker.reference_from == source.run_dir.path
+    assert made.run_command(taker)[-2:] == ["--reference-from", str(source.run_dir.path)]
+    assert tasks[("unrelaxed", 1)].reference_from is None
+    # signac-flow submits only what may run: the source has not recorded ρ0 yet.
+    proc = _wadsim("study", "submit", tmp_path / "study", "--pretend", "--scheduler", "slurm")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("#!/bin/bash") == 2 and "--reference-from" not in proc.stdout
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.format(ranks=1) + '[share_reference]\nunrelaxed = "nope"\n')
+    with pytest.raises(InputError, match="share_reference maps a case"):
+        Study.load(bad)

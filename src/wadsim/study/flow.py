@@ -28,6 +28,7 @@ from flow.scheduling.pbs import PBSScheduler
 from flow.scheduling.slurm import SlurmScheduler
 
 from ..errors import InputError
+from ..rundir import RunDir
 from .study import Study, Task
 
 #: Wall time asked per task beyond ``build``'s estimate: the estimate was 0.38–0.91 of the
@@ -60,6 +61,16 @@ def _walltime_h(job) -> float:
     return max(0.25, WALLTIME_SAFETY * record.estimated_wall_s / 3600 / _ranks(job))
 
 
+def _reference_ready(job) -> bool:
+    """A task that shares a reference waits until its source has recorded it."""
+    task = _task(job)
+    if task.reference_from is None or task.state() in ("stopped", "done"):
+        return True
+    source = RunDir(task.reference_from)
+    return source.is_built() and source.has_reference()
+
+
+@StudyProject.pre(_reference_ready)
 @StudyProject.post(lambda job: _task(job).state() == "done")
 @StudyProject.operation(cmd=True, directives={"np": _ranks, "walltime": _walltime_h})
 def compress(job):

@@ -13,6 +13,9 @@ A study is declared in a TOML file (``study.toml``)::
     [cases.relaxed_rho0]
     reference = "relaxed"
 
+    [share_reference]               # optional: a case's runs take their frames up to ρ0
+    relaxed_rho0 = "unrelaxed_rho0" # from the same seed's run of another case
+
 Each task (a case and a seed) is a signac job whose state point is ``{"case", "seed"}``;
 its folder holds the task's whole scene (``scene.toml``, what the run is built from) and
 the run folder (``run/``). A task's state is read from that run folder alone, never from
@@ -51,7 +54,7 @@ TASK_SCENE = "scene.toml"
 TASK_RUN = "run"
 #: Every state a task can be in, in the order a study goes through them.
 STATES = ("pending", "built", "running", "stopped", "done", "stale")
-_STUDY_KEYS = ("seeds", "ranks", "base", "cases")
+_STUDY_KEYS = ("seeds", "ranks", "base", "cases", "share_reference")
 
 
 def _toml_value(value: Any) -> str:
@@ -75,6 +78,8 @@ class Task:
     seed: int
     scene: Scene
     folder: Path                 # the signac job's folder
+    #: The run folder whose frames up to ρ0 this run takes (``share_reference``), or None.
+    reference_from: Path | None = None
 
     @property
     def statepoint(self) -> dict[str, Any]:
@@ -118,6 +123,7 @@ class Study:
     cases: dict[str, dict[str, Any]]
     seeds: tuple[int, ...]
     ranks: int = 1
+    share_reference: dict[str, str] = field(default_factory=dict)
     folder: Path | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -136,6 +142,10 @@ class Study:
             raise InputError(f"ranks must be an integer in [1, 100000], got {self.ranks!r}")
         for name in self.cases:               # every case's scene must be valid now
             self.scene(name, self.seeds[0])
+        for taker, source in self.share_reference.items():
+            if taker not in self.cases or source not in self.cases or taker == source:
+                raise InputError(f"share_reference maps a case to another case of the study "
+                                 f"({', '.join(self.cases)}), got {taker!r} = {source!r}")
 
     # -- declaration ------------------------------------------------------------------
     @classmethod
@@ -154,8 +164,11 @@ class Study:
         seeds = mapping.get("seeds", [1])
         if not isinstance(seeds, list):
             raise InputError(f"seeds must be a list of integers, got {seeds!r}")
+        shared = mapping.get("share_reference", {})
+        if not isinstance(shared, dict):
+            raise InputError("share_reference must be a table: TAKER = \"SOURCE\"")
         return cls(base_scene, {k: dict(v) for k, v in cases.items()}, tuple(seeds),
-                   mapping.get("ranks", 1), folder)
+                   mapping.get("ranks", 1), dict(shared), folder)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Study":
@@ -185,6 +198,9 @@ class Study:
             if cleared:
                 raise InputError(f"case {name}: clearing {cleared} cannot be written to "
                                  "TOML; give the base without them instead")
+        if self.share_reference:
+            lines += ["", "[share_reference]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in self.share_reference.items()]
         return "\n".join(lines) + "\n"
 
     # -- tasks -------------------------------------------------------------------------
@@ -224,7 +240,8 @@ class Study:
             folder.mkdir(parents=True, exist_ok=True)
             atomic_write_text(file, text)
         project = signac.init_project(str(folder))
-        study = Study(self.base, self.cases, self.seeds, self.ranks, folder)
+        study = Study(self.base, self.cases, self.seeds, self.ranks, self.share_reference,
+                      folder)
         for case in self.cases:
             for seed in self.seeds:
                 job = project.open_job({"case": case, "seed": seed}).init()
@@ -237,8 +254,16 @@ class Study:
     def tasks(self) -> list[Task]:
         """Every task, case by case, seed by seed."""
         project = self._project()
-        return [Task(case, seed, self.scene(case, seed),
-                     Path(project.open_job({"case": case, "seed": seed}).path))
+
+        def folder(case, seed):
+            return Path(project.open_job({"case": case, "seed": seed}).path)
+
+        def source(case, seed):
+            shared = self.share_reference.get(case)
+            return None if shared is None else folder(shared, seed) / TASK_RUN
+
+        return [Task(case, seed, self.scene(case, seed), folder(case, seed),
+                     source(case, seed))
                 for case in self.cases for seed in self.seeds]
 
     def task(self, case: str, seed: int) -> Task:
@@ -257,11 +282,15 @@ class Study:
         """The command that runs ``task`` where it is (a cluster job runs this)."""
         command = [sys.executable, "-m", "wadsim", "run", str(task.scene_file), "-o",
                    str(task.run_dir.path), "--quiet"]
-        return command + ["--ranks", str(self.ranks)]
+        shared = [] if task.reference_from is None else \
+            ["--reference-from", str(task.reference_from)]
+        return command + ["--ranks", str(self.ranks)] + shared
 
     def run(self, tasks: list[Task] | None = None, *, quiet: bool = False) -> Iterator[Task]:
         """Run ``tasks`` (default: every one not done) here, one after the other; yields
-        each as it ends. A stale task is refused: its folder holds another scene's run."""
+        each as it ends. A stale task is refused: its folder holds another scene's run.
+        A task that shares a reference runs after its source has recorded it (declare the
+        source's case first), or the run says why not."""
         from ..analysis import analyze
         from ..pipeline import run_compression
 
@@ -274,7 +303,7 @@ class Study:
                                  f"another scene ({task.run_dir.path}): the study's "
                                  "declaration changed; make a new study for the new scene")
             run_compression(task.run_dir.path, task.scene, ranks=self.ranks, quiet=quiet,
-                            warn=False)
+                            warn=False, reference_from=task.reference_from)
             analyze(task.run_dir.path)
             yield task
 
