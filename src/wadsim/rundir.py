@@ -225,7 +225,8 @@ class BuildRecord:
                 f"{self.frames[-1].density:.4g} in {len(self.frames)} frames; "
                 f"~{self.expected_steps} steps, about {when(self.estimated_wall_s)} on one "
                 f"core here if holds last {share:.0%} of their length, as measured for "
-                f"this kind of hold "
+                f"this kind of hold, "
+                f"{when(self.estimated_wall_s * SHARED_CORE_SLOWDOWN)} beside another run "
                 f"(at most {self.total_steps} steps, {when(self.max_wall_s)}, if no hold "
                 f"ends early), ~{self.estimated_memory_mib:.0f} MiB; fibres: sharpest bend "
                 f"{self.shape.max_bend_deg:.3g} deg, closest pair that may touch "
@@ -286,6 +287,13 @@ class BuildRecord:
             raise FileFormatError(f"{where} is not a build record of this wadsim "
                                   f"(missing or unexpected: {exc}); build the run again") \
                 from exc
+
+
+#: How much slower a run is while another busy process shares the project's 2-core
+#: machine: one rank measured 1.8-2.2 M atom-steps/s beside a second run against 3.0 M
+#: alone (docs/benchmarks.md; 1.81 M for the punch run of docs/attribution.md beside the
+#: tests, 2026-12-22). The build's estimate is for a run alone; its summary gives both.
+SHARED_CORE_SLOWDOWN = 1.5
 
 
 #: The build record's key for the SHA-256 of the rest of it.
