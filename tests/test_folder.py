@@ -109,18 +109,26 @@ def test_a_run_kept_as_its_tables_can_be_reported_but_not_changed(finished, tmp_
 def test_archive_keeps_what_report_reads_and_only_a_finished_run(finished, tmp_path):
     """`wadsim archive` is the kept-as-tables folder above made by a command: the report
     of the archive is the report of the run, byte for byte in its fits and curves."""
-    from wadsim.archive import ARCHIVED_TABLES, PROFILE_CSV
+    from wadsim.archive import ARCHIVED_TABLES, COMPRESSED_TABLES, PROFILE_CSV
 
     kept = tmp_path / "kept"
     proc = _cli("archive", finished, "-o", kept)
     assert proc.returncode == 0, proc.stderr
+    packed = list(COMPRESSED_TABLES.values())
     assert sorted(p.name for p in kept.iterdir()) == \
-        sorted([*ARCHIVED_TABLES, PROFILE_CSV, "tables.sha256.json"])
+        sorted([*ARCHIVED_TABLES, *packed, PROFILE_CSV, "tables.sha256.json"])
     # The archive is one set: its manifest lists every file it keeps.
     from wadsim.fileio import check_manifest
 
     assert check_manifest(kept / "tables.sha256.json") == \
-        sorted([*ARCHIVED_TABLES, PROFILE_CSV])
+        sorted([*ARCHIVED_TABLES, *packed, PROFILE_CSV])
+    # The compressed tables are the run's, read as they are; the same bytes again when
+    # archived again (no time stamp in the gzip header), so their digests do not move.
+    for plain, gz in COMPRESSED_TABLES.items():
+        pd.testing.assert_frame_equal(pd.read_csv(kept / gz), pd.read_csv(finished / plain))
+    first = {gz: (kept / gz).read_bytes() for gz in packed}
+    assert _cli("archive", finished, "-o", kept).returncode == 0
+    assert {gz: (kept / gz).read_bytes() for gz in packed} == first
     wadsim.report([finished], tmp_path / "from_run")
     wadsim.report([kept], tmp_path / "from_archive")
     for name in ("fits.csv", "curves.csv"):

@@ -2,7 +2,7 @@
 
 A run folder holds gigabytes of snapshots and restarts; what a study needs to be reported
 again, by anyone, is a few tables: the resolved scene, the build record, the frames table,
-the analysis' results, segments and thresholds, the relaxed reference's resets where there
+the analysis' results and thresholds, its segments and crossings (compressed), the relaxed reference's resets where there
 are any, the record of the run a reference was taken from where it was, and the density
 profile of each frame between the punches (computed here from the snapshots, which the
 archive leaves behind). :func:`archive_run` copies them into a
@@ -12,6 +12,7 @@ reads the run (:meth:`wadsim.rundir.RunDir.check_inputs` with ``archived``).
 
 from __future__ import annotations
 
+import gzip
 import logging
 import os
 from pathlib import Path
@@ -29,8 +30,12 @@ from .rundir import (BUILD_FILE, FRAMES_CSV, REFERENCE_SOURCE_FILE, RESETS_CSV,
 log = logging.getLogger(__name__)
 
 #: The tables every archive holds: what ``wadsim report`` reads, and what identifies the run.
-ARCHIVED_TABLES = (SCENE_FILE, BUILD_FILE, FRAMES_CSV, RESULTS_CSV, SEGMENTS_CSV,
-                   THRESHOLDS_CSV)
+ARCHIVED_TABLES = (SCENE_FILE, BUILD_FILE, FRAMES_CSV, RESULTS_CSV, THRESHOLDS_CSV)
+#: The analysis' per-segment and per-crossing tables, kept gzip-compressed (a fifth to a
+#: seventh of their size): the crossings are what an independent check recomputes l_c
+#: from (the load-bearing crossings' contour positions along each fibre).
+COMPRESSED_TABLES = {SEGMENTS_CSV: layout.SEGMENTS_GZ.name,
+                     layout.CROSSINGS.name: layout.CROSSINGS_GZ.name}
 #: Files a run writes only in some scenes: a relaxed reference's resets, and the record of
 #: a reference taken from another run (which run it was).
 OPTIONAL_TABLES = (RESETS_CSV, REFERENCE_SOURCE_FILE)
@@ -67,7 +72,8 @@ def archive_run(run: str | os.PathLike, dest: str | os.PathLike) -> list[Path]:
         raise InputError(f"the run in {run_dir.path} is not complete: finish it "
                          f"(`python -m wadsim run -o {run_dir.path}`) before archiving it")
     run_dir.check_inputs()
-    missing = [name for name in ARCHIVED_TABLES if not (run_dir.path / name).is_file()]
+    missing = [name for name in (*ARCHIVED_TABLES, *COMPRESSED_TABLES)
+               if not (run_dir.path / name).is_file()]
     if missing:
         raise InputError(f"{run_dir.path} lacks {', '.join(missing)}: analyse it first "
                          f"(`python -m wadsim analyze {run_dir.path}`)")
@@ -75,11 +81,20 @@ def archive_run(run: str | os.PathLike, dest: str | os.PathLike) -> list[Path]:
     _check_destination(run_dir, dest)
     names = list(ARCHIVED_TABLES) + [n for n in OPTIONAL_TABLES
                                      if (run_dir.path / n).is_file()]
-    texts = {dest / name: (run_dir.path / name).read_text() for name in names}
+    texts: dict[Path, str | bytes] = {dest / name: (run_dir.path / name).read_text()
+                                      for name in names}
+    for name, packed in COMPRESSED_TABLES.items():
+        texts[dest / packed] = compress((run_dir.path / name).read_bytes())
     texts[dest / PROFILE_CSV] = frame_profiles(run_dir.path).to_csv(index=False)
     written = atomic_write_set(texts, manifest=dest / layout.TABLES_MANIFEST.name)
     log.debug("archived %s in %s (%d tables)", run_dir.path, dest, len(written))
     return written
+
+
+def compress(data: bytes) -> bytes:
+    """gzip of ``data`` with no time stamp and no file name in its header, so that the same
+    table compresses to the same bytes (and the same digest) on every machine."""
+    return gzip.compress(data, compresslevel=9, mtime=0)
 
 
 def _check_destination(run_dir: RunDir, dest: Path) -> None:

@@ -68,10 +68,16 @@ def text_digest(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def atomic_write_set(texts: dict[str | os.PathLike, str],
+def _digest(content: str | bytes) -> str:
+    return hashlib.sha256(content).hexdigest() if isinstance(content, bytes) \
+        else text_digest(content)
+
+
+def atomic_write_set(texts: dict[str | os.PathLike, str | bytes],
                      manifest: str | os.PathLike | None = None) -> list[Path]:
-    """Write every ``path: text`` of ``texts``; the files are renamed into place only once
-    all of them are written, so a failure (a full disk, say) leaves the old set whole.
+    """Write every ``path: text`` of ``texts`` (bytes are written as they are); the files
+    are renamed into place only once all of them are written, so a failure (a full disk,
+    say) leaves the old set whole.
 
     With ``manifest``, the set is also one a reader can check: the old manifest goes
     first, the files are renamed, and the new manifest (each file's name relative to the
@@ -83,7 +89,7 @@ def atomic_write_set(texts: dict[str | os.PathLike, str],
             path = Path(path)
             path.parent.mkdir(parents=True, exist_ok=True)
             temporaries.append((_write_temporary(path, lambda fh, t=text: fh.write(t),
-                                                 False), path))
+                                                 isinstance(text, bytes)), path))
     except BaseException:
         for tmp, _ in temporaries:
             tmp.unlink(missing_ok=True)
@@ -95,7 +101,7 @@ def atomic_write_set(texts: dict[str | os.PathLike, str],
     if manifest is not None:
         where = Path(manifest).parent
         atomic_write_text(manifest, json.dumps(
-            {Path(p).resolve().relative_to(where.resolve()).as_posix(): text_digest(t)
+            {Path(p).resolve().relative_to(where.resolve()).as_posix(): _digest(t)
              for p, t in texts.items()}, indent=1, sort_keys=True))
     return [path for _, path in temporaries]
 

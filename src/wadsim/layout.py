@@ -109,6 +109,11 @@ RESULTS = Entry("results.csv", "table", "one row per frame: ρ, S, l_c, contacts
 SEGMENTS = Entry("segments.csv", "table", "every segment between load-bearing contacts")
 CROSSINGS = Entry("crossings.csv", "table", "every fibre crossing of every frame")
 THRESHOLDS = Entry("thresholds.csv", "table", "l_c for each load-bearing threshold")
+SEGMENTS_GZ = Entry("segments.csv.gz", "table",
+                    "an archive's segments.csv, gzip-compressed (pandas reads it as it is)")
+CROSSINGS_GZ = Entry("crossings.csv.gz", "table",
+                     "an archive's crossings.csv, gzip-compressed: every crossing's fibres, "
+                     "contour positions, force and load-bearing flag, to recompute l_c from")
 ONSET_RESULT = Entry("onset.json", "table",
                      "an onset scan's onset, read off its frames (wadsim.builder.scan_onset_of)")
 NONAFFINITY = Entry("nonaffinity.csv", "table", "per-bead nonaffinity (on request)")

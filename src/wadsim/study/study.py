@@ -50,7 +50,7 @@ from ..validation import reject_unknown
 #: The study's declaration in its folder.
 STUDY_FILE = "study.toml"
 #: A task's scene and run folder inside its signac job folder.
-TASK_SCENE = "scene.toml"
+TASK_SCENE = layout.SCENE.name              # named as the run folder's own scene file
 TASK_RUN = "run"
 #: Every state a task can be in, in the order a study goes through them.
 STATES = ("pending", "built", "running", "stopped", "done", "stale")
