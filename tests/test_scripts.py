@@ -10,8 +10,9 @@ import pytest
 
 SCRIPTS = sorted((Path(__file__).parent.parent / "scripts").glob("*.py"))
 #: A module of helpers, not a command; the examples take their one folder as the
-#: argument, as ``wadsim analyze RUN`` does.
-NO_OUTPUT_OPTION = {"benchtools.py", "example_compression.py", "example_wad.py"}
+#: argument, as ``wadsim analyze RUN`` does; compress_archives converts folders in place.
+NO_OUTPUT_OPTION = {"benchtools.py", "example_compression.py", "example_wad.py",
+                    "compress_archives.py"}
 
 
 def _options(path: Path) -> list[tuple[str, ...]]:
