@@ -41,3 +41,28 @@ def test_a_script_says_what_it_does_in_a_whole_sentence(path):
     assert doc, f"{path.name} has no docstring for --help"
     first = " ".join(doc.split("\n\n")[0].split())
     assert first.endswith((".", "?", ")")) and len(first) > 30, first
+
+
+def test_compress_archives_converts_an_archive_and_leaves_a_run_folder(tmp_path):
+    import importlib.util
+
+    import pandas as pd
+
+    spec = importlib.util.spec_from_file_location(
+        "compress_archives", Path(__file__).parent.parent / "scripts" / "compress_archives.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    table = pd.DataFrame({"frame": [0, 0, 1], "network": ["load"] * 3, "fibre": [1, 2, 1],
+                          "s_start_over_d": [0.0, 1.5, 2.0], "s_end_over_d": [1.0, 4.0, 2.5],
+                          "length_over_d": [1.0, 2.5, 0.5]})
+    archive, run = tmp_path / "archive", tmp_path / "run"
+    for folder in (archive, run):
+        folder.mkdir()
+        (folder / "build.json").write_text("{}")
+        table.to_csv(folder / "segments.csv", index=False)
+    (run / "in.wad").write_text("# a run folder's deck\n")
+    assert module.convert(archive) == ["segments.csv"]
+    assert not (archive / "segments.csv").exists()
+    pd.testing.assert_frame_equal(pd.read_csv(archive / "segments.csv.gz"), table)
+    assert module.convert(run) == [] and (run / "segments.csv").is_file()
+    assert module.convert(archive) == []                  # converted once
