@@ -17,8 +17,10 @@ A study is declared in a TOML file (``study.toml``)::
     relaxed_rho0 = "unrelaxed_rho0" # from the same seed's run of another case
 
 Each task (a case and a seed) is a signac job whose state point is ``{"case", "seed"}``;
-its folder holds the task's whole scene (``scene.toml``, what the run is built from) and
-the run folder (``run/``). A task's state is read from that run folder alone, never from
+its job folder holds the task's whole scene (``scene.toml``, what the run is built from),
+and its run folder is ``CASE/seedK`` in the study's folder, named for people (a run
+taking its reference from another records that one's path relative to it, and an
+archive keeps the same layout, so the record still points right). A task's state is read from that run folder alone, never from
 a marker of its own: ``pending`` (not built), ``built`` (built, not started), ``running``
 (a live process holds it), ``stopped`` (started, not complete: ``run`` resumes it),
 ``done`` (complete and analysed), ``stale`` (built from another scene than the study's
@@ -49,9 +51,10 @@ from ..validation import reject_unknown
 
 #: The study's declaration in its folder.
 STUDY_FILE = "study.toml"
-#: A task's scene and run folder inside its signac job folder.
-TASK_SCENE = layout.SCENE.name              # named as the run folder's own scene file
-TASK_RUN = "run"
+#: A task's scene inside its signac job folder (named as the run folder's own).
+TASK_SCENE = layout.SCENE.name
+#: Folders of a study folder that are not cases: signac's, the shared onset, the report.
+RESERVED_NAMES = ("workspace", "onset", "report")
 #: Every state a task can be in, in the order a study goes through them.
 STATES = ("pending", "built", "running", "stopped", "done", "stale")
 _STUDY_KEYS = ("seeds", "ranks", "base", "cases", "share_reference")
@@ -78,6 +81,7 @@ class Task:
     seed: int
     scene: Scene
     folder: Path                 # the signac job's folder
+    run_folder: Path             # the run: CASE/seedK in the study's folder
     #: The run folder whose frames up to ρ0 this run takes (``share_reference``), or None.
     reference_from: Path | None = None
 
@@ -87,7 +91,7 @@ class Task:
 
     @property
     def run_dir(self) -> RunDir:
-        return RunDir(self.folder / TASK_RUN)
+        return RunDir(self.run_folder)
 
     @property
     def scene_file(self) -> Path:
@@ -132,6 +136,9 @@ class Study:
         for name in self.cases:
             if not name or not all(c.isalnum() or c in "_-" for c in name):
                 raise InputError(f"case names must be letters, digits, _ and -, got {name!r}")
+            if name in RESERVED_NAMES:
+                raise InputError(f"case names must not be {', '.join(RESERVED_NAMES)} (folders "
+                                 f"of the study itself), got {name!r}")
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise InputError(f"seeds must be distinct integers, at least one, got "
                              f"{list(self.seeds)}")
@@ -255,15 +262,16 @@ class Study:
         """Every task, case by case, seed by seed."""
         project = self._project()
 
-        def folder(case, seed):
-            return Path(project.open_job({"case": case, "seed": seed}).path)
+        def run_folder(case, seed):
+            return self.folder / case / f"seed{seed}"
 
         def source(case, seed):
             shared = self.share_reference.get(case)
-            return None if shared is None else folder(shared, seed) / TASK_RUN
+            return None if shared is None else run_folder(shared, seed)
 
-        return [Task(case, seed, self.scene(case, seed), folder(case, seed),
-                     source(case, seed))
+        return [Task(case, seed, self.scene(case, seed),
+                     Path(project.open_job({"case": case, "seed": seed}).path),
+                     run_folder(case, seed), source(case, seed))
                 for case in self.cases for seed in self.seeds]
 
     def task(self, case: str, seed: int) -> Task:
