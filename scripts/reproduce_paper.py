@@ -17,7 +17,10 @@ one all runs share, so that their frames lie at the same densities.
     python scripts/reproduce_paper.py -o study --preset paper --report-only
     python scripts/reproduce_paper.py -o study --preset paper --report-only --archive kept
 
-Every run is a ``wadsim run`` folder (``study/<case>/seed<k>``): a complete one is skipped
+The study is a :class:`wadsim.study.study.Study` (``python -m wadsim study`` runs the same
+object from a declaration file, and submits it to a cluster); this script declares the
+paper's three cases for it. Every run is a ``wadsim run`` folder (``study/<case>/seed<k>``):
+a complete one is skipped
 and a killed one resumes from its last checkpoint, so the study can be stopped and started
 again at will, or split into one cluster job per run (``--task``, e.g. a Slurm job array;
 ``--lmp "mpiexec -n 8 lmp"`` runs each under MPI). The report goes to ``study/report``.
@@ -38,88 +41,40 @@ import sys
 import time
 from pathlib import Path
 
-from wadsim import run
-from wadsim.archive import archive_run
 from wadsim.errors import WadsimError
-from wadsim.onset import measure_onset, onset_summary
-from wadsim.protocol.onset import combined_onset
-from wadsim.rundir import RunDir
-from wadsim.study.report import SUMMARY_TXT, report
 from wadsim.scene import PRESETS, Scene
+from wadsim.study.report import SUMMARY_TXT
+from wadsim.study.study import Study
 
-#: (folder, reference state, ρ0 as a multiple of the preset's)
+#: (case, reference state, ρ0 as a multiple of the preset's)
 CASES = (("unrelaxed_rho0", "unrelaxed", 1.0), ("relaxed_rho0", "relaxed", 1.0),
          ("relaxed_2rho0", "relaxed", 2.0))
 
 
-def seeds(realizations: int) -> list[int]:
-    return list(range(1, realizations + 1))
-
-
-def base_scene(preset: str, settings: list[str], realizations: int, study: Path,
-               quiet: bool = False) -> Scene:
-    """The preset with the settings; an onset it sets ρ0 from but does not give is
-    measured on every realization first (the largest is used)."""
-    base = Scene.preset(preset).with_settings(settings)
-    if base.resolved:
-        return base
-    table = measure_onset(base, study / "onset", seeds=seeds(realizations), quiet=quiet)
-    if not quiet:
-        print(onset_summary(table), flush=True)
-    found = table.dropna(subset=["onset_density"])
-    if len(found) < len(table):
-        raise WadsimError("some realizations carry no load by the onset scan's end "
-                          f"(see {study / 'onset' / 'onset.csv'}): no common rho0")
-    return base.with_onset(combined_onset(found)["max"])
-
-
-def tasks(base: Scene, realizations: int, study: Path, same_final_density: bool = False,
-          cases: list[str] | None = None):
-    """(run folder, scene) of every run of ``cases`` (folder names of :data:`CASES`; all by
-    default). With ``same_final_density`` every case ends at the first case's ρ_max (the
-    2·ρ0 case then has half the compaction ratio)."""
-    rho0 = base.generation.reference_density
-    onset_ratio = base.generation.reference_over_onset
-    ratio = base.protocol.compaction_ratio
+def paper_study(base: Scene, realizations: int, same_final_density: bool = False,
+                cases: list[str] | None = None, share_reference: bool = False) -> Study:
+    """The paper's cases of ``base`` (those named in ``cases``; all by default) with seeds
+    1..``realizations``. ρ0 stays a multiple of the onset where it was one (the 2ρ0 case
+    doubles the multiple). With ``same_final_density`` every case ends at the first case's
+    ρ_max (the 2·ρ0 case then has half the compaction ratio); with ``share_reference``
+    the relaxed runs at ρ0 take their seed's unrelaxed reference."""
+    g, ratio = base.generation, base.protocol.compaction_ratio
+    declared = {}
     for name, reference, factor in CASES:
         if cases is not None and name not in cases:
             continue
-        # ρ0 stays a multiple of the onset where it was one (build.json records it).
-        reference_key = f"reference_density={rho0 * factor!r}" if onset_ratio is None \
-            else f"reference_over_onset={onset_ratio * factor!r}"
-        for seed in seeds(realizations):
-            scene = base.with_settings([f'reference="{reference}"', reference_key,
-                                        f"seed={seed}"]
-                                       + ([f"compaction_ratio={ratio / factor!r}"]
-                                          if same_final_density else []))
-            yield study / name / f"seed{seed}", scene
-
-
-def shared_reference(study: Path, out: Path) -> Path | None:
-    """The run whose frames up to ρ0 the run ``out`` can take (``--share-reference``): the
-    unrelaxed run of its seed for a relaxed run at ρ0 (they part only after ρ0, which
-    :meth:`~wadsim.rundir.RunDir.take_reference` checks); None for the other cases."""
-    if out.parent.name != "relaxed_rho0":
-        return None
-    return study / "unrelaxed_rho0" / out.name
-
-
-def wait_for_reference(source: Path, out: Path, poll_s: float = 60.0,
-                       quiet: bool = False) -> None:
-    """Wait while ``source`` is running towards its reference; a run that needs no
-    reference from it (it has one, or is complete) does not wait."""
-    here, there = RunDir(out), RunDir(source)
-    if here.is_built() and (here.is_complete() or here.reference_source() is not None):
-        return
-    told = False
-    while not (there.is_built() and there.has_reference()):
-        if not there.in_use():
-            raise WadsimError(f"{source} has not recorded its reference and is not "
-                              f"running: run its task first (--share-reference)")
-        if not quiet and not told:
-            print(f"{out}: waiting for {source} to record its reference", flush=True)
-            told = True
-        time.sleep(poll_s)
+        overrides = {"reference": reference}
+        if factor != 1.0:
+            if g.reference_over_onset is None:
+                overrides["reference_density"] = g.reference_density * factor
+            else:
+                overrides["reference_over_onset"] = g.reference_over_onset * factor
+            if same_final_density:
+                overrides["compaction_ratio"] = ratio / factor
+        declared[name] = overrides
+    shared = {"relaxed_rho0": "unrelaxed_rho0"} if share_reference and \
+        {"relaxed_rho0", "unrelaxed_rho0"} <= set(declared) else {}
+    return Study(base, declared, tuple(range(1, realizations + 1)), share_reference=shared)
 
 
 def main() -> int:
@@ -158,35 +113,31 @@ def main() -> int:
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args()
     try:
-        base = base_scene(args.preset, args.set, args.realizations, args.output,
-                          quiet=args.quiet)
+        base = Scene.preset(args.preset).with_settings(args.set)
+        study = paper_study(base, args.realizations, args.same_final_density, args.cases,
+                            args.share_reference).create(args.output)
+        if study.needs_onset():
+            study.measure_onset(quiet=args.quiet)
         if args.onset_only:
             return 0
-        todo = list(tasks(base, args.realizations, args.output, args.same_final_density,
-                          args.cases))
+        todo = study.tasks()
         if args.task is not None:
             wrong = [k for k in args.task if not 0 <= k < len(todo)]
             if wrong:
                 raise WadsimError(f"--task must be in [0, {len(todo) - 1}], got {wrong[0]}")
             todo = [todo[k] for k in args.task]
-        for out, scene in todo:
+        for task in todo:
             if not args.report_only:
-                source = shared_reference(args.output, out) if args.share_reference \
-                    else None
-                if source is not None:
-                    wait_for_reference(source, out, quiet=args.quiet)
                 start = time.monotonic()
-                run(out, scene, lmp_command=args.lmp, quiet=args.quiet,
-                    reference_from=source)
-                print(f"{out}: done ({time.monotonic() - start:.0f} s)", flush=True)
+                list(study.run([task], quiet=args.quiet, lmp_command=args.lmp))
+                print(f"{task.run_dir.path}: done ({time.monotonic() - start:.0f} s)",
+                      flush=True)
             if args.archive is not None:
-                kept = args.archive / out.relative_to(args.output)
-                archive_run(out, kept)
-                print(f"{out}: tables kept in {kept}", flush=True)
+                kept, = study.archive(args.archive, [task])
+                print(f"{task.run_dir.path}: tables kept in {kept}", flush=True)
         if args.task is None:
-            report([out for out, _ in todo], args.output / "report",
-                   include_unsettled=args.include_unsettled,
-                   load_bearing_only=args.load_bearing_only)
+            study.report(args.output / "report", include_unsettled=args.include_unsettled,
+                         load_bearing_only=args.load_bearing_only)
             print((args.output / "report" / SUMMARY_TXT).read_text(), end="")
     except WadsimError as exc:
         print(f"reproduce_paper: {exc}", file=sys.stderr)

@@ -16,13 +16,13 @@ import wadsim
 ROOT = Path(wadsim.__file__).parent
 
 #: The stages in order; a module may import from its own stage and from earlier ones.
-#: Stages that share a rank (verify and protocol, study and archive) are independent: neither
-#: imports the other.
+#: Stages that share a rank (verify and protocol) are independent: neither imports the
+#: other. A study archives its runs, so archive comes before it.
 STAGES = {
     "base": 0, "model": 1, "fibres": 2, "lammps": 3, "verify": 4, "protocol": 4,
     "scene": 5, "rundir": 6, "builder": 7, "pipeline": 8, "analysis": 9, "onset": 9,
-    "study": 10, "archive": 10,
-    "api": 11, "cli": 12,
+    "archive": 10, "study": 11,
+    "api": 12, "cli": 13,
 }
 BASE = {"wadsim", "wadsim.errors", "wadsim.validation", "wadsim.fileio", "wadsim.presets",
         "wadsim.layout"}

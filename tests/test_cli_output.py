@@ -74,7 +74,10 @@ def test_ctrl_c_outside_a_run_is_one_line_and_exit_130(tmp_path):
     # raised in the process itself, as a terminal's Ctrl-C would.
     code = ("import os, signal, sys\n"
             "from wadsim import cli, builder\n"
-            "def interrupted(*a, **k): os.kill(os.getpid(), signal.SIGINT)\n"
+            "import time\n"
+            "def interrupted(*a, **k):\n"
+            "    os.kill(os.getpid(), signal.SIGINT)\n"
+            "    time.sleep(60)  # the handler runs here, not after the call returns\n"
             "builder.build_scene = interrupted\n"
             f"sys.exit(cli.main(['build', '--preset', 'smoke', '-o', {str(tmp_path / 'o')!r}]))")
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}

@@ -1,4 +1,4 @@
-"""The reduced paper study: scripts/reproduce_paper.py end to end (9 small runs, ~1 min)."""
+"""The reduced paper study: scripts/reproduce_paper.py end to end (6 small runs)."""
 
 from __future__ import annotations
 
@@ -38,13 +38,15 @@ def _study(out, *extra, preset="smoke", settings=TINY):
 def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
     # 3,000-step holds settle none of these frames (the report leaves unsettled frames
     # out by default): the pipeline, not the physics, is under test here.
+    # Two realizations: intervals over realizations need two; the third seed the paper's
+    # study has would only cost CI time here.
     proc = _study(tmp_path / "study", "--include-unsettled", "--archive", tmp_path / "kept",
-                  "--share-reference")
+                  "--share-reference", "--realizations", "2")
     assert proc.returncode == 0, proc.stderr
     kept, tmp_path = tmp_path / "kept", tmp_path / "study"
     # The relaxed runs at ρ0 began from their seed's unrelaxed reference (frames 0-1: one
     # compaction frame, then ρ0), and the archive says so; the 2ρ0 runs made their own.
-    for k in (1, 2, 3):
+    for k in (1, 2):
         shared = tmp_path / "relaxed_rho0" / f"seed{k}"
         source = json.loads((shared / "reference_from.json").read_text())
         assert source["source"] == os.path.join("..", "..", "unrelaxed_rho0", f"seed{k}")
@@ -75,7 +77,7 @@ def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
     used = pd.read_csv(tmp_path / "report" / "runs.csv")
     for case, curve in curves.groupby("case"):
         folders = used[used["case"] == case]["run"]
-        assert len(folders) == 3
+        assert len(folders) == 2
         runs = [pd.read_csv(Path(f) / "results.csv").set_index("frame") for f in folders]
         # (a realization with no segment at a frame has no l_c there and is left out)
         mean = np.nanmean([r.loc[curve["frame"], "lc_over_d"].to_numpy() for r in runs], axis=0)
@@ -85,18 +87,23 @@ def test_reduced_study_gives_fits_with_uncertainties(tmp_path):
         fit = fits[(fits["case"] == case) & (fits["quantity"] == "lc")
                    & (fits["regime"] == "all")]
         assert fit["slope"].to_numpy() == pytest.approx(slope, rel=1e-9), case
-    # Resumable: run 4 (relaxed at ρ0, seed 2) is complete, so running it again does not
+    # Resumable: run 3 (relaxed at ρ0, seed 2) is complete, so running it again does not
     # start LAMMPS.
     log = tmp_path / "relaxed_rho0" / "seed2" / "log.lammps"
     stamp = log.stat().st_mtime
-    again = _study(tmp_path, "--task", "4")
+    again = _study(tmp_path, "--task", "3", "--share-reference", "--realizations", "2")
     assert again.returncode == 0, again.stderr
+    assert log.stat().st_mtime == stamp
+    # The folder is that study's: another declaration (no shared reference) is refused
+    # before anything runs, rather than relabelling its runs.
+    other = _study(tmp_path, "--task", "3", "--realizations", "2")
+    assert other.returncode == 2 and "holds another study" in other.stderr
     assert log.stat().st_mtime == stamp
     # Every run's tables were kept, and the report of the kept tables is the study's.
     runs = sorted(p.parent for p in kept.glob("*/seed*/results.csv"))
     assert sorted(str(p.relative_to(kept)) for p in runs) == \
         sorted(f"{case}/seed{k}" for case in ("unrelaxed_rho0", "relaxed_rho0",
-                                              "relaxed_2rho0") for k in (1, 2, 3))
+                                              "relaxed_2rho0") for k in (1, 2))
     again = subprocess.run([sys.executable, "-m", "wadsim", "report", *map(str, runs),
                             "-o", str(kept / "report"), "--include-unsettled"],
                            capture_output=True, text=True, timeout=300)
@@ -114,7 +121,7 @@ def test_a_shared_reference_needs_its_unrelaxed_run(tmp_path):
         proc.stderr, proc.stderr
     assert not (tmp_path / "relaxed_rho0" / "seed1" / "frames.dat").exists()
     # Tasks run in the order given; an index out of range is refused before any runs.
-    proc = _study(tmp_path, "--task", "0", "9")
+    proc = _study(tmp_path, "--task", "0", "9", "--share-reference")
     assert proc.returncode == 2 and "--task must be in [0, 8], got 9" in proc.stderr
     assert not (tmp_path / "unrelaxed_rho0").exists()
 
@@ -122,8 +129,8 @@ def test_a_shared_reference_needs_its_unrelaxed_run(tmp_path):
 def test_a_study_from_the_onset_shares_the_largest_onset(tmp_path):
     """The onset the scene does not give is measured on every realization first; every
     run then starts at the same multiple of the largest, and says so in build.json."""
-    onset = _study(tmp_path, "--onset-only", "--realizations", "2", preset="paper_loaded",
-                   settings=TINY_LOADED)
+    onset = _study(tmp_path, "--onset-only", "--realizations", "2", "--cases",
+                   "unrelaxed_rho0", preset="paper_loaded", settings=TINY_LOADED)
     assert onset.returncode == 0, onset.stderr
     table = pd.read_csv(tmp_path / "onset" / "onset.csv")
     assert table["seed"].tolist() == [1, 2] and table["onset_density"].notna().all()

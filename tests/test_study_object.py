@@ -95,7 +95,7 @@ def test_a_study_folder_is_never_another_studys(tmp_path):
         other.create(tmp_path / "study")
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("a user's file")
-    with pytest.raises(InputError, match="not empty"):
+    with pytest.raises(InputError, match="holds notes.txt, which is not a study"):
         study.create(tmp_path / "mine")
     assert (tmp_path / "mine" / "notes.txt").read_text() == "a user's file"
     with pytest.raises(InputError, match="not a study folder|cannot read the study"):

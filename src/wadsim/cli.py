@@ -204,6 +204,11 @@ def _cmd_study(args: argparse.Namespace) -> int:
         counts = table["state"].value_counts()
         print(", ".join(f"{counts[s]} {s}" for s in counts.index))
         return EXIT_OK
+    if args.action == "onset":
+        onset = study.measure_onset(quiet=args.quiet)
+        print(f"shared onset {onset:.4g} (the largest of the seeds', {study.onset_folder}); "
+              "every task's scene now carries it")
+        return EXIT_OK
     if args.action == "run":
         chosen = [t for t in study.tasks()
                   if (args.case is None or t.case == args.case)
@@ -349,10 +354,13 @@ def build_parser() -> argparse.ArgumentParser:
                            help="a study of cases x realizations in a signac data space: "
                                 "init, status, run here, submit to a cluster (signac-flow), "
                                 "report")
-    study.add_argument("action", choices=["init", "status", "run", "submit", "report"],
+    study.add_argument("action", choices=["init", "status", "onset", "run", "submit",
+                                          "report"],
                        help="init: make FOLDER the study of --file; status: each task's "
-                            "state; run: run the tasks not done, here; submit: one cluster "
-                            "job per task not done; report: fit the done tasks")
+                            "state; onset: measure the onset every task's rho0 follows, where "
+                            "the base does not give it (run does it first); run: run the "
+                            "tasks not done, here; submit: one cluster job per task not "
+                            "done; report: fit the done tasks")
     study.add_argument("folder", help="the study's folder")
     study.add_argument("--file", dest="declaration", metavar="STUDY_TOML",
                        help="init: the study's declaration (seeds, ranks, [base], [cases.NAME])")

@@ -62,7 +62,11 @@ def _walltime_h(job) -> float:
 
 
 def _reference_ready(job) -> bool:
-    """A task that shares a reference waits until its source has recorded it."""
+    """A task waits for the study's shared onset where ρ0 follows one
+    (``wadsim study onset``), and one that shares a reference until its source has
+    recorded it."""
+    if Study.load(job.project.path).needs_onset():
+        return False
     task = _task(job)
     if task.reference_from is None or task.state() in ("stopped", "done"):
         return True

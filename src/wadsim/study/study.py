@@ -35,6 +35,7 @@ import json
 import math
 import os
 import sys
+import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,6 +56,7 @@ STUDY_FILE = "study.toml"
 TASK_SCENE = layout.SCENE.name
 #: Folders of a study folder that are not cases: signac's, the shared onset, the report.
 RESERVED_NAMES = ("workspace", "onset", "report")
+ONSET_FOLDER = "onset"
 #: Every state a task can be in, in the order a study goes through them.
 STATES = ("pending", "built", "running", "stopped", "done", "stale")
 _STUDY_KEYS = ("seeds", "ranks", "base", "cases", "share_reference")
@@ -113,6 +115,24 @@ class Task:
         if run_dir.is_complete() and run_dir.table(layout.RESULTS.name).is_file():
             return "done"
         return "stopped" if run_dir.has_run() else "built"
+
+
+#: How often a task that shares a reference looks whether its source has recorded it [s].
+REFERENCE_POLL_S = 60.0
+
+
+def _wait_for_reference(source: RunDir, task: Task, quiet: bool) -> None:
+    """Wait while ``source`` is running towards the reference ``task`` takes from it."""
+    told = False
+    while not (source.is_built() and source.has_reference()):
+        if not source.in_use():
+            raise InputError(f"{source.path} has not recorded its reference and is not "
+                             f"running: run its task before ({task.case}, seed {task.seed})")
+        if not quiet and not told:
+            print(f"{task.run_dir.path}: waiting for {source.path} to record its reference",
+                  flush=True)
+            told = True
+        time.sleep(REFERENCE_POLL_S)
 
 
 @dataclass(frozen=True)
@@ -212,9 +232,57 @@ class Study:
 
     # -- tasks -------------------------------------------------------------------------
     def scene(self, case: str, seed: int) -> Scene:
+        """The task's whole scene: the base, the case's overrides, the seed; where ρ0 is a
+        multiple of an onset the scene does not give, the study's shared onset once it has
+        been measured (:meth:`measure_onset`)."""
         if case not in self.cases:
             raise InputError(f"case must be one of {', '.join(self.cases)}, got {case!r}")
-        return Scene.from_mapping({**self.cases[case], "seed": seed}, base=self.base)
+        scene = Scene.from_mapping({**self.cases[case], "seed": seed}, base=self.base)
+        if not scene.resolved:
+            onset = self.shared_onset()
+            if onset is not None:
+                scene = scene.with_onset(onset)
+        return scene
+
+    # -- the shared onset --------------------------------------------------------------
+    @property
+    def onset_folder(self) -> Path | None:
+        return None if self.folder is None else self.folder / ONSET_FOLDER
+
+    def needs_onset(self) -> bool:
+        """True while ρ0 waits for an onset no task's scene gives and none is measured."""
+        return not self.base.resolved and self.shared_onset() is None
+
+    def shared_onset(self) -> float | None:
+        """The onset every task's ρ0 follows where the base does not give one: the largest
+        of the realizations' (from there on every realization carries load), so that all
+        runs' frames lie at the same densities. None until measured."""
+        from ..onset import ONSET_CSV
+        from ..protocol.onset import combined_onset
+
+        if self.onset_folder is None or not (self.onset_folder / ONSET_CSV).is_file():
+            return None
+        table = pd.read_csv(self.onset_folder / ONSET_CSV)
+        found = table.dropna(subset=["onset_density"])
+        if found.empty or len(found) < len(table) or \
+                sorted(table["seed"].astype(int)) != sorted(self.seeds):
+            raise InputError(f"{self.onset_folder / ONSET_CSV} is not an onset of every seed "
+                             "of the study (a seed carries no load by its scan's end, or the "
+                             "scans are another seeds'): no common rho0")
+        return combined_onset(found)["max"]
+
+    def measure_onset(self, *, quiet: bool = False, **run_options) -> float:
+        """Scan every seed's wad (``wadsim onset``, in ``onset/``), then write every task's
+        scene with the shared onset; returns it."""
+        from ..onset import measure_onset
+
+        if self.base.resolved:
+            raise InputError("the study's base gives rho0: there is no onset to measure")
+        measure_onset(self.base, self.onset_folder, seeds=list(self.seeds), quiet=quiet,
+                      **run_options)
+        onset = self.shared_onset()
+        self.create(self.folder)               # the tasks' scenes now carry it
+        return onset
 
     def _project(self):
         import signac
@@ -241,9 +309,15 @@ class Study:
                 raise InputError(f"{folder} holds another study ({file} differs): create "
                                  "this one in another folder")
         else:
-            if folder.is_dir() and any(folder.iterdir()):
-                raise InputError(f"{folder} is not empty and holds no {STUDY_FILE}: create "
-                                 "the study in a new folder")
+            # A folder of a study's own layout from before its declaration was kept (the
+            # runs of scripts/reproduce_paper.py) is taken: its runs become the tasks, and
+            # one built from another scene shows as stale. Anything else is not.
+            own = set(self.cases) | set(RESERVED_NAMES)
+            foreign = [p.name for p in folder.iterdir() if p.name not in own] \
+                if folder.is_dir() else []
+            if foreign:
+                raise InputError(f"{folder} holds {foreign[0]}, which is not a study's: "
+                                 "create the study in a new folder")
             folder.mkdir(parents=True, exist_ok=True)
             atomic_write_text(file, text)
         project = signac.init_project(str(folder))
@@ -294,14 +368,21 @@ class Study:
             ["--reference-from", str(task.reference_from)]
         return command + ["--ranks", str(self.ranks)] + shared
 
-    def run(self, tasks: list[Task] | None = None, *, quiet: bool = False) -> Iterator[Task]:
+    def run(self, tasks: list[Task] | None = None, *, quiet: bool = False,
+            lmp_command: str | None = None) -> Iterator[Task]:
         """Run ``tasks`` (default: every one not done) here, one after the other; yields
         each as it ends. A stale task is refused: its folder holds another scene's run.
         A task that shares a reference runs after its source has recorded it (declare the
-        source's case first), or the run says why not."""
+        source's case first), or the run says why not. The shared onset, where ρ0 waits
+        for one, is measured first. ``lmp_command`` (e.g. ``mpiexec -n 8 lmp``) replaces
+        the study's ranks."""
         from ..analysis import analyze
         from ..pipeline import run_compression
 
+        if self.needs_onset():
+            self.measure_onset(quiet=quiet)
+            if tasks is not None:               # their scenes now carry the onset
+                tasks = [self.task(t.case, t.seed) for t in tasks]
         for task in self.tasks() if tasks is None else tasks:
             state = task.state()
             if state == "done":
@@ -310,17 +391,41 @@ class Study:
                 raise InputError(f"task ({task.case}, seed {task.seed}) was built from "
                                  f"another scene ({task.run_dir.path}): the study's "
                                  "declaration changed; make a new study for the new scene")
-            run_compression(task.run_dir.path, task.scene, ranks=self.ranks, quiet=quiet,
-                            warn=False, reference_from=task.reference_from)
+            if task.reference_from is not None and state in ("pending", "built"):
+                _wait_for_reference(RunDir(task.reference_from), task, quiet)
+            run_compression(task.run_dir.path, task.scene,
+                            ranks=None if lmp_command else self.ranks,
+                            lmp_command=lmp_command, quiet=quiet, warn=False,
+                            reference_from=task.reference_from)
             analyze(task.run_dir.path)
             yield task
 
-    def report(self, out: str | os.PathLike, **options) -> pd.DataFrame:
-        """``wadsim report`` of the done tasks (each case's realizations grouped by their
-        scene, as the report does); refuses a study with no task done."""
+    def archive(self, dest: str | os.PathLike, tasks: list[Task] | None = None) -> list[Path]:
+        """Keep the tables of ``tasks`` (default: every one), which must be done, in
+        ``dest/CASE/seedK`` (``wadsim archive``; the study's own layout, so that a shared
+        reference's record still points at its source); returns the archive folders."""
+        from ..archive import archive_run
+
+        kept = []
+        for task in self._all_done(tasks):
+            folder = Path(dest) / task.case / f"seed{task.seed}"
+            archive_run(task.run_dir.path, folder)
+            kept.append(folder)
+        return kept
+
+    def report(self, out: str | os.PathLike, tasks: list[Task] | None = None,
+               **options) -> pd.DataFrame:
+        """``wadsim report`` of ``tasks`` (default: every one), which must be done: each
+        case's realizations are grouped by their scene, as the report does."""
         from .report import report
 
-        done = [t.run_dir.path for t in self.tasks() if t.state() == "done"]
-        if not done:
-            raise InputError("no task of the study is done: run it first")
-        return report(done, out, **options)
+        return report([t.run_dir.path for t in self._all_done(tasks)], out, **options)
+
+    def _all_done(self, tasks: list[Task] | None) -> list[Task]:
+        tasks = self.tasks() if tasks is None else tasks
+        for task in tasks:
+            state = task.state()
+            if state != "done":
+                raise InputError(f"task ({task.case}, seed {task.seed}) is {state}, not done "
+                                 f"({task.run_dir.path}): run it first")
+        return tasks
