@@ -11,7 +11,10 @@ where a frictional smoke wad's contacts reach the overlap guard (docs/friction.m
     python scripts/study_friction_cycles.py -o friction --mu 0 0.1 0.3 --seeds 1 2
     python scripts/study_friction_cycles.py -o friction --report-only
 
-A complete run folder (``OUT/mu<MU>/seed<k>``) is skipped and a killed one resumes.
+The study is a :class:`wadsim.study.study.Study` with a case per μ (``python -m wadsim
+study`` runs the same object from a declaration file). A complete run folder
+(``OUT/mu<MU>/seed<k>``) is skipped, a killed one resumes, and a run that fails is said
+and left out of the report.
 """
 
 from __future__ import annotations
@@ -21,27 +24,25 @@ import sys
 import time
 from pathlib import Path
 
-from wadsim import run
 from wadsim.errors import WadsimError
 from wadsim.scene import Scene
-from wadsim.study.report import SUMMARY_TXT, report
+from wadsim.study.report import SUMMARY_TXT
+from wadsim.study.study import Study
 
 
-def scene(mu: float, seed: int, args: argparse.Namespace) -> Scene:
-    return Scene.preset("smoke").with_settings([
-        f"friction={mu!r}", f"wall_friction={mu!r}", f"seed={seed}",
-        f"compaction_ratio={args.compaction!r}", f"n_frames={args.frames}",
-        f"n_cycles={args.cycles}", f"cycle_frames={args.cycle_frames}",
-        "unload_strain_fraction=0.0", "protocol_check=false"])
-
-
-def folder(out: Path, mu: float, seed: int) -> Path:
-    return out / f"mu{mu:g}" / f"seed{seed}"
+def friction_study(mu: list[float], seeds: list[int], args: argparse.Namespace) -> Study:
+    """The smoke preset loaded to ``args.compaction`` ρ0 and cycled, a case per μ."""
+    base = Scene.from_mapping({
+        "compaction_ratio": args.compaction, "n_frames": args.frames,
+        "n_cycles": args.cycles, "cycle_frames": args.cycle_frames,
+        "unload_strain_fraction": 0.0, "protocol_check": False}, base=Scene.preset("smoke"))
+    cases = {f"mu{m:g}": {"friction": m, "wall_friction": m} for m in mu}
+    return Study(base, cases, tuple(seeds))
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
-    parser.add_argument("-o", "--output", "--out", type=Path, required=True)
+    parser.add_argument("-o", "--output", type=Path, required=True, help="study folder")
     parser.add_argument("--mu", type=float, nargs="+", default=[0.0, 0.1, 0.3])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--compaction", type=float, default=1.5, help="rho_max / rho0")
@@ -50,22 +51,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cycle-frames", type=int, default=3)
     parser.add_argument("--report-only", action="store_true")
     args = parser.parse_args(argv)
-    runs = [(mu, seed) for mu in args.mu for seed in args.seeds]
-    if not args.report_only:
-        for mu, seed in runs:
-            start = time.perf_counter()
-            try:
-                run(folder(args.output, mu, seed), scene(mu, seed, args), quiet=True)
-            except WadsimError as exc:
-                print(f"mu {mu:g} seed {seed}: {exc}", file=sys.stderr, flush=True)
-                continue
-            print(f"mu {mu:g} seed {seed}: {time.perf_counter() - start:.0f} s", flush=True)
-    done = [folder(args.output, mu, seed) for mu, seed in runs
-            if (folder(args.output, mu, seed) / "results.csv").is_file()]
+    try:
+        study = friction_study(args.mu, args.seeds, args).create(args.output)
+    except WadsimError as exc:
+        print(f"study_friction_cycles: {exc}", file=sys.stderr)
+        return 2
+    for task in [] if args.report_only else study.tasks():
+        start = time.perf_counter()
+        try:
+            list(study.run([task], quiet=True))
+        except WadsimError as exc:
+            print(f"{task.case} seed {task.seed}: {exc}", file=sys.stderr, flush=True)
+            continue
+        print(f"{task.case} seed {task.seed}: {time.perf_counter() - start:.0f} s", flush=True)
+    done = [t for t in study.tasks() if t.state() == "done"]
     if not done:
         print("no complete run to report", file=sys.stderr)
         return 1
-    report(done, args.output / "report")
+    study.report(args.output / "report", done)
     print((args.output / "report" / SUMMARY_TXT).read_text())
     return 0
 

@@ -154,8 +154,9 @@ class Study:
         if not self.cases:
             raise InputError("cases must name at least one case")
         for name in self.cases:
-            if not name or not all(c.isalnum() or c in "_-" for c in name):
-                raise InputError(f"case names must be letters, digits, _ and -, got {name!r}")
+            if not name or name[0] == "." or not all(c.isalnum() or c in "_-." for c in name):
+                raise InputError(f"case names must be letters, digits, _, - and . (not "
+                                 f"first), got {name!r}")
             if name in RESERVED_NAMES:
                 raise InputError(f"case names must not be {', '.join(RESERVED_NAMES)} (folders "
                                  f"of the study itself), got {name!r}")
