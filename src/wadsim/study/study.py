@@ -20,11 +20,11 @@ Each task (a case and a seed) is a signac job whose state point is ``{"case", "s
 its job folder holds the task's whole scene (``scene.toml``, what the run is built from),
 and its run folder is ``CASE/seedK`` in the study's folder, named for people (a run
 taking its reference from another records that one's path relative to it, and an
-archive keeps the same layout, so the record still points right). A task's state is read from that run folder alone, never from
-a marker of its own: ``pending`` (not built), ``built`` (built, not started), ``running``
-(a live process holds it), ``stopped`` (started, not complete: ``run`` resumes it),
-``done`` (complete and analysed), ``stale`` (built from another scene than the study's
-now). signac (Adorf et al., 2018) is the data space of the field's workflow manager,
+archive keeps the same layout, so the record still points right). A task's state is read
+from that run folder alone, never from a marker of its own: ``pending`` (not built),
+``built`` (built, not started), ``running`` (a live process holds it), ``stopped``
+(started, not complete: ``run`` resumes it), ``done`` (complete and analysed), ``stale``
+(built from another scene than the study's now). signac (Adorf et al., 2018) is the data space of the field's workflow manager,
 signac-flow, whose templates submit each task to Slurm, PBS or LSF
 (:mod:`wadsim.study.flow`).
 """
@@ -55,8 +55,8 @@ STUDY_FILE = "study.toml"
 #: A task's scene inside its signac job folder (named as the run folder's own).
 TASK_SCENE = layout.SCENE.name
 #: Folders of a study folder that are not cases: signac's, the shared onset, the report.
-RESERVED_NAMES = ("workspace", "onset", "report")
 ONSET_FOLDER = "onset"
+RESERVED_NAMES = ("workspace", ONSET_FOLDER, "report")
 #: Every state a task can be in, in the order a study goes through them.
 STATES = ("pending", "built", "running", "stopped", "done", "stale")
 _STUDY_KEYS = ("seeds", "ranks", "base", "cases", "share_reference")
@@ -140,8 +140,8 @@ class Study:
     """Cases × realizations of a base scene (see the module docstring).
 
     ``cases`` maps a case's name to its overrides of ``base``: scene keys and values of
-    their own types (numbers, strings, booleans, None to clear a key), never ``key=value``
-    strings. ``seeds`` are the realizations; ``ranks`` the MPI ranks of each run."""
+    their own types (numbers, strings, booleans), never ``key=value`` strings; a key the
+    base sets and a case must leave unset belongs out of the base. ``seeds`` are the realizations; ``ranks`` the MPI ranks of each run."""
 
     base: Scene
     cases: dict[str, dict[str, Any]]
