@@ -14,6 +14,8 @@ from wadsim.protocol import compression
 from wadsim.builder import build
 from wadsim.errors import FileFormatError, InputError
 from wadsim.protocol.parameters import ProtocolParameters, gap_for_density, schedule
+from wadsim.fibres.parameters import GenerationParameters
+from wadsim.model.calibration import ModelParameters
 from wadsim.scene import PRESETS, Scene
 
 
@@ -478,3 +480,29 @@ def test_bond_damping_is_derived_where_the_zig_zag_mode_grew():
     assert given.resolved_model().bond_damping == 0.0
     # bead spacing changed back: derived again, not carried over
     assert half.with_settings(["bead_spacing=1"]).resolved_model().bond_damping == 0.0
+
+
+@pytest.mark.parametrize("klass", [GenerationParameters, ModelParameters, ProtocolParameters],
+                         ids=lambda k: k.__name__)
+def test_each_range_is_declared_once_and_enforced(klass):
+    """A key's allowed values live in its class's RANGES alone: its docstring does not
+    state them again (they drifted: poisson_ratio read [0, 0.5) while [0, 0.499] was
+    enforced), docs/keys.md prints them from RANGES, and a value just outside is refused
+    by name."""
+    from wadsim.scene import _attribute_docs, key_table
+
+    docs = _attribute_docs(klass)
+    rows = {r["key"]: r["meaning"] for r in key_table()}
+    context = {"reference_over_onset": {"generation_density": 0.001},
+               "onset_density": {"reference_over_onset": 1.5, "generation_density": 0.001}}
+    assert klass.RANGES
+    for key, allowed in klass.RANGES.items():
+        assert not re.search(r"Range [\[(]", docs[key]), key
+        assert rows[key].endswith(f"range {allowed.text()}"), key
+        step = 1 if allowed.integer else max(1e-9, 1e-6 * abs(allowed.hi - allowed.lo))
+        below = allowed.lo if allowed.lo_open else allowed.lo - step
+        above = allowed.hi if allowed.hi_open else allowed.hi + step
+        for value in (below, above):
+            value = int(value) if allowed.integer else float(value)
+            with pytest.raises(InputError, match=rf"^{key} must be"):
+                klass(**{**context.get(key, {}), key: value})

@@ -22,7 +22,7 @@ from .model.calibration import ModelParameters, calibrate
 from .protocol.onset import (ONSET_SPACING, ONSET_STALL_FRACTION, ONSET_START_FACTOR,
                              scan_densities)
 from .protocol.parameters import ProtocolParameters
-from .validation import check_range, reject_unknown
+from .validation import Range, check_range, reject_unknown
 
 # -- the whole scene -----------------------------------------------------------------------
 
@@ -406,10 +406,14 @@ def _attribute_docs(cls) -> dict[str, str]:
     return {k: " ".join(v) for k, v in docs.items()}
 
 
-def _summary(description: str) -> str:
-    """The first sentence and the allowed range of a field's description."""
+def _summary(description: str, allowed: Range | None = None) -> str:
+    """The first sentence of a field's description and its allowed values: the declared
+    range (``RANGES`` of its class) where there is one, else the range the description
+    states (a key whose range follows from other keys, or is not one interval)."""
     description = description.replace("``", "`")
     first = re.split(r"(?<=\.)\s+(?=[A-Z`(])", description, maxsplit=1)[0].rstrip(".")
+    if allowed is not None:
+        return f"{first}; range {allowed.text()}"
     found = re.search(r"Range ((?:0 or )?[\[(][^\])]*[\])])", description)
     return first + (f"; range {found.group(1)}" if found and found.group(1) not in first
                     else "")
@@ -433,7 +437,8 @@ def key_table(scene: "Scene | None" = None) -> list[dict[str, str]]:
                 f"{value!r} (derived)" if group == "generation" and field.name in derived \
                 else repr(value)
             rows.append({"key": field.name, "group": group, "default": default,
-                         "meaning": _summary(docs.get(field.name, ""))})
+                         "meaning": _summary(docs.get(field.name, ""),
+                                             klass.RANGES.get(field.name))})
     return rows
 
 

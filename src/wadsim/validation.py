@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import difflib
 import math
+from dataclasses import dataclass
 from typing import Any
 
 from .errors import InputError
@@ -29,6 +30,48 @@ def check_int(name: str, value: Any, lo: int, hi: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
         raise InputError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
     return value
+
+
+@dataclass(frozen=True)
+class Range:
+    """The allowed values of one key, declared once: the check that enforces them and the
+    text the key table prints (docs/keys.md) both come from here."""
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    hi_open: bool = False
+    unit: str = ""
+    integer: bool = False
+
+    def check(self, name: str, value: Any):
+        if self.integer:
+            return check_int(name, value, int(self.lo), int(self.hi))
+        return check_range(name, value, self.lo, self.hi, lo_open=self.lo_open,
+                           hi_open=self.hi_open, unit=self.unit)
+
+    def text(self) -> str:
+        if self.integer:
+            return f"integer in [{_number(self.lo)}, {_number(self.hi)}]"
+        return (f"{'(' if self.lo_open else '['}{_number(self.lo)}, {_number(self.hi)}"
+                f"{')' if self.hi_open else ']'}{self.unit}")
+
+
+def _number(value: float) -> str:
+    """A bound as people write it: 1e6 rather than 1e+06 or 1000000."""
+    if value != 0 and not 1e-2 <= abs(value) < 1e4:
+        mantissa, exponent = f"{value:e}".split("e")
+        return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
+    return f"{value:g}"
+
+
+def check_ranges(obj, ranges: dict[str, Range]) -> None:
+    """Check every key of ``ranges`` on the frozen dataclass ``obj`` (a key left unset,
+    None, is not checked) and store the checked value (a float for a real range)."""
+    for name, allowed in ranges.items():
+        value = getattr(obj, name)
+        if value is not None:
+            object.__setattr__(obj, name, allowed.check(name, value))
 
 
 def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:

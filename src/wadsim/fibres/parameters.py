@@ -8,11 +8,11 @@ The fields and their ranges are documented on :class:`GenerationParameters`; val
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
-from typing import Any
+from typing import Any, ClassVar
 
 from ..errors import InputError
-from ..model.calibration import check_bead_spacing
-from ..validation import check_int, reject_unknown
+from ..model.calibration import MAX_BEAD_SPACING, MIN_BEAD_SPACING, check_bead_spacing
+from ..validation import Range, reject_unknown
 from ..validation import check_range as _check_range
 
 #: Reference density ρ0·d² of the paper's main case (Figs. 2 and 4).
@@ -42,36 +42,36 @@ class GenerationParameters:
     Attributes
     ----------
     persistence_length : float
-        L_p [d]: tangent correlation ⟨cos θ(s)⟩ = exp(−s/L_p). Range [1, 1e5].
+        L_p [d]: tangent correlation ⟨cos θ(s)⟩ = exp(−s/L_p).
     box_side : float or None
         L [d], side of the square cross-section between the lateral walls; ``None`` means
-        5·L_p as in the paper. Range [4, 1e6].
+        5·L_p as in the paper.
     total_length : float or None
         Total fibre contour length [d]; ``None`` means 1500·L_p. The last fibre is cut to
         hit it (to within one bead spacing).
     bead_spacing : float
         b [d], bond length of the bead chain, exactly the rest length of every bond.
-        Range [0.3, 1]: beads of diameter d must overlap along the chain so that no other
+        Beads of diameter d must overlap along the chain (b ≤ d) so that no other
         fibre can slip between neighbouring beads, and the model's contact exclusion
         (1-4 neighbours) must cover every bead pair that touches along a straight fibre.
     step_length : float or None
         l_s [d], step of the random walk of the centreline; ``None`` means equal to
         ``bead_spacing`` (beads then sit on the walk's vertices). Range [0.05, L_p/2].
     reference_density : float or None
-        ρ0 [d⁻²], fibre length per volume the first compression reaches. Range (0, 0.5].
+        ρ0 [d⁻²], fibre length per volume the first compression reaches.
         With ``reference_over_onset`` it is that times the onset (and ``None`` until the
         onset is measured).
     reference_over_onset : float or None
         ρ0 as a multiple of the load-bearing onset, the density from which the wad
         carries load from punch to punch (docs/onset.md), in place of
         ``reference_density``. Needs ``generation_density``, so that the wad the onset
-        is measured on and the run's are generated alike. Range [1, 100].
+        is measured on and the run's are generated alike.
     onset_density : float or None
         The onset [d⁻²] that ``reference_over_onset`` multiplies. Measure it beforehand
         (``python -m wadsim onset``, over several seeds for a study, so that its
         realizations share ρ0), or leave it unset for ``build`` to measure it on the
         wad it builds (a compaction of that wad: minutes for the smoke wad, hours for
-        the paper's). Range (0, 0.5].
+        the paper's).
     generation_density : float or None
         Fibre length per volume [d⁻²] of the generated wad, setting its height H;
         ``None`` means ``GENERATION_FRACTION``·ρ0. Must be below ρ0.
@@ -85,10 +85,24 @@ class GenerationParameters:
         Range [b, 10].
     max_attempts : int
         Redraws of a step (it would overlap, or leave the slab) before the walk backtracks.
-        Range [1, 10000].
     seed : int
         Seed of the random generator; the same seed gives a bit-identical wad.
+
+    The keys whose allowed values are fixed are declared once, in :attr:`RANGES`; the
+    others' follow from other keys and are given above.
     """
+
+    #: The allowed values of the keys whose range is fixed: what the checks enforce and
+    #: docs/keys.md prints.
+    RANGES: ClassVar[dict[str, Range]] = {
+        "persistence_length": Range(1.0, 1e5, unit=" d"),
+        "box_side": Range(4.0, 1e6, unit=" d"),
+        "bead_spacing": Range(MIN_BEAD_SPACING, MAX_BEAD_SPACING, unit=" d"),
+        "reference_density": Range(0.0, 0.5, lo_open=True, unit=" d^-2"),
+        "reference_over_onset": Range(1.0, 100.0),
+        "onset_density": Range(0.0, 0.5, lo_open=True, unit=" d^-2"),
+        "max_attempts": Range(1, 10000, integer=True),
+    }
 
     persistence_length: float = 50.0
     box_side: float | None = None
@@ -105,12 +119,12 @@ class GenerationParameters:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        lp = _check_range("persistence_length", self.persistence_length, 1.0, 1e5, unit=" d")
+        lp = self._checked("persistence_length", self.persistence_length)
         b = check_bead_spacing(self.bead_spacing)
         rho0, ratio, onset = self._reference(self.reference_density)
         default = derived_defaults(lp, b, rho0)
-        side = default["box_side"] if self.box_side is None else _check_range(
-            "box_side", self.box_side, 4.0, 1e6, unit=" d")
+        side = default["box_side"] if self.box_side is None else \
+            self._checked("box_side", self.box_side)
         total = default["total_length"] if self.total_length is None else _check_range(
             "total_length", self.total_length, 2 * b, 1e9, unit=" d")
         step = default["step_length"] if self.step_length is None else _check_range(
@@ -127,7 +141,7 @@ class GenerationParameters:
             else _check_range(
             "self_exclusion_length", self.self_exclusion_length, b, 10.0,
             unit=f" d (bead_spacing {b:g} to 10)")
-        check_int("max_attempts", self.max_attempts, 1, 10000)
+        self._checked("max_attempts", self.max_attempts)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")
         height = total / (rho_gen * side * side)
@@ -141,6 +155,9 @@ class GenerationParameters:
                             ("max_fibre_length", max_len), ("self_exclusion_length", excl)]:
             object.__setattr__(self, name, value)
 
+    def _checked(self, name: str, value):
+        return self.RANGES[name].check(name, value)
+
     def _reference(self, given: float | None) -> tuple[float | None, float | None,
                                                         float | None]:
         """(ρ0, reference_over_onset, onset_density), checked; ρ0 is None while the onset
@@ -150,16 +167,15 @@ class GenerationParameters:
             if onset is not None:
                 raise InputError("onset_density is used only with reference_over_onset "
                                  "(rho0 as a multiple of it): give both, or neither")
-            return _check_range("reference_density", given, 0.0, 0.5, lo_open=True,
-                                unit=" d^-2"), None, None
-        ratio = _check_range("reference_over_onset", ratio, 1.0, 100.0)
+            return self._checked("reference_density", given), None, None
+        ratio = self._checked("reference_over_onset", ratio)
         if self.generation_density is None:
             raise InputError("reference_over_onset needs generation_density (the density "
                              "the wad is generated at, below the onset), so that the wad "
                              "the onset is measured on and the run's are generated alike")
         if onset is None:
             return None, ratio, None
-        onset = _check_range("onset_density", onset, 0.0, 0.5, lo_open=True, unit=" d^-2")
+        onset = self._checked("onset_density", onset)
         if ratio * onset > 0.5:
             raise InputError(f"reference_over_onset {ratio:g} times onset_density "
                              f"{onset:g} puts rho0 at {ratio * onset:.4g} d^-2; it must be "

@@ -40,8 +40,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import ClassVar
 
 from ..errors import InputError
+from ..validation import Range, check_ranges
 from ..validation import check_range as _check_range
 
 REPRESENTATIONS = ("bpm", "angle")
@@ -79,25 +81,25 @@ class ModelParameters:
         ``"bpm"`` (default, exact for crimped fibres) or ``"angle"`` (faster; exact only for
         straight fibres).
     poisson_ratio : float
-        ν of the fibre material, in E_eff of contacts and in G = E/(2(1+ν)). Range [0, 0.5).
+        ν of the fibre material, in E_eff of contacts and in G = E/(2(1+ν)).
     axial_stiffness_scale : float
         Multiplies E·A: lowering it softens the axial springs (larger stable timestep) where
-        bending dominates. Range (0, 1].
+        bending dominates.
     contact_modulus_scale : float
-        Multiplies the contact modulus relative to E_f. Range [1e-3, 1e3].
+        Multiplies the contact modulus relative to E_f.
     timestep : float or None
         Timestep [d·√(ρ_f/E_f)]; ``None`` means ``timestep_fraction``·b, halved with
         friction (``FRICTION_TIMESTEP_FACTOR``).
     timestep_fraction : float
-        Timestep per bead spacing when ``timestep`` is None. Range (0, 1].
+        Timestep per bead spacing when ``timestep`` is None.
     allow_inexact : bool
         Allow the ``angle`` representation for crimped fibres (to measure its error).
     friction : float
         Coulomb friction coefficient μ between fibres; 0 (the default) is the paper's
         frictionless model. Above 0 contacts get Mindlin's tangential spring, capped at
-        μ·N, with its contact history; the default timestep is then halved. Range [0, 10].
+        μ·N, with its contact history; the default timestep is then halved.
     wall_friction : float
-        The same between fibres and the punches and lateral walls. Range [0, 10].
+        The same between fibres and the punches and lateral walls.
     bond_damping : float or None
         Damping ratio ζ of each bpm bond's four springs (stretch, shear, bend, twist);
         ``None`` means 0.05 for b < d with a viscous hold (``relaxation``,
@@ -110,9 +112,24 @@ class ModelParameters:
         grew within a hold until its beads were driven into each other (the fair scene at
         ρ·d² 0.164, viscous holds, dt 0.4·b and 0.2·b alike; the smoke wad at b = d/2,
         seed 3, in the protocol check's viscous hold); ζ = 0.05 damped it
-        (docs/relaxation.md, docs/limits.md). ``bpm`` only. Range [0, 0.2]: at ζ ≈ 0.5
-        a bond's damping itself went unstable at dt = 0.4·b within ten steps.
+        (docs/relaxation.md, docs/limits.md). ``bpm`` only. Bounded well below 0.5: at
+        ζ ≈ 0.5 a bond's damping itself went unstable at dt = 0.4·b within ten steps.
+
+    Each key's allowed values are declared once, in :attr:`RANGES`.
     """
+
+    #: The allowed values of each numeric key: what the checks enforce and docs/keys.md
+    #: prints (ν stops short of the incompressible 1/2).
+    RANGES: ClassVar[dict[str, Range]] = {
+        "poisson_ratio": Range(0.0, 0.499),
+        "axial_stiffness_scale": Range(0.0, 1.0, lo_open=True),
+        "contact_modulus_scale": Range(1e-3, 1e3),
+        "timestep": Range(0.0, 1.0, lo_open=True, unit=" d·sqrt(rho_f/E_f)"),
+        "timestep_fraction": Range(0.0, 1.0, lo_open=True),
+        "friction": Range(0.0, 10.0),
+        "wall_friction": Range(0.0, 10.0),
+        "bond_damping": Range(0.0, MAX_BOND_DAMPING),
+    }
 
     representation: str = "bpm"
     poisson_ratio: float = 0.3
@@ -129,29 +146,13 @@ class ModelParameters:
         if self.representation not in REPRESENTATIONS:
             raise InputError(f"representation must be one of {REPRESENTATIONS}, "
                              f"got {self.representation!r}")
-        nu = _check_range("poisson_ratio", self.poisson_ratio, 0.0, 0.499)
-        scale = _check_range("axial_stiffness_scale", self.axial_stiffness_scale, 0.0, 1.0,
-                             lo_open=True)
-        cscale = _check_range("contact_modulus_scale", self.contact_modulus_scale, 1e-3, 1e3)
-        frac = _check_range("timestep_fraction", self.timestep_fraction, 0.0, 1.0,
-                            lo_open=True)
-        dt = None if self.timestep is None else _check_range(
-            "timestep", self.timestep, 0.0, 1.0, lo_open=True, unit=" d·sqrt(rho_f/E_f)")
+        check_ranges(self, self.RANGES)
         if not isinstance(self.allow_inexact, bool):
             raise InputError(f"allow_inexact must be true or false, got {self.allow_inexact!r}")
-        mu = _check_range("friction", self.friction, 0.0, 10.0)
-        mu_wall = _check_range("wall_friction", self.wall_friction, 0.0, 10.0)
-        zeta = None if self.bond_damping is None else _check_range(
-            "bond_damping", self.bond_damping, 0.0, MAX_BOND_DAMPING)
-        if zeta and self.representation != "bpm":
+        if self.bond_damping and self.representation != "bpm":
             raise InputError("bond_damping needs representation = 'bpm' (the angle "
-                             f"representation's bonds have no damping), got {zeta}")
-        for name, value in [("friction", mu), ("wall_friction", mu_wall),
-                            ("bond_damping", zeta),
-                            ("poisson_ratio", nu), ("axial_stiffness_scale", scale),
-                            ("contact_modulus_scale", cscale), ("timestep_fraction", frac),
-                            ("timestep", dt)]:
-            object.__setattr__(self, name, value)
+                             f"representation's bonds have no damping), got "
+                             f"{self.bond_damping}")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
 from ..errors import InputError
 from ..lammps.deck import max_overlap
-from ..validation import check_choice, check_int, check_range
+from ..validation import Range, check_choice, check_range, check_ranges
 
 REFERENCES = ("unrelaxed", "relaxed")
 #: How a hold removes kinetic energy (see :class:`ProtocolParameters`, ``relaxation``).
@@ -54,43 +55,42 @@ class ProtocolParameters:
     reference : str
         ``"unrelaxed"`` (keep the stored energy at ρ0) or ``"relaxed"`` (remove it).
     compaction_ratio : float
-        ρ_max/ρ0. Range (1, 100].
+        ρ_max/ρ0.
     n_frames : int
-        Frames from ρ0 to ρ_max, log-spaced in ρ. Range [2, 1000].
+        Frames from ρ0 to ρ_max, log-spaced in ρ.
     n_compaction_frames : int
-        Frames between the generated wad and ρ0. Range [0, 100].
+        Frames between the generated wad and ρ0.
     punch_speed : float
-        Top punch speed while moving [d per time unit d·√(ρ_f/E_f)]. Range (0, 1].
+        Top punch speed while moving [d per time unit d·√(ρ_f/E_f)].
     relax_steps : int
         Most steps the punch holds still at each frame; the hold ends earlier once the
-        frame has settled (both criteria below). Range [0, 1e9].
+        frame has settled (both criteria below).
     compaction_relax_steps : int or None
         Most steps of the hold at the frames before ρ0; ``None`` means ``relax_steps``.
         Until the wad transmits load from punch to punch these frames cannot settle (the
-        bottom punch feels nothing), so a long hold there only costs time. Range [0, 1e9].
+        bottom punch feels nothing), so a long hold there only costs time.
     relax_time : float or None
         The most time of each hold [time units]; when given it replaces ``relax_steps``
         (⌈relax_time/dt⌉ steps). Changing the timestep or the bead spacing (which sets
-        the default timestep) then leaves the physical protocol alone. Range [0, 1e9].
+        the default timestep) then leaves the physical protocol alone.
     compaction_relax_time : float or None
         The same for the holds before ρ0; it replaces ``compaction_relax_steps``.
-        Range [0, 1e9].
     force_tolerance : float
         Settled when |S_top − S_bottom| ≤ this · |S_top| (plus 1e-12 for unloaded frames;
-        with wall friction S_bottom + S_walls, the walls' share). Range (0, 1].
+        with wall friction S_bottom + S_walls, the walls' share).
     ke_tolerance : float
         Settled when the kinetic energy ≤ this · F·h (top punch force times gap, a scale of
-        the stored elastic energy). Range (0, 1].
+        the stored elastic energy).
     residual_tolerance : float
         Settled when the force residual (rms net force on the beads over their mean
         contact force) is at most this. It tests every bead's balance, which neither the
         punch balance (a few beads touch each punch) nor the kinetic energy (strong
-        damping stills a wad that is not balanced) does. Range (0, 1e3].
+        damping stills a wad that is not balanced) does.
     stall_fraction : float
         A hold ends, unsettled, once its best force residual has not fallen by 10 % over
         this fraction of its longest hold. Such a frame creeps rather than converges, and
         more steps would not settle it; the frame records how its hold ended. 1 keeps
-        every hold to its cap. Range (0, 1].
+        every hold to its cap.
     stall_wave_periods : float
         From ρ0 on, a hold may end as stalled only once it has lasted this many periods
         of the wad's slowest compression wave, T = 2h·√(ρ·μ/M), estimated in the deck
@@ -100,7 +100,7 @@ class ProtocolParameters:
         ρ0 (box 100 d, S ≈ 8e-7 E_f) T is 23,000 τ, and holds that stalled after
         0.1-0.4 T left punch forces 20-36 % apart (docs/relaxation.md). 0 (the default)
         lets the residual alone decide; the holds before ρ0, which bear no load, and the
-        rest-shape resets are never gated. Range [0, 100].
+        rest-shape resets are never gated.
     relaxation : str
         How holds remove kinetic energy: ``"cundall"`` or ``"viscous"``. Cundall damping
         (``damping``) removes a fraction of each force component; ``viscous`` drags every
@@ -117,17 +117,16 @@ class ProtocolParameters:
         the bead scale while moving and the slow wave while holding (docs/relaxation.md).
     damping : float
         Cundall damping coefficient γ (force fraction removed against the motion).
-        Range [0, 1).
     viscous_time : float or None
         ``viscous`` only: damping time m/γ of the drag on bead velocities [time units].
         ``None`` damps critically the slowest bending mode of a fibre span across the
-        box, 1/(2·ω1) with ω1 = (π/L)²·√(E·I/(ρ_f·A)). Range [1, 1e9].
+        box, 1/(2·ω1) with ω1 = (π/L)²·√(E·I/(ρ_f·A)).
     rotation_damping_time : float
         ``viscous`` only: damping time I/γ_r of the drag on bead spin [time units].
         The bpm/rotational chains need it: too weak, and a spin mode grows under load
         until beads are driven through each other (measured on a smoke wad at ρ·d² = 0.3:
-        10 τ blew up within 2,700 steps of a hold, 1 τ settled). Range [0.1, 1e6], and
-        at least the timestep where it is written (build refuses less: an explicit drag
+        10 τ blew up within 2,700 steps of a hold, 1 τ settled). At least the timestep
+        where it is written (a Scene refuses less: an explicit drag
         shorter than a step reverses the spin it damps).
     protocol_check : bool
         Hold every frame from ρ0 on a second time, with the other relaxation method
@@ -146,20 +145,18 @@ class ProtocolParameters:
     relax_iterations : int
         ``relaxed`` only: rest-shape resets at ρ0 (each re-reads the data file, which makes
         the current fibre shapes stress-free, then lets the contacts push apart).
-        Range [1, 100].
     thermo_every : int
-        Steps between rows of the raw thermo file. Range [1, 1e7].
+        Steps between rows of the raw thermo file.
     n_cycles : int
         Unload–reload cycles after ρ_max (stages ``unload`` and ``reload``). The top punch
         goes back up to the gap of ``unload_strain_fraction`` and down to ρ_max again,
         ``n_cycles`` times, with ``cycle_frames`` frames on each branch; 0 (the default) is
-        the paper's monotonic compression. Range [0, 100].
+        the paper's monotonic compression.
     unload_strain_fraction : float
         Each unloading stops where the strain from ρ0, 1 − h/h0, is this fraction of its
-        largest value (0: back to ρ0's gap). Range [0, 1).
+        largest value (0: back to ρ0's gap).
     cycle_frames : int
         Frames on each unloading and each reloading branch, evenly spaced in the punch gap.
-        Range [1, 1000].
     compaction_drive : str
         How the wad is brought to ρ0: ``"punch"`` or ``"affine"`` (a homogeneous
         squeeze). It drives the ramps of stages ``compaction`` and ``reference``.
@@ -215,45 +212,42 @@ class ProtocolParameters:
     compression_drive: str = "punch"
     dump_forces: bool = False
 
+    #: The allowed values of each numeric key: what the checks enforce and docs/keys.md
+    #: prints (drag_time, 0 or [1, 1e9], is checked on its own).
+    RANGES: ClassVar[dict[str, Range]] = {
+        "compaction_ratio": Range(1.0, 100.0, lo_open=True),
+        "n_frames": Range(2, 1000, integer=True),
+        "n_compaction_frames": Range(0, 100, integer=True),
+        "punch_speed": Range(0.0, 1.0, lo_open=True, unit=" d/time"),
+        "relax_steps": Range(0, 10**9, integer=True),
+        "compaction_relax_steps": Range(0, 10**9, integer=True),
+        "relax_time": Range(0.0, 1e9, unit=" time units"),
+        "compaction_relax_time": Range(0.0, 1e9, unit=" time units"),
+        "force_tolerance": Range(0.0, 1.0, lo_open=True),
+        "ke_tolerance": Range(0.0, 1.0, lo_open=True),
+        "residual_tolerance": Range(0.0, 1e3, lo_open=True),
+        "stall_fraction": Range(0.0, 1.0, lo_open=True),
+        "stall_wave_periods": Range(0.0, 100.0),
+        "damping": Range(0.0, 0.99),
+        "viscous_time": Range(1.0, 1e9, unit=" time units"),
+        "rotation_damping_time": Range(0.1, 1e6, unit=" time units"),
+        "relax_iterations": Range(1, 100, integer=True),
+        "thermo_every": Range(1, 10**7, integer=True),
+        "n_cycles": Range(0, 100, integer=True),
+        "unload_strain_fraction": Range(0.0, 1.0, hi_open=True),
+        "cycle_frames": Range(1, 1000, integer=True),
+    }
+
     def __post_init__(self) -> None:
         check_choice("reference", self.reference, REFERENCES)
-        object.__setattr__(self, "compaction_ratio", check_range(
-            "compaction_ratio", self.compaction_ratio, 1.0, 100.0, lo_open=True))
-        check_int("n_frames", self.n_frames, 2, 1000)
-        check_int("n_compaction_frames", self.n_compaction_frames, 0, 100)
-        object.__setattr__(self, "punch_speed", check_range(
-            "punch_speed", self.punch_speed, 0.0, 1.0, lo_open=True, unit=" d/time"))
-        check_int("relax_steps", self.relax_steps, 0, 10**9)
-        if self.compaction_relax_steps is not None:
-            check_int("compaction_relax_steps", self.compaction_relax_steps, 0, 10**9)
-        for name in ("relax_time", "compaction_relax_time"):
-            if getattr(self, name) is not None:
-                object.__setattr__(self, name, check_range(
-                    name, getattr(self, name), 0.0, 1e9, unit=" time units"))
-        object.__setattr__(self, "force_tolerance", check_range(
-            "force_tolerance", self.force_tolerance, 0.0, 1.0, lo_open=True))
-        object.__setattr__(self, "ke_tolerance", check_range(
-            "ke_tolerance", self.ke_tolerance, 0.0, 1.0, lo_open=True))
-        object.__setattr__(self, "residual_tolerance", check_range(
-            "residual_tolerance", self.residual_tolerance, 0.0, 1e3, lo_open=True))
-        object.__setattr__(self, "stall_fraction", check_range(
-            "stall_fraction", self.stall_fraction, 0.0, 1.0, lo_open=True))
-        object.__setattr__(self, "stall_wave_periods", check_range(
-            "stall_wave_periods", self.stall_wave_periods, 0.0, 100.0))
+        check_ranges(self, self.RANGES)
         check_choice("relaxation", self.relaxation, RELAXATIONS)
         if self.ramp_relaxation is not None:
             check_choice("ramp_relaxation", self.ramp_relaxation, RELAXATIONS)
-        object.__setattr__(self, "damping", check_range("damping", self.damping, 0.0, 0.99))
-        if self.viscous_time is not None:
-            object.__setattr__(self, "viscous_time", check_range(
-                "viscous_time", self.viscous_time, 1.0, 1e9, unit=" time units"))
         for name in ("protocol_check", "dump_forces"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"{name} must be true or false, got "
                                  f"{getattr(self, name)!r}")
-        object.__setattr__(self, "rotation_damping_time", check_range(
-            "rotation_damping_time", self.rotation_damping_time, 0.1, 1e6,
-            unit=" time units"))
         drag = check_range("drag_time", self.drag_time, 0.0, 1e9, unit=" time units")
         if 0.0 < drag < 1.0:
             raise InputError(f"drag_time must be 0 (no drag) or in [1, 1e9] time units, "
@@ -267,12 +261,6 @@ class ProtocolParameters:
             raise InputError("drag_time is the extra drag of relaxation 'cundall'; with "
                              "ramp_relaxation 'viscous' the ramps drag by viscous_time, "
                              f"got drag_time {drag:g}")
-        check_int("relax_iterations", self.relax_iterations, 1, 100)
-        check_int("thermo_every", self.thermo_every, 1, 10**7)
-        check_int("n_cycles", self.n_cycles, 0, 100)
-        object.__setattr__(self, "unload_strain_fraction", check_range(
-            "unload_strain_fraction", self.unload_strain_fraction, 0.0, 1.0, hi_open=True))
-        check_int("cycle_frames", self.cycle_frames, 1, 1000)
         check_choice("compaction_drive", self.compaction_drive, DRIVES)
         check_choice("compression_drive", self.compression_drive, DRIVES)
 
