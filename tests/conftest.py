@@ -144,7 +144,7 @@ def _lammps_only_with_its_marker(request, monkeypatch, _absent_lammps):
     if request.node.get_closest_marker("lammps") is not None:
         yield
         return
-    from wadsim import rundir
+    from wadsim import record
     from wadsim.lammps import doctor, env, runner
 
     def refuse(self, *args, **kwargs):
@@ -161,6 +161,6 @@ def _lammps_only_with_its_marker(request, monkeypatch, _absent_lammps):
     monkeypatch.setenv("PATH", os.pathsep.join([str(_absent_lammps / "bin"),
                                                 os.environ.get("PATH", "")]))
     # The version probe is cached per process: neither kind of test may see the other's.
-    rundir._lammps_build.cache_clear()
+    record._lammps_build.cache_clear()
     yield
-    rundir._lammps_build.cache_clear()
+    record._lammps_build.cache_clear()

@@ -16,11 +16,11 @@ import wadsim
 ROOT = Path(wadsim.__file__).parent
 
 #: The stages in order; a module may import from its own stage and from earlier ones.
-#: Stages that share a rank (verify and protocol) are independent: neither imports the
-#: other. A study archives its runs, so archive comes before it.
+#: Stages that share a rank (verify and protocol, scene and record) are independent:
+#: neither imports the other. A study archives its runs, so archive comes before it.
 STAGES = {
     "base": 0, "model": 1, "fibres": 2, "lammps": 3, "verify": 4, "protocol": 4,
-    "scene": 5, "rundir": 6, "builder": 7, "pipeline": 8, "analysis": 9, "onset": 9,
+    "scene": 5, "record": 5, "rundir": 6, "builder": 7, "pipeline": 8, "analysis": 9, "onset": 9,
     "archive": 10, "study": 11,
     "api": 12, "cli": 13,
 }
@@ -121,7 +121,7 @@ def test_the_checks_see_a_backward_import_and_a_cycle():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     # And the reader resolves relative imports of submodules, inside functions too.
     assert "wadsim.lammps.deck" in GRAPH["wadsim.protocol.compression"]
-    assert "wadsim.lammps.env" in GRAPH["wadsim.rundir"]
+    assert "wadsim.lammps.env" in GRAPH["wadsim.record"]
 
 
 def test_the_flat_api_is_the_stages_own_objects():

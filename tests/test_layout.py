@@ -251,12 +251,12 @@ def test_a_build_does_not_die_of_recording_the_lammps_version(tmp_path, monkeypa
     fails, as MPI does under some limits, the build goes on with the module's version."""
     import subprocess
 
-    from wadsim import rundir
+    from wadsim import record as provenance
 
     real_run = subprocess.run
 
     def failing(args, *a, **k):
-        if args[:2] == [rundir.sys.executable, "-c"] and "lammps" in args[2]:
+        if args[:2] == [provenance.sys.executable, "-c"] and "lammps" in args[2]:
             return subprocess.CompletedProcess(args, 134, "", "UCX ERROR: no space\n")
         return real_run(args, *a, **k)
 
@@ -264,14 +264,14 @@ def test_a_build_does_not_die_of_recording_the_lammps_version(tmp_path, monkeypa
 
     from wadsim.lammps import env
 
-    rundir._lammps_build.cache_clear()
-    monkeypatch.setattr(rundir.subprocess, "run", failing)
+    provenance._lammps_build.cache_clear()
+    monkeypatch.setattr(provenance.subprocess, "run", failing)
     # The module, imported without starting LAMMPS, is all the fallback reads.
     monkeypatch.setattr(env, "import_lammps", lambda: SimpleNamespace(__version__=20250722))
     try:
         record = build(Scene.preset("smoke"), tmp_path / "run")
     finally:
-        rundir._lammps_build.cache_clear()
+        provenance._lammps_build.cache_clear()
     assert record.provenance.lammps_version == "20250722"
     assert "not probed" in record.provenance.lammps_build
     assert "UCX ERROR" in record.provenance.lammps_build

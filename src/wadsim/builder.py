@@ -32,7 +32,8 @@ from .model.hertz import ContactLaw, wall_stiffness
 from .protocol.compression import affine_energy_bound, compression_deck, deck_through_frame
 from .protocol.onset import Onset, onset_from_frames
 from .protocol.parameters import PUNCH_CLEARANCE, Frame, schedule
-from .rundir import LOCK_FILE, BuildRecord, Provenance, RunDir, file_digest
+from .record import BuildRecord, Provenance
+from .rundir import LOCK_FILE, RunDir, file_digest
 from .scene import Scene, require_scene
 
 #: Throughput on the project's 2-core machine, one MPI rank, whole compression runs: bpm
