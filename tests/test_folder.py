@@ -341,7 +341,7 @@ def test_files_get_the_users_umask(tmp_path):
 
 
 def test_a_timestep_near_the_stability_limit_is_warned_about(tmp_path):
-    # 0.4·b is the largest timestep the benchmarks ran stably (builder.WARNED_TIMESTEP_SHARE)
+    # 0.4·b is the largest timestep the benchmarks ran stably (wadsim.model.calibration.WARNED_TIMESTEP_SHARE)
     with pytest.warns(PhysicsWarning, match="of the stable limit"):
         wadsim.build(TINY.with_settings(["timestep_fraction=0.45"]), tmp_path / "fast")
     with warnings.catch_warnings():

@@ -134,7 +134,7 @@ def test_a_hold_given_in_steps_replaces_a_presets_hold_in_time():
 @pytest.mark.parametrize("name", ["small", "paper", "paper_loaded", "fair"])
 def test_the_study_presets_squeeze_affinely_at_the_largest_measured_timestep(name):
     """docs/relaxation.md (iv): dt = 0.4·b and the affine drive, measured on study A; the
-    build warns only above that timestep (builder.WARNED_TIMESTEP_SHARE)."""
+    build warns only above that timestep (wadsim.model.calibration.WARNED_TIMESTEP_SHARE)."""
     import warnings
 
     from wadsim.builder import _warn_about_timestep

@@ -27,7 +27,7 @@ from .fibres.shape import wad_shape
 from .fibres.wad import Wad
 from .lammps.datafile import write_data
 from .model.beadpairs import near_pairs
-from .model.calibration import Coefficients, calibrate
+from .model.calibration import Coefficients, calibrate, timestep_warning
 from .model.hertz import ContactLaw, wall_stiffness
 from .protocol.compression import affine_energy_bound, compression_deck, deck_through_frame
 from .protocol.onset import Onset, onset_from_frames
@@ -91,26 +91,10 @@ def initial_energy(wad: Wad, coeffs: Coefficients) -> float:
     return energy + float(np.sum(0.4 * wall_stiffness(coeffs) * wall_overlap**2.5))
 
 
-#: The largest stable timestep measured on free chains, per bead spacing (``wadsim verify``:
-#: 0.5-0.7·b for bpm chains, set by the bead rotations; ≥ 1·b for angle chains).
-STABLE_TIMESTEP_FRACTION = {"bpm": 0.5, "angle": 1.0}
-#: Contacts and walls stiffen a wad, so a timestep above this fraction of that limit is
-#: warned about: 0.4·b for bpm, the largest timestep run on wads and woodpiles (b = d/2 and
-#: d, up to 30,000 beads), where no run blew up and S stayed within the noise floor
-#: (docs/benchmarks.md, docs/relaxation.md). Above it nothing has been measured.
-WARNED_TIMESTEP_SHARE = 0.8
-
-
 def _warn_about_timestep(coeffs: Coefficients) -> None:
-    limit = STABLE_TIMESTEP_FRACTION[coeffs.representation] * coeffs.bead_spacing
-    # A relative margin, so that the timestep the limit allows does not warn by rounding.
-    if coeffs.timestep > WARNED_TIMESTEP_SHARE * limit * (1 + 1e-9):
-        warnings.warn(f"timestep {coeffs.timestep:g} is {coeffs.timestep / limit:.0%} of the "
-                      f"stable limit of free {coeffs.representation} chains at this bead "
-                      f"spacing ({limit:g}); contacts stiffen the wad, and the run may blow "
-                      f"up or report frames settled that only the damping held still: keep "
-                      f"it at most {WARNED_TIMESTEP_SHARE * limit:g}", PhysicsWarning,
-                      stacklevel=3)
+    message = timestep_warning(coeffs)
+    if message:
+        warnings.warn(message, PhysicsWarning, stacklevel=3)
 
 
 def _physical_memory_bytes() -> int | None:

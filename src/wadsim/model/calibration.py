@@ -202,6 +202,32 @@ class Coefficients:
         return cls(**data)
 
 
+#: The largest stable timestep measured on free chains, per bead spacing (``wadsim verify``:
+#: 0.5-0.7·b for bpm chains, set by the bead rotations; ≥ 1·b for angle chains).
+STABLE_TIMESTEP_FRACTION = {"bpm": 0.5, "angle": 1.0}
+#: Contacts and walls stiffen a wad, so a timestep above this fraction of that limit is
+#: warned about: 0.4·b for bpm, the largest timestep run on wads and woodpiles (b = d/2 and
+#: d, up to 30,000 beads), where no run blew up and S stayed within the noise floor
+#: (docs/benchmarks.md, docs/relaxation.md). Above it nothing has been measured.
+WARNED_TIMESTEP_SHARE = 0.8
+
+
+def timestep_warning(coeffs: "Coefficients") -> str | None:
+    """What is wrong with the calibrated timestep, or None: above
+    :data:`WARNED_TIMESTEP_SHARE` of the stable limit of free chains at this spacing. The
+    timestep policy is here whole: its default (``timestep_fraction``, halved with
+    friction, in :func:`calibrate`) and this limit."""
+    limit = STABLE_TIMESTEP_FRACTION[coeffs.representation] * coeffs.bead_spacing
+    # A relative margin, so that the timestep the limit allows does not warn by rounding.
+    if coeffs.timestep <= WARNED_TIMESTEP_SHARE * limit * (1 + 1e-9):
+        return None
+    return (f"timestep {coeffs.timestep:g} is {coeffs.timestep / limit:.0%} of the "
+            f"stable limit of free {coeffs.representation} chains at this bead "
+            f"spacing ({limit:g}); contacts stiffen the wad, and the run may blow "
+            f"up or report frames settled that only the damping held still: keep "
+            f"it at most {WARNED_TIMESTEP_SHARE * limit:g}")
+
+
 def check_bead_spacing(b: float) -> float:
     return _check_range("bead_spacing", b, MIN_BEAD_SPACING, MAX_BEAD_SPACING,
                         unit=" d (contact exclusion reaches 1-4 neighbours)")
