@@ -193,6 +193,17 @@ class Coefficients:
     bond_gr: float = 0.0
     bond_gt: float = 0.0
 
+    @property
+    def frictional(self) -> bool:
+        """Contacts between beads carry Mindlin's tangential spring (μ > 0): the pair
+        style, the contact dumps and the guards follow from this one test."""
+        return self.friction > 0
+
+    @property
+    def walls_frictional(self) -> bool:
+        """The punches and lateral walls hold beads by friction (μ_wall > 0)."""
+        return self.wall_friction > 0
+
     def to_dict(self) -> dict:
         return asdict(self)
 

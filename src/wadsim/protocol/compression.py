@@ -123,7 +123,7 @@ def punch_lines(coeffs, side: float, top_start: float, total_length: float) -> l
     their forces too (``contacts``), and ``v_s_walls`` is the upward force they exert on
     the wad over L², with S_top = S_bottom + S_walls at rest.
     """
-    walls = coeffs.wall_friction > 0
+    walls = coeffs.walls_frictional
     lines = deckmod.template_lines(
         "punches", wall_contact=deckmod.wall_contact(coeffs), side=float(side),
         top_start=float(top_start), total_length=float(total_length),
@@ -138,7 +138,7 @@ def punch_lines(coeffs, side: float, top_start: float, total_length: float) -> l
 
 def thermo_columns(coeffs) -> dict[str, str]:
     """:data:`THERMO_COLUMNS`, and with wall friction the walls' share of the load."""
-    if coeffs.wall_friction > 0:
+    if coeffs.walls_frictional:
         return {**THERMO_COLUMNS, "S_walls_over_Ef": "v_s_walls"}
     return THERMO_COLUMNS
 
@@ -579,7 +579,7 @@ def _setup_blocks(protocol: ProtocolParameters, coeffs, side: float, top_start: 
         ("relaxation", relaxation_lines(p, coeffs, side), ""),
         ("integrator", deckmod.integrator_lines(coeffs), ""),
         ("snapshots", snapshot_lines(header=first, check=check,
-                                     friction=coeffs.friction > 0,
+                                     friction=coeffs.frictional,
                                      thermo_columns=thermo_columns(coeffs)), ""),
         ("output", deckmod.thermo_lines(
             p.thermo_every, thermo_columns(coeffs),
@@ -625,10 +625,10 @@ def _restart_blocks(protocol: ProtocolParameters, coeffs, side: float, total_len
             *setup(check, "protocol check", CHECK_THERMO_FILE),
             ("protocol check: hold", [
                 *settle_lines(f"wadsim_hold_{k}_check", frame.hold_steps, check,
-                              coeffs.wall_friction > 0, wave_gate=True),
+                              coeffs.walls_frictional, wave_gate=True),
                 *record_lines(k, STAGE_CODES[frame.stage], check=True,
                               work="v_wadsim_ramp_work", forces=protocol.dump_forces,
-                              friction=coeffs.friction > 0),
+                              friction=coeffs.frictional),
                 *reset_account, "clear"],
              f"frame {k} held with relaxation {check.relaxation!r}")]
     return blocks + setup(protocol, "hold")
@@ -681,16 +681,16 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
             blocks += _restart_blocks(p, coeffs, side, total_length, frame, energy_floor)
             blocks.append((name + ": hold", [
                 *settle_lines(f"wadsim_hold_{k}", frame.hold_steps, p,
-                              coeffs.wall_friction > 0, wave_gate=True),
+                              coeffs.walls_frictional, wave_gate=True),
                 *record_lines(k, STAGE_CODES[frame.stage], work="v_wadsim_ramp_work",
-                              forces=p.dump_forces, friction=coeffs.friction > 0),
+                              forces=p.dump_forces, friction=coeffs.frictional),
                 f"shell rm {PREHOLD_RESTART}"], ""))
             if p.protocol_check:
                 steps += frame.hold_steps
         else:
             blocks.append((name, frame_lines(frame, p.punch_speed, coeffs.timestep, p,
-                                             coeffs.friction > 0,
-                                             coeffs.wall_friction > 0), ""))
+                                             coeffs.frictional,
+                                             coeffs.walls_frictional), ""))
         if frame.stage == "reference":
             blocks.append(("reference restart",
                            [f"write_restart {REFERENCE_RESTART}"], ""))
@@ -710,11 +710,11 @@ def _units(protocol: ProtocolParameters, coeffs, side: float, top_start: float,
                                      energy_floor=energy_floor, data_file=RELAX_DATA)]
             blocks.append((f"relax {it + 1}", [
                 *settle_lines(f"wadsim_hold_{k}_relax{it + 1}", relax_hold, p,
-                              coeffs.wall_friction > 0),
+                              coeffs.walls_frictional),
                 *reset_record_lines(k, it + 1)], ""))
         blocks.append(("relaxed reference", record_lines(
             k, STAGE_CODES["relaxed"], forces=p.dump_forces,
-            friction=coeffs.friction > 0), ""))
+            friction=coeffs.frictional), ""))
         blocks.append(("checkpoint", checkpoint_lines(k), ""))
         units.append(_Unit(k, blocks, p.relax_iterations * relax_hold))
     return units
