@@ -273,14 +273,14 @@ class Study:
         return combined_onset(found)["max"]
 
     def measure_onset(self, *, quiet: bool = False, **run_options) -> float:
-        """Scan every seed's wad (``wadsim onset``, in ``onset/``), then write every task's
-        scene with the shared onset; returns it."""
+        """Scan every seed's wad (``wadsim onset``, in ``onset/``, on the study's ranks),
+        then write every task's scene with the shared onset; returns it."""
         from ..onset import measure_onset
 
         if self.base.resolved:
             raise InputError("the study's base gives rho0: there is no onset to measure")
         measure_onset(self.base, self.onset_folder, seeds=list(self.seeds), quiet=quiet,
-                      **run_options)
+                      **{"ranks": self.ranks, **run_options})
         onset = self.shared_onset()
         self.create(self.folder)               # the tasks' scenes now carry it
         return onset
