@@ -114,14 +114,28 @@ def test_archive_keeps_what_report_reads_and_only_a_finished_run(finished, tmp_p
     kept = tmp_path / "kept"
     proc = _cli("archive", finished, "-o", kept)
     assert proc.returncode == 0, proc.stderr
+    from wadsim.archive import kept_snapshots
+    from wadsim.rundir import RunDir
+
+    frames = RunDir(finished).frames()
+    snapshots = kept_snapshots(frames)
+    reference = int(frames.loc[frames["stage"] == "reference", "frame"].iloc[0])
+    assert snapshots[0] == reference and snapshots[-1] == int(frames["frame"].iloc[-1])
+    assert len(snapshots) == 3
+    dumps = [f"frames/contacts.{k:04d}.dump.gz" for k in snapshots]
     packed = list(COMPRESSED_TABLES.values())
     assert sorted(p.name for p in kept.iterdir()) == \
-        sorted([*ARCHIVED_TABLES, *packed, PROFILE_CSV, "tables.sha256.json"])
+        sorted([*ARCHIVED_TABLES, *packed, PROFILE_CSV, "tables.sha256.json", "frames"])
     # The archive is one set: its manifest lists every file it keeps.
     from wadsim.fileio import check_manifest
 
     assert check_manifest(kept / "tables.sha256.json") == \
-        sorted([*ARCHIVED_TABLES, *packed, PROFILE_CSV])
+        sorted([*ARCHIVED_TABLES, *packed, PROFILE_CSV, *dumps])
+    import gzip
+
+    for k, dump in zip(snapshots, dumps):                 # the run's own, byte for byte
+        assert gzip.decompress((kept / dump).read_bytes()) == \
+            RunDir(finished).snapshot("contacts", k).read_bytes()
     # The compressed tables are the run's, read as they are; the same bytes again when
     # archived again (no time stamp in the gzip header), so their digests do not move.
     for plain, gz in COMPRESSED_TABLES.items():

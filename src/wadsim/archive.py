@@ -2,11 +2,12 @@
 
 A run folder holds gigabytes of snapshots and restarts; what a study needs to be reported
 again, by anyone, is a few tables: the resolved scene, the build record, the frames table,
-the analysis' results and thresholds, its segments and crossings (compressed), the relaxed reference's resets where there
-are any, the record of the run a reference was taken from where it was, and the density
-profile of each frame between the punches (computed here from the snapshots, which the
-archive leaves behind). :func:`archive_run` copies them into a
-folder of their own, all at once or not at all; ``wadsim report`` reads that folder as it
+the analysis' results and thresholds, its segments and crossings (compressed), the
+contacts snapshots of ρ0, a middle frame and the last (compressed), the relaxed
+reference's resets where there are any, the record of the run a reference was taken from
+where it was, and the density profile of each frame between the punches (computed here
+from the atoms snapshots, which the archive leaves behind). :func:`archive_run` copies
+them into a folder of their own, all at once or not at all; ``wadsim report`` reads that folder as it
 reads the run (:meth:`wadsim.rundir.RunDir.check_inputs` with ``archived``).
 """
 
@@ -85,10 +86,26 @@ def archive_run(run: str | os.PathLike, dest: str | os.PathLike) -> list[Path]:
                                       for name in names}
     for name, packed in COMPRESSED_TABLES.items():
         texts[dest / packed] = compress((run_dir.path / name).read_bytes())
+    for k in kept_snapshots(run_dir.frames()):
+        texts[dest / layout.CONTACTS_DUMP_GZ(k)] = compress(
+            run_dir.snapshot("contacts", k).read_bytes())
     texts[dest / PROFILE_CSV] = frame_profiles(run_dir.path).to_csv(index=False)
     written = atomic_write_set(texts, manifest=dest / layout.TABLES_MANIFEST.name)
     log.debug("archived %s in %s (%d tables)", run_dir.path, dest, len(written))
     return written
+
+
+def kept_snapshots(frames: pd.DataFrame) -> list[int]:
+    """The frames whose contacts snapshot an archive keeps: the reference (ρ0), the frame
+    halfway from it to the last, and the last. Bead pairs, distances and forces are what
+    an independent check recomputes the crossings and l_c from; the beads' fibres and
+    contour positions come from the wad, which the archived scene and seed generate again
+    bit for bit (the atoms snapshots, ten times larger, are left behind)."""
+    indices = frames["frame"].astype(int).tolist()
+    stages = frames["stage"].tolist()
+    start = indices[stages.index("reference")] if "reference" in stages else indices[0]
+    after = [k for k in indices if k >= start]
+    return sorted({after[0], after[len(after) // 2], after[-1]})
 
 
 def compress(data: bytes) -> bytes:

@@ -98,6 +98,9 @@ FRAMES_DIR = Entry("frames", "folder", "the snapshots of every frame")
 ATOMS_DUMP = Entry("frames/atoms.{k}.dump", "raw output", "the beads of frame k")
 CONTACTS_DUMP = Entry("frames/contacts.{k}.dump", "raw output",
                       "bead pairs, distances and forces of frame k")
+CONTACTS_DUMP_GZ = Entry("frames/contacts.{k}.dump.gz", "table",
+                         "an archive's contacts snapshot of frame k, gzip-compressed (ρ0, a "
+                         "middle frame and the last: what l_c is recomputed from)")
 CHECK_ATOMS_DUMP = Entry("frames/check_atoms.{k}.dump", "raw output",
                          "the protocol check's beads of frame k")
 CHECK_CONTACTS_DUMP = Entry("frames/check_contacts.{k}.dump", "raw output",
