@@ -97,10 +97,11 @@ def archive_run(run: str | os.PathLike, dest: str | os.PathLike) -> list[Path]:
 
 def kept_snapshots(frames: pd.DataFrame) -> list[int]:
     """The frames whose contacts snapshot an archive keeps: the reference (ρ0), the frame
-    halfway from it to the last, and the last. Bead pairs, distances and forces are what
-    an independent check recomputes the crossings and l_c from; the beads' fibres and
-    contour positions come from the wad, which the archived scene and seed generate again
-    bit for bit (the atoms snapshots, ten times larger, are left behind)."""
+    halfway from it to the last, and the last: every bead contact's pair, distance and
+    force, against which the crossings table (and l_c, recomputed from its contour
+    positions) can be checked; the beads' fibres come from the wad, which the archived
+    scene and seed generate again bit for bit. The atoms snapshots, ten times larger,
+    are left behind."""
     indices = frames["frame"].astype(int).tolist()
     stages = frames["stage"].tolist()
     start = indices[stages.index("reference")] if "reference" in stages else indices[0]
