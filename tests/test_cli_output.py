@@ -72,7 +72,10 @@ def test_build_says_less_with_q_and_the_schedule_with_v(tmp_path, capsys):
 def test_ctrl_c_outside_a_run_is_one_line_and_exit_130(tmp_path):
     # An interrupt while the wad is being generated (before any LAMMPS run): SIGINT
     # raised in the process itself, as a terminal's Ctrl-C would.
+    # A process started in the background (nohup, a CI runner) inherits SIGINT ignored,
+    # and Python then installs no KeyboardInterrupt handler: give it the terminal's.
     code = ("import os, signal, sys\n"
+            "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
             "from wadsim import cli, builder\n"
             "import time\n"
             "def interrupted(*a, **k):\n"
