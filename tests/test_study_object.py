@@ -4,7 +4,6 @@ submission scripts, and a two-task study run end to end through a kill."""
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys

@@ -26,10 +26,9 @@ from .lammps.runner import (ENV_LMP, MPI_MIN_BEADS, busy_cores, default_ranks, m
                             run_deck)
 from .protocol.frames import physics_warnings
 from .protocol.onset import Onset
-from .record import BuildRecord
 from .rundir import FRAMES_CSV, RESETS_CSV, RunDir
 from .validation import check_int
-from .scene import Scene, require_scene
+from .scene import Scene
 
 log = logging.getLogger(__name__)
 

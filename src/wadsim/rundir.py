@@ -83,9 +83,8 @@ DIGESTED = layout.DIGESTED
 
 
 
-# The build record and provenance live in wadsim.record; named here for the folder's users.
-from .record import (RECORD_DIGEST, SHARED_CORE_SLOWDOWN, BuildRecord,  # noqa: E402,F401
-                     Provenance, _lammps_build, _record_digest)
+# The build record and its provenance live in wadsim.record; the folder reads and writes it.
+from .record import RECORD_DIGEST, BuildRecord  # noqa: E402
 
 
 # -- the folder ----------------------------------------------------------------------------
