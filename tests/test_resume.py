@@ -39,19 +39,43 @@ def test_a_fresh_build_has_no_resume_point(tmp_path):
     assert RunDir(tmp_path).resume_point() is None
 
 
+#: The smoke scene made small (300 d of fibre in a 12 d box, 6 frames from ρ0), its
+#: protocol check kept: a run of a few seconds whose frames still hold every kind of
+#: block (ramps, holds, check holds, checkpoints).
+TINY = SMOKE.with_settings(["box_side=12.0", "total_length=300.0", "onset_density=0.1308",
+                            "punch_speed=0.02", "relax_steps=3000",
+                            "compaction_relax_steps=3000", "n_frames=6",
+                            "n_compaction_frames=1", "compaction_ratio=2.0"])
+
+
 @pytest.mark.lammps
 @pytest.mark.slow
-def test_a_killed_run_resumes_to_the_same_results(smoke_run, tmp_path):
+def test_a_killed_run_resumes_to_the_same_results(tmp_path):
+    import warnings
+
+    from wadsim.errors import PhysicsWarning
+
+    whole = tmp_path / "whole"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PhysicsWarning)     # a tiny wad: frames unsettled
+        run(whole, TINY, quiet=True)
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "wadsim", "run", "--preset", "smoke",
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(TINY.to_toml())
+    proc = subprocess.Popen([sys.executable, "-m", "wadsim", "run", str(scene),
                              "-o", str(out), "--quiet"], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
     checkpoint = out / compression.CHECKPOINT.format(3)
     deadline = time.monotonic() + 300
     while not checkpoint.is_file() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.2)
+        time.sleep(0.01)
     assert checkpoint.is_file(), proc.stderr.read() if proc.poll() is not None else "timeout"
-    time.sleep(2.0)                      # into frame 4: its partial output must be undone
+    # Into frame 4, as soon as it has written output of its own (which must be undone): a
+    # run this small ends within a second of its last checkpoint.
+    thermo = out / deckmod.THERMO_FILE
+    written = thermo.stat().st_size
+    while thermo.stat().st_size == written and proc.poll() is None:
+        time.sleep(0.001)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not RunDir(out).is_complete()
@@ -60,11 +84,11 @@ def test_a_killed_run_resumes_to_the_same_results(smoke_run, tmp_path):
     run(out, quiet=True)
     assert (out / "log.killed.1.lammps").is_file()
     # The energy guards of the resumed deck start from the punch work done before it.
-    work = RunDir(smoke_run).frames()["work_over_Efd3"]
+    work = RunDir(whole).frames()["work_over_Efd3"]
     first = (out / "in.resume").read_text().split(f"variable {compression.WORK_BEFORE} equal ")
     assert float(first[1].split()[0]) == pytest.approx(work[: after + 1].sum(), rel=1e-12)
     # Every frame starts over from a checkpoint, in the uninterrupted run as in the resumed
     # one, so the same commands run from the same state: identical to the last bit.
     for name in (compression.FRAMES_FILE, deckmod.THERMO_FILE, "results.csv", "segments.csv",
                  "crossings.csv"):
-        assert (out / name).read_bytes() == (smoke_run / name).read_bytes(), name
+        assert (out / name).read_bytes() == (whole / name).read_bytes(), name
