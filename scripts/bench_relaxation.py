@@ -61,7 +61,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from benchtools import report, toml_value
+from benchtools import report
+from wadsim.scene import toml_value
 
 from wadsim.fileio import atomic_write_text
 

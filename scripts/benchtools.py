@@ -15,18 +15,11 @@ def report(table: pd.DataFrame, out: Path) -> None:
     print(f"written {out}")
 
 
-def toml_value(value) -> str:
-    """A value as ``--set`` parses it (TOML)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return f'"{value}"' if isinstance(value, str) else repr(value)
-
-
 if __name__ == "__main__":
     import sys
 
     print(__doc__.strip())
-    print("A module the benchmark scripts import (report, toml_value); it has nothing to "
+    print("A module the benchmark scripts import (report); it has nothing to "
           "run. The benchmarks are scripts/bench_*.py: `python scripts/bench_NAME.py "
           "--help`.")
     sys.exit(0)

@@ -6,6 +6,7 @@ which parameter is wrong and what range it must lie in.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import re
@@ -92,6 +93,18 @@ def _spin_drag_at_least_the_timestep(scene: "Scene") -> None:
 #: Rules between keys of different groups, checked whenever a :class:`Scene` is made, so
 #: that no Scene breaks one (each group's own ranges are checked by its dataclass).
 CROSS_GROUP_RULES = (_relaxed_needs_bpm, _spin_drag_at_least_the_timestep)
+
+
+def toml_value(value: Any) -> str:
+    """A scene value as TOML writes it (and ``--set`` parses it): JSON strings are TOML
+    basic strings, and Python's float repr (inf and nan included) is TOML's."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    return repr(value)
 
 
 def _fields(cls) -> list[str]:
@@ -269,12 +282,8 @@ class Scene:
             for key, value in params.to_dict().items():
                 if value is None:
                     lines.append(f"# {key} = (not set: see the documentation)")
-                elif isinstance(value, str):
-                    lines.append(f'{key} = "{value}"')
-                elif isinstance(value, bool):
-                    lines.append(f"{key} = {str(value).lower()}")
                 else:
-                    lines.append(f"{key} = {value!r}")
+                    lines.append(f"{key} = {toml_value(value)}")
         return "\n".join(lines) + "\n"
 
     @classmethod

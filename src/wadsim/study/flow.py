@@ -65,9 +65,10 @@ def _reference_ready(job) -> bool:
     """A task waits for the study's shared onset where ρ0 follows one
     (``wadsim study onset``), and one that shares a reference until its source has
     recorded it."""
-    if Study.load(job.project.path).needs_onset():
+    study = Study.load(job.project.path)
+    if study.needs_onset():
         return False
-    task = _task(job)
+    task = study.task(job.statepoint["case"], int(job.statepoint["seed"]))
     if task.reference_from is None or task.state() in ("stopped", "done"):
         return True
     source = RunDir(task.reference_from)

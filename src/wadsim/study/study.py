@@ -31,8 +31,6 @@ signac-flow, whose templates submit each task to Slurm, PBS or LSF
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import sys
 import time
@@ -47,7 +45,7 @@ from .. import layout
 from ..errors import FileFormatError, InputError
 from ..fileio import atomic_write_text
 from ..rundir import RunDir
-from ..scene import Scene
+from ..scene import Scene, toml_value
 from ..validation import reject_unknown
 
 #: The study's declaration in its folder.
@@ -60,19 +58,6 @@ RESERVED_NAMES = ("workspace", ONSET_FOLDER, "report")
 #: Every state a task can be in, in the order a study goes through them.
 STATES = ("pending", "built", "running", "stopped", "done", "stale")
 _STUDY_KEYS = ("seeds", "ranks", "base", "cases", "share_reference")
-
-
-def _toml_value(value: Any) -> str:
-    """A TOML value of a scene key's type (JSON strings are TOML basic strings)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, float) and not math.isfinite(value):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    return repr(value)
 
 
 @dataclass(frozen=True)
@@ -214,13 +199,13 @@ class Study:
     def to_toml(self) -> str:
         """The declaration, the base written out whole (so that a preset that moves on
         does not move the study)."""
-        lines = [f"seeds = {_toml_value(list(self.seeds))}", f"ranks = {self.ranks}", "",
+        lines = [f"seeds = {toml_value(list(self.seeds))}", f"ranks = {self.ranks}", "",
                  "[base]"]
-        lines += [f"{k} = {_toml_value(v)}" for k, v in self.base.to_flat().items()
+        lines += [f"{k} = {toml_value(v)}" for k, v in self.base.to_flat().items()
                   if v is not None]
         for name, overrides in self.cases.items():
             lines += ["", f"[cases.{name}]"]
-            lines += [f"{k} = {_toml_value(v)}" for k, v in overrides.items()
+            lines += [f"{k} = {toml_value(v)}" for k, v in overrides.items()
                       if v is not None]
             cleared = [k for k, v in overrides.items() if v is None]
             if cleared:
@@ -228,7 +213,7 @@ class Study:
                                  "TOML; give the base without them instead")
         if self.share_reference:
             lines += ["", "[share_reference]"]
-            lines += [f"{k} = {_toml_value(v)}" for k, v in self.share_reference.items()]
+            lines += [f"{k} = {toml_value(v)}" for k, v in self.share_reference.items()]
         return "\n".join(lines) + "\n"
 
     # -- tasks -------------------------------------------------------------------------
