@@ -11,6 +11,7 @@ import subprocess
 import sys
 import warnings
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -109,40 +110,62 @@ def test_a_run_kept_as_its_tables_can_be_reported_but_not_changed(finished, tmp_
 def test_archive_keeps_what_report_reads_and_only_a_finished_run(finished, tmp_path):
     """`wadsim archive` is the kept-as-tables folder above made by a command: the report
     of the archive is the report of the run, byte for byte in its fits and curves."""
-    from wadsim.archive import ARCHIVED_TABLES, COMPRESSED_TABLES, PROFILE_CSV
+    from wadsim import archive
+    from wadsim.archive import ARCHIVED_TABLES, PROFILE_CSV
 
     kept = tmp_path / "kept"
     proc = _cli("archive", finished, "-o", kept)
     assert proc.returncode == 0, proc.stderr
     from wadsim.archive import kept_snapshots
+    from wadsim.lammps.dumps import read_atoms_dump, read_pairs_dump
     from wadsim.rundir import RunDir
 
-    frames = RunDir(finished).frames()
+    run = RunDir(finished)
+    frames = run.frames()
     snapshots = kept_snapshots(frames)
     reference = int(frames.loc[frames["stage"] == "reference", "frame"].iloc[0])
     assert snapshots[0] == reference and snapshots[-1] == int(frames["frame"].iloc[-1])
     assert len(snapshots) == 3
-    dumps = [f"frames/contacts.{k:04d}.dump.gz" for k in snapshots]
-    packed = list(COMPRESSED_TABLES.values())
+    packed = ["crossings.npz", "frames/atoms.xtc",
+              *[f"frames/contacts.{k:04d}.npz" for k in snapshots]]
     assert sorted(p.name for p in kept.iterdir()) == \
-        sorted([*ARCHIVED_TABLES, *packed, PROFILE_CSV, "tables.sha256.json", "frames"])
+        sorted([*ARCHIVED_TABLES, PROFILE_CSV, "crossings.npz", "tables.sha256.json",
+                "frames"])
     # The archive is one set: its manifest lists every file it keeps.
     from wadsim.fileio import check_manifest
 
     assert check_manifest(kept / "tables.sha256.json") == \
-        sorted([*ARCHIVED_TABLES, *packed, PROFILE_CSV, *dumps])
-    import gzip
-
-    for k, dump in zip(snapshots, dumps):                 # the run's own, byte for byte
-        assert gzip.decompress((kept / dump).read_bytes()) == \
-            RunDir(finished).snapshot("contacts", k).read_bytes()
-    # The compressed tables are the run's, read as they are; the same bytes again when
-    # archived again (no time stamp in the gzip header), so their digests do not move.
-    for plain, gz in COMPRESSED_TABLES.items():
-        pd.testing.assert_frame_equal(pd.read_csv(kept / gz), pd.read_csv(finished / plain))
-    first = {gz: (kept / gz).read_bytes() for gz in packed}
+        sorted([*ARCHIVED_TABLES, PROFILE_CSV, *packed])
+    # What is packed is the run's own to float32 (7 digits; 1e-3 d for positions, as
+    # XTC keeps them): the crossings, every segment recomputed from them, the contacts
+    # and the beads of the kept frames.
+    crossings = pd.read_csv(finished / "crossings.csv")
+    pd.testing.assert_frame_equal(archive.read_crossings(kept),
+                                  crossings[list(archive.ARCHIVED_CROSSING_COLUMNS)],
+                                  rtol=1e-6)
+    segments = pd.read_csv(finished / "segments.csv")
+    recomputed = archive.read_segments(kept)
+    assert (recomputed.columns == segments.columns).all()
+    assert (recomputed[["frame", "network", "fibre"]].to_numpy()
+            == segments[["frame", "network", "fibre"]].to_numpy()).all()
+    assert np.allclose(recomputed["length_over_d"], segments["length_over_d"], rtol=0,
+                       atol=1e-4)
+    positions = archive.read_positions(kept)
+    assert sorted(positions) == snapshots
+    for k in snapshots:
+        pairs, atoms = read_pairs_dump(run.snapshot("contacts", k)), \
+            read_atoms_dump(run.snapshot("atoms", k))
+        kept_pairs = archive.read_contacts(kept, k)
+        assert np.array_equal(kept_pairs.i, pairs.i) and np.array_equal(kept_pairs.j, pairs.j)
+        assert np.allclose(kept_pairs.force, pairs.force, rtol=1e-6, atol=0)
+        box, xyz = positions[k]
+        assert np.allclose(box, atoms.box[:, 1] - atoms.box[:, 0], atol=1e-3)
+        assert np.abs(xyz - (atoms.positions - atoms.box[:, 0])).max() <= 0.5e-3 + 1e-5
+    # The same bytes again when archived again (fixed zip time stamps), so their
+    # digests do not move.
+    first = {name: (kept / name).read_bytes() for name in packed}
     assert _cli("archive", finished, "-o", kept).returncode == 0
-    assert {gz: (kept / gz).read_bytes() for gz in packed} == first
+    assert {name: (kept / name).read_bytes() for name in packed} == first
     wadsim.report([finished], tmp_path / "from_run")
     wadsim.report([kept], tmp_path / "from_archive")
     for name in ("fits.csv", "curves.csv"):

@@ -44,25 +44,81 @@ def test_a_script_says_what_it_does_in_a_whole_sentence(path):
 
 
 def test_compress_archives_converts_an_archive_and_leaves_a_run_folder(tmp_path):
+    """An archive in the gzip layout becomes the packed one: its crossings and contacts
+    read back the same (to float32), its segments go because the crossings give them
+    again (checked against the analysis' own segments() with the fibres' ends), and an
+    archive without crossings keeps its segments, packed. A run folder is left alone."""
+    import gzip
     import importlib.util
+    import json
 
+    import numpy as np
     import pandas as pd
+
+    from wadsim.analysis.segments import contact_points, segments
+    from wadsim.archive import read_contacts, read_crossings, read_segments
+    from wadsim.fileio import check_manifest, file_digest
 
     spec = importlib.util.spec_from_file_location(
         "compress_archives", Path(__file__).parent.parent / "scripts" / "compress_archives.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    table = pd.DataFrame({"frame": [0, 0, 1], "network": ["load"] * 3, "fibre": [1, 2, 1],
-                          "s_start_over_d": [0.0, 1.5, 2.0], "s_end_over_d": [1.0, 4.0, 2.5],
-                          "length_over_d": [1.0, 2.5, 0.5]})
-    archive, run = tmp_path / "archive", tmp_path / "run"
-    for folder in (archive, run):
-        folder.mkdir()
+    # Two frames of crossings among four fibres of 10 d; fibre 1 is crossed three times.
+    crossings = pd.DataFrame({
+        "frame": [0, 0, 0, 1, 1], "fibre_a": [0, 1, 1, 0, 1], "fibre_b": [1, 2, 3, 1, 2],
+        "s_a_over_d": [2.5, 1.25, 6.0, 3.0, 4.0], "s_b_over_d": [3.5, 8.0, 0.5, 9.0, 2.0],
+        "x_over_d": [1.0] * 5, "y_over_d": [2.0] * 5, "z_over_d": [3.0] * 5,
+        "fx_over_Efd2": [1e-6] * 5, "fy_over_Efd2": [0.0] * 5, "fz_over_Efd2": [0.0] * 5,
+        "force_over_Efd2": [1e-6, 2e-7, 3e-6, 4e-6, 5e-8], "n_pairs": [1, 2, 1, 3, 1],
+        "max_overlap_over_d": [1e-4, 2e-5, 3e-4, 4e-4, 1e-6],
+        "load_bearing": [True, False, True, True, True]})
+    ends = np.zeros(4), np.full(4, 10.0)
+    parts = []
+    for frame, rows in crossings.groupby("frame"):
+        for network, chosen in (("load", rows[rows["load_bearing"]]), ("geometric", rows)):
+            seg, _ = segments(*contact_points(chosen), *ends)
+            parts.append(seg.assign(frame=frame, network=network))
+    table = pd.concat(parts, ignore_index=True)[["frame", "network", "fibre",
+                                                 "s_start_over_d", "s_end_over_d",
+                                                 "length_over_d"]]
+    # Only fibre 1 has two points or more: 3 in frame 0 (2 load-bearing), 2 in frame 1
+    # (both): 1 + 2 segments, then 1 + 1.
+    assert len(table) == 5
+    dump = ("ITEM: TIMESTEP\n500\nITEM: NUMBER OF ENTRIES\n2\nITEM: BOX BOUNDS ff ff ff\n"
+            "0 10\n0 10\n0 5\nITEM: ENTRIES atom1 atom2 distance_over_d fx_over_Efd2 "
+            "fy_over_Efd2 fz_over_Efd2\n7 3 0.999 1.5e-6 0 -2e-7\n1 2 0.9995 0 3e-7 0\n")
+    archive, lean, run = tmp_path / "archive", tmp_path / "lean", tmp_path / "run"
+    for folder in (archive, lean, run):
+        (folder / "frames").mkdir(parents=True)
         (folder / "build.json").write_text("{}")
-        table.to_csv(folder / "segments.csv", index=False)
+        (folder / "segments.csv.gz").write_bytes(gzip.compress(
+            table.to_csv(index=False).encode(), mtime=0))
+    (archive / "crossings.csv.gz").write_bytes(gzip.compress(
+        crossings.to_csv(index=False).encode(), mtime=0))
+    (archive / "frames/contacts.0001.dump.gz").write_bytes(gzip.compress(dump.encode()))
+    (archive / "tables.sha256.json").write_text(json.dumps(
+        {n: file_digest(archive / n) for n in ("build.json", "segments.csv.gz",
+                                                "crossings.csv.gz",
+                                                "frames/contacts.0001.dump.gz")}))
     (run / "in.wad").write_text("# a run folder's deck\n")
-    assert module.convert(archive) == ["segments.csv"]
-    assert not (archive / "segments.csv").exists()
-    pd.testing.assert_frame_equal(pd.read_csv(archive / "segments.csv.gz"), table)
-    assert module.convert(run) == [] and (run / "segments.csv").is_file()
+    assert module.convert(archive) == ["crossings.csv.gz", "frames/contacts.0001.dump.gz",
+                                       "segments.csv.gz"]
+    assert sorted(p.relative_to(archive).as_posix() for p in archive.rglob("*")
+                  if p.is_file()) == ["build.json", "crossings.npz",
+                                      "frames/contacts.0001.npz", "tables.sha256.json"]
+    assert check_manifest(archive / "tables.sha256.json") == \
+        ["build.json", "crossings.npz", "frames/contacts.0001.npz"]
+    kept = read_crossings(archive)
+    assert list(kept.columns) == ["frame", "fibre_a", "fibre_b", "s_a_over_d", "s_b_over_d",
+                                  "force_over_Efd2", "n_pairs", "max_overlap_over_d",
+                                  "load_bearing"]
+    pd.testing.assert_frame_equal(kept, crossings[list(kept.columns)], rtol=1e-7)
+    pd.testing.assert_frame_equal(read_segments(archive), table)
+    pairs = read_contacts(archive, 1)
+    assert pairs.step == 500 and list(pairs.i) == [0, 2] and list(pairs.j) == [1, 6]
+    # The force on the lower index: the dump's 7-3 pair turned round.
+    assert np.allclose(pairs.force[1], [-1.5e-6, 0, 2e-7], rtol=1e-7)
+    assert module.convert(lean) == ["segments.csv.gz"]
+    pd.testing.assert_frame_equal(read_segments(lean), table)
+    assert module.convert(run) == [] and (run / "segments.csv.gz").is_file()
     assert module.convert(archive) == []                  # converted once

@@ -98,9 +98,12 @@ FRAMES_DIR = Entry("frames", "folder", "the snapshots of every frame")
 ATOMS_DUMP = Entry("frames/atoms.{k}.dump", "raw output", "the beads of frame k")
 CONTACTS_DUMP = Entry("frames/contacts.{k}.dump", "raw output",
                       "bead pairs, distances and forces of frame k")
-CONTACTS_DUMP_GZ = Entry("frames/contacts.{k}.dump.gz", "table",
-                         "an archive's contacts snapshot of frame k, gzip-compressed (ρ0, a "
-                         "middle frame and the last: what l_c is recomputed from)")
+CONTACTS_PACKED = Entry("frames/contacts.{k}.npz", "table",
+                        "an archive's contacts snapshot of frame k, packed (ρ0, a middle "
+                        "frame and the last: every bead contact's pair, distance and force)")
+ATOMS_PACKED = Entry("frames/atoms.xtc", "table",
+                     "an archive's bead positions of the frames its contacts snapshots "
+                     "are of, in one XTC file (1e-3 d; each frame's step is its index)")
 CHECK_ATOMS_DUMP = Entry("frames/check_atoms.{k}.dump", "raw output",
                          "the protocol check's beads of frame k")
 CHECK_CONTACTS_DUMP = Entry("frames/check_contacts.{k}.dump", "raw output",
@@ -112,11 +115,13 @@ RESULTS = Entry("results.csv", "table", "one row per frame: ρ, S, l_c, contacts
 SEGMENTS = Entry("segments.csv", "table", "every segment between load-bearing contacts")
 CROSSINGS = Entry("crossings.csv", "table", "every fibre crossing of every frame")
 THRESHOLDS = Entry("thresholds.csv", "table", "l_c for each load-bearing threshold")
-SEGMENTS_GZ = Entry("segments.csv.gz", "table",
-                    "an archive's segments.csv, gzip-compressed (pandas reads it as it is)")
-CROSSINGS_GZ = Entry("crossings.csv.gz", "table",
-                     "an archive's crossings.csv, gzip-compressed: every crossing's fibres, "
-                     "contour positions, force and load-bearing flag, to recompute l_c from")
+CROSSINGS_PACKED = Entry("crossings.npz", "table",
+                         "an archive's crossings: every crossing's fibres, contour "
+                         "positions, force and load-bearing flag, packed; l_c and the "
+                         "segments are recomputed from it (wadsim.archive.read_segments)")
+SEGMENTS_PACKED = Entry("segments.npz", "table",
+                        "the segments.csv of an archive made before archives kept the "
+                        "crossings, packed (wadsim.archive.read_segments)")
 ONSET_RESULT = Entry("onset.json", "table",
                      "an onset scan's onset, read off its frames (wadsim.builder.scan_onset_of)")
 NONAFFINITY = Entry("nonaffinity.csv", "table", "per-bead nonaffinity (on request)")

@@ -28,6 +28,25 @@ def contact_points(crossings: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     return fibre, s
 
 
+def _sorted_points(fibre: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    fibre = np.asarray(fibre, dtype=np.int64)
+    s = np.asarray(s, dtype=float)
+    order = np.lexsort((s, fibre))
+    return fibre[order], s[order]
+
+
+def interior_segments(fibre: np.ndarray, s: np.ndarray) -> pd.DataFrame:
+    """The segments between successive contact points (``fibre``, ``s``) of each fibre,
+    sorted by fibre and s, with columns :data:`SEGMENT_COLUMNS`: what :func:`segments`
+    gives without the fibres' ends, which only the dangling ends need."""
+    fibre, s = _sorted_points(fibre, s)
+    inner = np.flatnonzero(fibre[1:] == fibre[:-1])
+    seg = pd.DataFrame({"fibre": fibre[inner], "s_start_over_d": s[inner],
+                        "s_end_over_d": s[inner + 1]})
+    seg["length_over_d"] = seg["s_end_over_d"] - seg["s_start_over_d"]
+    return seg
+
+
 def segments(fibre: np.ndarray, s: np.ndarray, fibre_start: np.ndarray,
              fibre_end: np.ndarray) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Segments and dangling ends from contact points (``fibre``, ``s``).
@@ -36,14 +55,8 @@ def segments(fibre: np.ndarray, s: np.ndarray, fibre_start: np.ndarray,
     with columns :data:`SEGMENT_COLUMNS`: the segments, sorted by fibre and s, and the
     dangling ends (two per fibre with at least one contact point).
     """
-    fibre = np.asarray(fibre, dtype=np.int64)
-    s = np.asarray(s, dtype=float)
-    order = np.lexsort((s, fibre))
-    fibre, s = fibre[order], s[order]
-    inner = np.flatnonzero(fibre[1:] == fibre[:-1])
-    seg = pd.DataFrame({"fibre": fibre[inner], "s_start_over_d": s[inner],
-                        "s_end_over_d": s[inner + 1]})
-    seg["length_over_d"] = seg["s_end_over_d"] - seg["s_start_over_d"]
+    fibre, s = _sorted_points(fibre, s)
+    seg = interior_segments(fibre, s)
     if len(fibre):
         first = np.concatenate([[True], fibre[1:] != fibre[:-1]])
         last = np.concatenate([fibre[1:] != fibre[:-1], [True]])
