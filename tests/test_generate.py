@@ -150,14 +150,15 @@ def test_wad_shapes_are_checked():
     ({"bead_spacing": 1.5}, r"bead_spacing must be in \[0.3, 1\] d .*, got 1.5"),
     ({"bead_spacing": 0.25}, r"bead_spacing must be in \[0.3, 1\] d .*, got 0.25"),
     ({"box_side": 2}, r"box_side must be in \[4, "),
-    ({"generation_density": 0.01}, r"generation_density must be in \(0, 0.00293\]"),
+    ({"generation_density": 0.01}, r"generation_density must be in \(0, 0.00293\) d"),
     ({"reference_density": -1}, r"reference_density must be in \(0, 0.5\]"),
     ({"step_length": 40, "persistence_length": 50}, r"step_length must be in \[0.05, 25\]"),
     ({"seed": -1}, "seed must be an integer >= 0"),
     ({"seed": 1.5}, "seed must be an integer >= 0"),
     ({"max_attempts": 0}, r"max_attempts must be an integer in \[1, 10000\]"),
     ({"persistence_length": "long"}, "persistence_length must be a number"),
-    ({"generation_density": 0.00293}, "generation_density must be below reference_density"),
+    ({"generation_density": 0.00293},         # below ρ0, open: the wad must be compressed
+     r"generation_density must be in \(0, 0.00293\) d\^-2 \(\(0, reference_density\)\)"),
 ])
 def test_bad_parameters_name_the_parameter_and_range(kwargs, match):
     with pytest.raises(InputError, match=match):

@@ -482,27 +482,65 @@ def test_bond_damping_is_derived_where_the_zig_zag_mode_grew():
     assert half.with_settings(["bead_spacing=1"]).resolved_model().bond_damping == 0.0
 
 
+#: For a range whose bound follows another key: other values of that key, so that the
+#: test sees the bound move with it (each valid with the class's other defaults).
+FOLLOWED = {"bead_spacing": [0.5, 1.0], "persistence_length": [50.0, 10.0],
+            "reference_density": [0.00293, 0.01]}
+
+
 @pytest.mark.parametrize("klass", [GenerationParameters, ModelParameters, ProtocolParameters],
                          ids=lambda k: k.__name__)
 def test_each_range_is_declared_once_and_enforced(klass):
     """A key's allowed values live in its class's RANGES alone: its docstring does not
     state them again (they drifted: poisson_ratio read [0, 0.5) while [0, 0.499] was
-    enforced), docs/keys.md prints them from RANGES, and a value just outside is refused
-    by name."""
+    enforced), docs/keys.md prints them from RANGES, a value just outside is refused by
+    name and one just inside is not; a bound that follows another key (2·bead_spacing,
+    persistence_length/2, below reference_density) does so at two values of that key."""
     from wadsim.scene import _attribute_docs, key_table
+    from wadsim.validation import Of
 
     docs = _attribute_docs(klass)
     rows = {r["key"]: r["meaning"] for r in key_table()}
-    context = {"reference_over_onset": {"generation_density": 0.001},
-               "onset_density": {"reference_over_onset": 1.5, "generation_density": 0.001}}
+    # The generation density the onset's keys need, below any ρ0 the test makes.
+    context = {"reference_over_onset": {"generation_density": 1e-7},
+               "onset_density": {"reference_over_onset": 1.5, "generation_density": 1e-7}}
     assert klass.RANGES
     for key, allowed in klass.RANGES.items():
         assert not re.search(r"Range [\[(]", docs[key]), key
         assert rows[key].endswith(f"range {allowed.text()}"), key
-        step = 1 if allowed.integer else max(1e-9, 1e-6 * abs(allowed.hi - allowed.lo))
-        below = allowed.lo if allowed.lo_open else allowed.lo - step
-        above = allowed.hi if allowed.hi_open else allowed.hi + step
-        for value in (below, above):
-            value = int(value) if allowed.integer else float(value)
-            with pytest.raises(InputError, match=rf"^{key} must be"):
-                klass(**{**context.get(key, {}), key: value})
+        followed = [b.key for b in (allowed.lo, allowed.hi) if isinstance(b, Of)]
+        settings = [{**context.get(key, {}), **({f: v} if followed else {})}
+                    for f in followed[:1] for v in FOLLOWED[f]] or [context.get(key, {})]
+        for given in settings:
+            lo, hi = allowed.bounds(vars(klass(**given)))
+            step = 1 if allowed.integer else max(1e-9, 1e-6 * abs(hi - lo))
+            below = lo if allowed.lo_open else lo - step
+            above = hi if allowed.hi_open else hi + step
+            for value in (below, above):
+                value = int(value) if allowed.integer else float(value)
+                with pytest.raises(InputError, match=rf"^{key} must be"):
+                    klass(**{**given, key: value})
+            inside = lo + step if allowed.lo_open else lo
+            try:                  # not refused by its range (other rules may refuse it:
+                klass(**{**given, key: inside})     # a 1 d total_length is no wad)
+            except InputError as exc:
+                assert not str(exc).startswith(f"{key} must be"), exc
+            if allowed.or_zero:         # 0 is off; between 0 and the interval is not
+                assert getattr(klass(**{**given, key: 0.0}), key) == 0.0
+                with pytest.raises(InputError, match=rf"^{key} must be 0 or in"):
+                    klass(**{**given, key: lo / 2})
+
+
+def test_scene_toml_says_what_each_key_is_from_the_declaration(tmp_path):
+    """scene.toml carries, above each key, the key table's meaning and the declared range
+    (RANGES), so a user editing it sees what a value may be; the comments change nothing
+    that loads."""
+    scene = Scene.preset("smoke")
+    lines = scene.to_toml().splitlines()
+    for klass in (GenerationParameters, ModelParameters, ProtocolParameters):
+        for key, allowed in klass.RANGES.items():
+            at = next(k for k, line in enumerate(lines)
+                      if line.startswith((f"{key} = ", f"# {key} = ")))
+            assert lines[at - 1] == f"# range {allowed.text()}", key
+    (tmp_path / "scene.toml").write_text("\n".join(lines) + "\n")
+    assert Scene.load(tmp_path / "scene.toml") == scene

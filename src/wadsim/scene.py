@@ -10,6 +10,7 @@ import json
 import logging
 import math
 import re
+import textwrap
 import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -274,16 +275,21 @@ class Scene:
         return {**self.generation.to_dict(), **self.model.to_dict(), **self.protocol.to_dict()}
 
     def to_toml(self) -> str:
-        """The fully resolved scene; keys left unset (``None``) are written as comments."""
-        lines = ["# wadsim scene, fully resolved (lengths in d, densities in d^-2)"]
+        """The fully resolved scene, each key under a comment of what it is and its
+        allowed values (:func:`key_table`, from the parameter classes' declarations);
+        keys left unset (``None``) are written as comments."""
+        meaning = {row["key"]: row["meaning"] for row in key_table(self)}
+        lines = ["# wadsim scene, fully resolved (lengths in d, densities in d^-2; every "
+                 "key: docs/keys.md)"]
         for title, params in (("generation", self.generation), ("model", self.model),
                               ("protocol", self.protocol)):
             lines += ["", f"[{title}]"]
             for key, value in params.to_dict().items():
-                if value is None:
-                    lines.append(f"# {key} = (not set: see the documentation)")
-                else:
-                    lines.append(f"{key} = {toml_value(value)}")
+                what, _, allowed = meaning[key].partition("; range ")
+                lines += [f"# {line}" for line in textwrap.wrap(what, 88)]
+                lines += [f"# range {allowed}"] if allowed else []
+                lines.append(f"# {key} = (not set)" if value is None
+                             else f"{key} = {toml_value(value)}")
         return "\n".join(lines) + "\n"
 
     @classmethod
@@ -416,16 +422,11 @@ def _attribute_docs(cls) -> dict[str, str]:
 
 
 def _summary(description: str, allowed: Range | None = None) -> str:
-    """The first sentence of a field's description and its allowed values: the declared
-    range (``RANGES`` of its class) where there is one, else the range the description
-    states (a key whose range follows from other keys, or is not one interval)."""
+    """The first sentence of a field's description and its allowed values, declared in
+    ``RANGES`` of its class (keys that are a choice or a switch have none)."""
     description = description.replace("``", "`")
     first = re.split(r"(?<=\.)\s+(?=[A-Z`(])", description, maxsplit=1)[0].rstrip(".")
-    if allowed is not None:
-        return f"{first}; range {allowed.text()}"
-    found = re.search(r"Range ((?:0 or )?[\[(][^\])]*[\])])", description)
-    return first + (f"; range {found.group(1)}" if found and found.group(1) not in first
-                    else "")
+    return f"{first}; range {allowed.text()}" if allowed is not None else first
 
 
 def key_table(scene: "Scene | None" = None) -> list[dict[str, str]]:

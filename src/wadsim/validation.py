@@ -33,28 +33,83 @@ def check_int(name: str, value: Any, lo: int, hi: int) -> int:
 
 
 @dataclass(frozen=True)
+class Of:
+    """A bound that follows another key: ``factor`` times its value (``otherwise`` where
+    that key is unset), e.g. ``Of("bead_spacing", 2.0)`` for 2·b."""
+
+    key: str
+    factor: float = 1.0
+    otherwise: float | None = None
+
+    def value(self, values: dict[str, Any]) -> float:
+        given = values.get(self.key)
+        if given is None:
+            if self.otherwise is None:
+                raise ValueError(f"the bound {self.text()} needs {self.key}")
+            return self.otherwise
+        return self.factor * float(given)
+
+    def text(self) -> str:
+        if self.factor == 1.0:
+            return self.key
+        if self.factor < 1.0 and float(1.0 / self.factor).is_integer():
+            return f"{self.key}/{int(1.0 / self.factor)}"
+        return f"{_number(self.factor)}·{self.key}"
+
+
+Bound = float | Of
+
+
+@dataclass(frozen=True)
 class Range:
     """The allowed values of one key, declared once: the check that enforces them and the
-    text the key table prints (docs/keys.md) both come from here."""
+    text the key table prints (docs/keys.md) both come from here. A bound may follow
+    another key (:class:`Of`); ``or_zero`` also allows 0 (off) below the interval."""
 
-    lo: float
-    hi: float
+    lo: Bound
+    hi: Bound
     lo_open: bool = False
     hi_open: bool = False
     unit: str = ""
     integer: bool = False
+    or_zero: bool = False
 
-    def check(self, name: str, value: Any):
-        if self.integer:
-            return check_int(name, value, int(self.lo), int(self.hi))
-        return check_range(name, value, self.lo, self.hi, lo_open=self.lo_open,
-                           hi_open=self.hi_open, unit=self.unit)
+    @property
+    def dependent(self) -> bool:
+        return isinstance(self.lo, Of) or isinstance(self.hi, Of)
 
-    def text(self) -> str:
+    def bounds(self, values: dict[str, Any] | None = None) -> tuple[float, float]:
+        """(lo, hi) with the bounds that follow other keys read from ``values``."""
+        def resolve(bound: Bound) -> float:
+            return bound.value(values or {}) if isinstance(bound, Of) else bound
+        return resolve(self.lo), resolve(self.hi)
+
+    def check(self, name: str, value: Any, values: dict[str, Any] | None = None):
+        """``value`` checked (a float for a real range, an int for an integer one);
+        ``values``: the other keys the bounds follow."""
+        lo, hi = self.bounds(values)
         if self.integer:
-            return f"integer in [{_number(self.lo)}, {_number(self.hi)}]"
-        return (f"{'(' if self.lo_open else '['}{_number(self.lo)}, {_number(self.hi)}"
-                f"{')' if self.hi_open else ']'}{self.unit}")
+            return check_int(name, value, int(lo), int(hi))
+        if self.or_zero and not isinstance(value, bool) and value == 0:
+            return 0.0
+        unit = self.unit + (f" ({self.text(unit=False)})" if self.dependent else "")
+        try:
+            return check_range(name, value, lo, hi, lo_open=self.lo_open,
+                               hi_open=self.hi_open, unit=unit)
+        except InputError as exc:
+            if not self.or_zero:
+                raise
+            raise InputError(str(exc).replace(" must be in ", " must be 0 or in ", 1)) \
+                from None
+
+    def text(self, unit: bool = True) -> str:
+        def bound(b: Bound) -> str:
+            return b.text() if isinstance(b, Of) else _number(b)
+        if self.integer:
+            return f"integer in [{bound(self.lo)}, {bound(self.hi)}]"
+        interval = (f"{'(' if self.lo_open else '['}{bound(self.lo)}, {bound(self.hi)}"
+                    f"{')' if self.hi_open else ']'}{self.unit if unit else ''}")
+        return f"0 or {interval}" if self.or_zero else interval
 
 
 def _number(value: float) -> str:
@@ -67,11 +122,12 @@ def _number(value: float) -> str:
 
 def check_ranges(obj, ranges: dict[str, Range]) -> None:
     """Check every key of ``ranges`` on the frozen dataclass ``obj`` (a key left unset,
-    None, is not checked) and store the checked value (a float for a real range)."""
+    None, is not checked) and store the checked value (a float for a real range); a
+    bound that follows another key reads it from ``obj``."""
     for name, allowed in ranges.items():
         value = getattr(obj, name)
         if value is not None:
-            object.__setattr__(obj, name, allowed.check(name, value))
+            object.__setattr__(obj, name, allowed.check(name, value, vars(obj)))
 
 
 def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:

@@ -12,8 +12,7 @@ from typing import Any, ClassVar
 
 from ..errors import InputError
 from ..model.calibration import MAX_BEAD_SPACING, MIN_BEAD_SPACING, check_bead_spacing
-from ..validation import Range, reject_unknown
-from ..validation import check_range as _check_range
+from ..validation import Of, Range, reject_unknown
 
 #: Reference density ρ0·d² of the paper's main case (Figs. 2 and 4).
 PAPER_REFERENCE_DENSITY = 2.93e-3
@@ -56,7 +55,7 @@ class GenerationParameters:
         (1-4 neighbours) must cover every bead pair that touches along a straight fibre.
     step_length : float or None
         l_s [d], step of the random walk of the centreline; ``None`` means equal to
-        ``bead_spacing`` (beads then sit on the walk's vertices). Range [0.05, L_p/2].
+        ``bead_spacing`` (beads then sit on the walk's vertices).
     reference_density : float or None
         ρ0 [d⁻²], fibre length per volume the first compression reaches.
         With ``reference_over_onset`` it is that times the onset (and ``None`` until the
@@ -82,18 +81,18 @@ class GenerationParameters:
         Beads of the same fibre at most this far apart along the contour [d] are not
         checked for overlap; ``None`` means 3·b. That is the 1-4 neighbours the model
         excludes from contacts, so every pair the model lets touch starts apart.
-        Range [b, 10].
     max_attempts : int
         Redraws of a step (it would overlap, or leave the slab) before the walk backtracks.
     seed : int
         Seed of the random generator; the same seed gives a bit-identical wad.
 
-    The keys whose allowed values are fixed are declared once, in :attr:`RANGES`; the
-    others' follow from other keys and are given above.
+    Each key's allowed values are declared once, in :attr:`RANGES` (some bounds follow
+    other keys: :class:`wadsim.validation.Of`).
     """
 
-    #: The allowed values of the keys whose range is fixed: what the checks enforce and
-    #: docs/keys.md prints.
+    #: The allowed values of each numeric key: what the checks enforce and docs/keys.md
+    #: prints. A fibre, and the wad, hold at least two bonds; the walk's step resolves
+    #: the persistence length; ρ0 is reached by compressing the generated wad.
     RANGES: ClassVar[dict[str, Range]] = {
         "persistence_length": Range(1.0, 1e5, unit=" d"),
         "box_side": Range(4.0, 1e6, unit=" d"),
@@ -102,6 +101,12 @@ class GenerationParameters:
         "reference_over_onset": Range(1.0, 100.0),
         "onset_density": Range(0.0, 0.5, lo_open=True, unit=" d^-2"),
         "max_attempts": Range(1, 10000, integer=True),
+        "total_length": Range(Of("bead_spacing", 2.0), 1e9, unit=" d"),
+        "step_length": Range(0.05, Of("persistence_length", 0.5), unit=" d"),
+        "generation_density": Range(0.0, Of("reference_density", otherwise=0.5),
+                                    lo_open=True, hi_open=True, unit=" d^-2"),
+        "max_fibre_length": Range(Of("bead_spacing", 2.0), 1e9, unit=" d"),
+        "self_exclusion_length": Range(Of("bead_spacing"), 10.0, unit=" d"),
     }
 
     persistence_length: float = 50.0
@@ -125,22 +130,18 @@ class GenerationParameters:
         default = derived_defaults(lp, b, rho0)
         side = default["box_side"] if self.box_side is None else \
             self._checked("box_side", self.box_side)
-        total = default["total_length"] if self.total_length is None else _check_range(
-            "total_length", self.total_length, 2 * b, 1e9, unit=" d")
-        step = default["step_length"] if self.step_length is None else _check_range(
-            "step_length", self.step_length, 0.05, lp / 2, unit=" d (0.05 d to L_p/2)")
-        rho_gen = default["generation_density"] if self.generation_density is None else \
-            _check_range("generation_density", self.generation_density, 0.0, rho0 or 0.5,
-                         lo_open=True, unit=f" d^-2 (below reference_density {rho0 or 0.5:g})")
-        if rho0 is not None and rho_gen >= rho0:
-            raise InputError(f"generation_density must be below reference_density {rho0:g},"
-                             f" got {rho_gen:g}")
-        max_len = None if self.max_fibre_length is None else _check_range(
-            "max_fibre_length", self.max_fibre_length, 2 * b, 1e9, unit=" d")
-        excl = default["self_exclusion_length"] if self.self_exclusion_length is None \
-            else _check_range(
-            "self_exclusion_length", self.self_exclusion_length, b, 10.0,
-            unit=f" d (bead_spacing {b:g} to 10)")
+        known = {"persistence_length": lp, "bead_spacing": b, "reference_density": rho0}
+
+        def given_or_default(name: str):
+            value = getattr(self, name)
+            return default.get(name) if value is None else \
+                self.RANGES[name].check(name, value, known)
+
+        total = given_or_default("total_length")
+        step = given_or_default("step_length")
+        rho_gen = given_or_default("generation_density")
+        max_len = given_or_default("max_fibre_length")
+        excl = given_or_default("self_exclusion_length")
         self._checked("max_attempts", self.max_attempts)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"seed must be an integer >= 0, got {self.seed!r}")

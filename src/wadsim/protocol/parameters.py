@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..lammps.deck import max_overlap
-from ..validation import Range, check_choice, check_range, check_ranges
+from ..validation import Range, check_choice, check_ranges
 
 REFERENCES = ("unrelaxed", "relaxed")
 #: How a hold removes kinetic energy (see :class:`ProtocolParameters`, ``relaxation``).
@@ -141,7 +141,7 @@ class ProtocolParameters:
         the slow collapse of a barely connected network, which the punch then feels as a
         force the bottom punch does not (measured on the smoke preset: with drag_time 500
         the first loaded frames disagreed by 13-50 %, without drag by 1-6 % except the
-        very first). Range 0 or [1, 1e9].
+        very first).
     relax_iterations : int
         ``relaxed`` only: rest-shape resets at ρ0 (each re-reads the data file, which makes
         the current fibre shapes stress-free, then lets the contacts push apart).
@@ -213,7 +213,8 @@ class ProtocolParameters:
     dump_forces: bool = False
 
     #: The allowed values of each numeric key: what the checks enforce and docs/keys.md
-    #: prints (drag_time, 0 or [1, 1e9], is checked on its own).
+    #: prints. A drag shorter than one time unit would damp faster than the stiffest
+    #: contact oscillates: 0 turns it off.
     RANGES: ClassVar[dict[str, Range]] = {
         "compaction_ratio": Range(1.0, 100.0, lo_open=True),
         "n_frames": Range(2, 1000, integer=True),
@@ -236,6 +237,7 @@ class ProtocolParameters:
         "n_cycles": Range(0, 100, integer=True),
         "unload_strain_fraction": Range(0.0, 1.0, hi_open=True),
         "cycle_frames": Range(1, 1000, integer=True),
+        "drag_time": Range(1.0, 1e9, unit=" time units", or_zero=True),
     }
 
     def __post_init__(self) -> None:
@@ -248,11 +250,7 @@ class ProtocolParameters:
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"{name} must be true or false, got "
                                  f"{getattr(self, name)!r}")
-        drag = check_range("drag_time", self.drag_time, 0.0, 1e9, unit=" time units")
-        if 0.0 < drag < 1.0:
-            raise InputError(f"drag_time must be 0 (no drag) or in [1, 1e9] time units, "
-                             f"got {drag:g}")
-        object.__setattr__(self, "drag_time", drag)
+        drag = self.drag_time
         if self.relaxation == "viscous" and drag > 0:
             raise InputError("drag_time is the extra drag of relaxation 'cundall'; with "
                              "relaxation 'viscous' give viscous_time instead, got drag_time "
