@@ -57,27 +57,37 @@ def lmp_exe() -> Path:
     return _venv_tool("lmp")
 
 
-@pytest.fixture(scope="session")
-def smoke_run(tmp_path_factory) -> Path:
-    """The smoke preset, run once per session (about a minute): build, LAMMPS, analysis."""
+def _run_once(tmp_path_factory, name: str, settings: list[str]) -> Path:
+    """The smoke preset with ``settings``, run once per test session: with pytest-xdist
+    (``-n 2``) the workers share one folder of the session's, the first to ask running it
+    under a lock while the others wait, so that the minute it costs is paid once."""
+    from filelock import FileLock
+
     from wadsim import run
     from wadsim.scene import Scene
 
-    out = tmp_path_factory.mktemp("smoke")
-    run(out, Scene.preset("smoke"), quiet=True)
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent                  # the session's, above each worker's own
+    out, done = root / name, root / f"{name}.done"
+    with FileLock(str(root / f"{name}.lock")):
+        if not done.is_file():
+            run(out, Scene.preset("smoke").with_settings(settings), quiet=True)
+            done.touch()
     return out
+
+
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory) -> Path:
+    """The smoke preset, run once per session (about a minute): build, LAMMPS, analysis."""
+    return _run_once(tmp_path_factory, "smoke", [])
 
 
 @pytest.fixture(scope="session")
 def smoke_relaxed_run(tmp_path_factory) -> Path:
     """The smoke preset with a relaxed reference, run once per session (build, LAMMPS,
     analysis)."""
-    from wadsim import run
-    from wadsim.scene import Scene
-
-    out = tmp_path_factory.mktemp("relaxed")
-    run(out, Scene.preset("smoke").with_settings(['reference="relaxed"']), quiet=True)
-    return out
+    return _run_once(tmp_path_factory, "relaxed", ['reference="relaxed"'])
 
 
 @pytest.fixture(autouse=True)

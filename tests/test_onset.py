@@ -20,8 +20,9 @@ from wadsim.builder import OnsetPending, pending_scene
 from wadsim.errors import InputError
 from wadsim.onset import measure_onset, onset_summary
 from wadsim.protocol.frames import load_bearing_from, transmission
-from wadsim.protocol.onset import (ONSET_SPACING, ONSET_STALL_FRACTION, combined_onset,
-                                   contacts_per_fibre, onset_from_frames, scan_densities)
+from wadsim.protocol.onset import (ONSET_SPACING, ONSET_STALL_FRACTION, ONSET_START_FACTOR,
+                                   combined_onset, contacts_per_fibre, onset_from_frames,
+                                   scan_densities)
 from wadsim.rundir import BuildRecord, RunDir
 from wadsim.scene import Scene
 
@@ -101,6 +102,30 @@ def test_scan_densities():
     assert scan_densities(0.05, 0.2)[-1] <= 0.2          # capped by the densest allowed
     with pytest.raises(InputError, match="generation_density"):
         scan_densities(0.3, 0.35)
+    # From a later start: the same spacing and end, the loose frames left out.
+    later = scan_densities(0.05, 0.6, min_density=0.15)
+    assert later[0] == 0.15 and 0.4 / ONSET_SPACING < later[-1] <= 0.4
+    np.testing.assert_allclose(later[1:] / later[:-1], ONSET_SPACING, rtol=1e-12)
+    with pytest.raises(InputError, match=r"^min_density must be below 0.336"):
+        scan_densities(0.05, 0.6, min_density=0.35)
+
+
+def test_a_scan_from_a_later_density_squeezes_the_same_wad_there_in_one_ramp():
+    """min_density: the scan's first frame, and ρ0 of its scene, is there; the frames
+    before it are not made; below the default start or with no second frame, it is
+    refused by name."""
+    scene = Scene.preset("smoke")
+    g = scene.generation
+    full = scene.onset_scan()
+    later = scene.onset_scan(min_density=2 * ONSET_START_FACTOR * g.generation_density)
+    assert later.generation.reference_density == pytest.approx(
+        2 * ONSET_START_FACTOR * g.generation_density, rel=1e-12)
+    assert later.generation.generation_density == g.generation_density   # the same wad
+    assert later.generation.seed == g.seed
+    assert later.protocol.n_compaction_frames == 0
+    assert later.protocol.n_frames < full.protocol.n_frames
+    with pytest.raises(InputError, match=r"^min_density must be in \["):
+        scene.onset_scan(min_density=g.generation_density)
 
 
 def test_combined_onset():

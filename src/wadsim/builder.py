@@ -52,6 +52,11 @@ HOLD_FRACTION = 0.6
 #: must exceed the wave period at ρ0, which shortens as the wad stiffens, so the denser
 #: frames settle far inside them.
 GATED_HOLD_FRACTION = 0.21
+#: The same where the compression frames move the punches (``compression_drive =
+#: "punch"``), whose holds come to rest over the wad's slowest wave from one face: 0.264
+#: over the whole L_p = 25 d punch run of seed 2 (354,400 of its steps, 37,771 of them
+#: ramps, against a cap of 1,237,771; docs/benchmarks.md), its compaction affine.
+PUNCH_GATED_HOLD_FRACTION = 0.26
 #: LAMMPS memory per bead (bpm/sphere, neighbour lists, wall-contact arrays), measured by
 #: scripts/bench_throughput.py: 284 MiB at 50k beads, 1096 MiB at 200k (one rank).
 BYTES_PER_BEAD = 5700
@@ -62,10 +67,14 @@ ENERGY_ALLOWANCE_OVERLAP = 1e-3
 
 def hold_fraction(protocol) -> float:
     """Fraction of its hold steps a run of ``protocol`` is expected to take: measured
-    separately for wave-gated viscous holds (:data:`GATED_HOLD_FRACTION`) and for the
-    others (:data:`HOLD_FRACTION`)."""
+    separately for wave-gated viscous holds after an affine squeeze
+    (:data:`GATED_HOLD_FRACTION`) and after a punch's (:data:`PUNCH_GATED_HOLD_FRACTION`),
+    and for the others (:data:`HOLD_FRACTION`)."""
     gated = protocol.relaxation == "viscous" and protocol.stall_wave_periods > 0
-    return GATED_HOLD_FRACTION if gated else HOLD_FRACTION
+    if not gated:
+        return HOLD_FRACTION
+    return PUNCH_GATED_HOLD_FRACTION if protocol.compression_drive == "punch" \
+        else GATED_HOLD_FRACTION
 
 
 def expected_steps(frames: list[Frame] | tuple[Frame, ...], total_steps: int,

@@ -161,8 +161,8 @@ def _cmd_onset(args: argparse.Namespace) -> int:
     from .onset import ONSET_CSV, measure_onset, onset_summary
 
     table = measure_onset(_scene_from_args(args), args.output, seeds=args.seeds,
-                          max_density=args.max_density, ranks=args.ranks,
-                          quiet=args.quiet)
+                          max_density=args.max_density, min_density=args.min_density,
+                          ranks=args.ranks, quiet=args.quiet)
     if not args.quiet:
         print(table.drop(columns=["run"]).to_string(index=False,
                                                      float_format=lambda v: f"{v:.4g}"))
@@ -317,6 +317,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="end the scan at this rho·d² (default: 8x the generation "
                             "density): frames cost, and an onset expected low needs no "
                             "dense ones")
+    onset.add_argument("--min-density", type=float, metavar="RHO_D2",
+                       help="start the scan at this rho·d² (default: 1.1x the generation "
+                            "density), squeezing the wad there in one ramp: the frames of "
+                            "a pile below the onset hold to their caps")
     onset.set_defaults(func=_cmd_onset)
     analyze = sub.add_parser("analyze", parents=[common],
                              help="load-bearing contacts, segment lengths l_c and stress of "

@@ -33,12 +33,13 @@ def measure_onset(scene: Scene, out: str | os.PathLike, seeds: list[int] | None 
     """The onset of ``scene``'s wad for each of ``seeds`` (default: the scene's seed):
     one scan folder per seed under ``out``, and the table (:data:`ONSET_COLUMNS`, NaN
     where a wad was not load-bearing by the scan's end) written to ``out/onset.csv``.
-    ``run_options`` (``max_density`` among them) go to
+    ``run_options`` (``max_density`` and ``min_density`` among them) go to
     :func:`wadsim.pipeline.scan_onset`."""
     seeds = [scene.generation.seed] if seeds is None else list(seeds)
     if not seeds or len(set(seeds)) != len(seeds):
         raise InputError(f"seeds must be distinct integers, got {seeds}")
-    scene.onset_scan(run_options.get("max_density"))  # bad input fails before any scan
+    scene.onset_scan(run_options.get("max_density"),        # bad input fails before
+                     run_options.get("min_density"))        # any scan
     out = Path(out)
     rows = []
     for seed in seeds:

@@ -168,15 +168,15 @@ def _finish(run_dir: RunDir, warn: bool) -> pd.DataFrame:
 
 
 def scan_onset(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
-               max_density: float | None = None,
+               max_density: float | None = None, min_density: float | None = None,
                backend: str | None = None, lmp_command: str | None = None,
                ranks: int | None = None, quiet: bool = True) -> Onset | None:
-    """Run ``scene``'s onset scan (:meth:`~wadsim.scene.Scene.onset_scan`, up to
-    ``max_density`` if given) in the run folder ``out``, on ``wad`` if given (else on
+    """Run ``scene``'s onset scan (:meth:`~wadsim.scene.Scene.onset_scan`, from
+    ``min_density`` and up to ``max_density`` if given) in the run folder ``out``, on ``wad`` if given (else on
     the wad the scene generates; a complete scan there is read, not run again), and
     return its onset, or None when the wad is not load-bearing at the scan's densest
     frame."""
-    scan = scene.onset_scan(max_density)
+    scan = scene.onset_scan(max_density, min_density)
     run_dir = RunDir(out)
     if not run_dir.is_built():
         build(scan, out, wad=wad)

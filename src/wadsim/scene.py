@@ -226,7 +226,8 @@ class Scene:
             return self
         return self.with_onset(None)
 
-    def onset_scan(self, max_density: float | None = None) -> "Scene":
+    def onset_scan(self, max_density: float | None = None,
+                   min_density: float | None = None) -> "Scene":
         """The scene of this scene's onset scan (:mod:`wadsim.protocol.onset`): the same
         generation (seed and generation density included, so that the wad is the same),
         then frames at :func:`~wadsim.protocol.onset.scan_densities`, each held
@@ -238,15 +239,22 @@ class Scene:
 
         ``max_density`` [d⁻²] ends the scan earlier than its default end (a scan costs
         in proportion to its frames, and an onset expected low needs no dense frames);
-        the onset is then the one up to that density."""
+        the onset is then the one up to that density. ``min_density`` starts it later:
+        the wad is squeezed to it in one ramp, and the frames below it, a pile's, which
+        hold to their caps, are not made (a wad of short fibres whose onset is far above
+        its generation density). A scan load-bearing from its first frame then brackets
+        no onset: start lower."""
         g = self.generation
         densest = MAX_VOLUME_FRACTION * 4 / math.pi
+        loosest = ONSET_START_FACTOR * g.generation_density
+        if min_density is not None:
+            loosest = check_range("min_density", min_density, loosest,
+                                  densest / ONSET_SPACING, unit=" d^-2")
         if max_density is not None:
-            first = ONSET_START_FACTOR * g.generation_density
             # At least two frames: the onset's bracket needs a frame before it.
-            densest = check_range("max_density", max_density, first * ONSET_SPACING,
+            densest = check_range("max_density", max_density, loosest * ONSET_SPACING,
                                   densest, lo_open=True, unit=" d^-2")
-        densities = scan_densities(g.generation_density, densest)
+        densities = scan_densities(g.generation_density, densest, loosest)
         generation = replace(g, reference_over_onset=None, onset_density=None,
                              reference_density=float(densities[0]))
         protocol = replace(self.protocol, reference="unrelaxed", n_compaction_frames=0,

@@ -76,12 +76,18 @@ def load_bearing_outlook(density: float, mean_fibre_length: float) -> str:
             f"(docs/onset.md): {verdict}")
 
 
-def scan_densities(generation_density: float, max_density: float) -> np.ndarray:
-    """Frame densities of an onset scan [d⁻²]: from :data:`ONSET_START_FACTOR` to
-    :data:`ONSET_END_FACTOR` times the generation density (at most ``max_density``),
-    :data:`ONSET_SPACING` apart."""
-    start = ONSET_START_FACTOR * generation_density
+def scan_densities(generation_density: float, max_density: float,
+                   min_density: float | None = None) -> np.ndarray:
+    """Frame densities of an onset scan [d⁻²]: from :data:`ONSET_START_FACTOR` times the
+    generation density (or ``min_density``) to :data:`ONSET_END_FACTOR` times it (at most
+    ``max_density``), :data:`ONSET_SPACING` apart."""
+    start = ONSET_START_FACTOR * generation_density if min_density is None \
+        else max(min_density, ONSET_START_FACTOR * generation_density)
     end = min(ONSET_END_FACTOR * generation_density, max_density)
+    if min_density is not None and end <= start * ONSET_SPACING:
+        raise InputError(f"min_density must be below {end / ONSET_SPACING:.4g} d^-2 (two "
+                         f"frames below the scan's end, {ONSET_END_FACTOR:g} x the "
+                         f"generation_density or max_density), got {min_density:g}")
     if end <= start * ONSET_SPACING:
         raise InputError(f"generation_density {generation_density:g} d^-2 leaves no room "
                          f"for an onset scan below the densest allowed {max_density:.4g} "
