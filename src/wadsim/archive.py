@@ -5,7 +5,8 @@ again, by anyone, is a few tables: the resolved scene, the build record, the fra
 the analysis' results and thresholds, the relaxed reference's resets where there are any,
 the record of the run a reference was taken from where it was, and the density profile of
 each frame between the punches (computed here from the atoms snapshots). What an
-independent check needs beside them is packed (docs/formats.md, "Archives"):
+independent check needs beside them is packed (docs/formats.md, "Archives: packed
+tables"):
 
 - ``crossings.npz``: every crossing of every frame (:data:`ARCHIVED_CROSSING_COLUMNS`),
   from which l_c of both networks and every threshold, and the segments
@@ -68,9 +69,9 @@ OPTIONAL_TABLES = (RESETS_CSV, REFERENCE_SOURCE_FILE)
 PROFILE_CSV = layout.PROFILE.name
 #: Slabs of the gap in the archived profile (scripts/profile_frames.py's default).
 PROFILE_SLABS = 10
-#: Decimal digits of the archived bead positions [d]: 1e-3 d, a tenth of a typical
-#: contact overlap's depth is not needed (the contacts snapshots carry each pair's
-#: distance at full float32 precision); the positions are for geometry and figures.
+#: Decimal digits of the archived bead positions [d]: 1e-3 d. They are for geometry,
+#: profiles and figures; each contact's overlap (1e-4 to 1e-2 d) is in the contacts
+#: snapshots, as its centre distance in float32.
 POSITION_DIGITS = 3
 #: The segments' networks, in the order the analysis writes them per frame.
 NETWORKS = ("load", "geometric")
@@ -94,8 +95,9 @@ def frame_profiles(run: str | os.PathLike, n_slabs: int = PROFILE_SLABS) -> pd.D
 
 def archive_run(run: str | os.PathLike, dest: str | os.PathLike) -> list[Path]:
     """Copy the tables of the complete, analysed run ``run`` into ``dest``
-    (:data:`ARCHIVED_TABLES`, the :data:`OPTIONAL_TABLES` it has, and
-    :data:`PROFILE_CSV`), every file renamed into place only once all are written.
+    (:data:`ARCHIVED_TABLES`, the :data:`OPTIONAL_TABLES` it has, :data:`PROFILE_CSV`,
+    and packed: its crossings, and the contacts and bead positions of the
+    :func:`kept_snapshots`), every file renamed into place only once all are written.
     ``dest`` must be new, empty, or an archive of this very build (same build record):
     re-archiving after a new analysis replaces its tables. Returns the files written."""
     run_dir, dest = RunDir(run), Path(dest)
