@@ -88,10 +88,25 @@ def test_a_study_that_cannot_run_is_refused_by_name(tmp_path, text, message):
 
 def test_a_study_folder_is_never_another_studys(tmp_path):
     study = Study.load(_declaration(tmp_path))
-    study.create(tmp_path / "study")
+    made = study.create(tmp_path / "study")
     other = Study.load(_declaration(tmp_path, ranks=2))
     with pytest.raises(InputError, match="holds another study"):
         other.create(tmp_path / "study")
+    # More realizations of the same study extend it: its tasks so far keep their folders.
+    first = {(t.case, t.seed): t.folder for t in made.tasks()}
+    more = Study(study.base, study.cases, (1, 2, 3))
+    extended = more.create(tmp_path / "study")
+    assert Study.load(tmp_path / "study").seeds == (1, 2, 3)
+    assert {(t.case, t.seed): t.folder for t in extended.tasks()
+            if t.seed in (1, 2)} == first
+    # Fewer or other seeds are another study; so are more where rho0 follows an onset
+    # measured on the seeds (more seeds would move it).
+    with pytest.raises(InputError, match="holds another study .*not more seeds"):
+        Study(more.base, more.cases, (2, 3)).create(tmp_path / "study")
+    pending = more.base.with_settings(["reference_over_onset=1.5", "generation_density=0.05"])
+    Study(pending, more.cases, (1,)).create(tmp_path / "pending")
+    with pytest.raises(InputError, match="onset measured on its seeds"):
+        Study(pending, more.cases, (1, 2)).create(tmp_path / "pending")
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("a user's file")
     with pytest.raises(InputError, match="holds notes.txt, which is not a study"):

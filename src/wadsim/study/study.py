@@ -35,7 +35,7 @@ import os
 import sys
 import time
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -291,9 +291,13 @@ class Study:
         text = self.to_toml()
         file = folder / STUDY_FILE
         if file.is_file():
-            if Study.load(folder) != self:
-                raise InputError(f"{folder} holds another study ({file} differs): create "
-                                 "this one in another folder")
+            existing = Study.load(folder)
+            if existing != self:
+                why = self._cannot_extend(existing)
+                if why:
+                    raise InputError(f"{folder} holds another study ({file} differs{why}): "
+                                     "create this one in another folder")
+                atomic_write_text(file, text)       # more realizations of the same study
         else:
             # A folder of a study's own layout from before its declaration was kept (the
             # runs of scripts/reproduce_paper.py) is taken: its runs become the tasks, and
@@ -317,6 +321,20 @@ class Study:
                 if not scene_file.is_file() or scene_file.read_text() != scene_text:
                     atomic_write_text(scene_file, scene_text)
         return study
+
+    def _cannot_extend(self, existing: "Study") -> str:
+        """Why this study is not ``existing`` with more realizations ("" where it is: the
+        same cases, base, ranks and shared references, and every seed of ``existing``
+        among more). Adding seeds keeps every run made; it shifts the task numbers of the
+        later cases. A ρ0 that follows an onset measured on the study's seeds would move
+        with new seeds, so such a study is not extended."""
+        if replace(existing, seeds=self.seeds) != self or \
+                not set(existing.seeds) < set(self.seeds):
+            return ": other cases, base, ranks or shared references, or not more seeds"
+        if not self.base.resolved:
+            return (": its rho0 follows the onset measured on its seeds "
+                    f"{list(existing.seeds)}, which more seeds would move")
+        return ""
 
     def tasks(self) -> list[Task]:
         """Every task, case by case, seed by seed."""
