@@ -158,7 +158,8 @@ def test_wad_shapes_are_checked():
     ({"max_attempts": 0}, r"max_attempts must be an integer in \[1, 10000\]"),
     ({"persistence_length": "long"}, "persistence_length must be a number"),
     ({"generation_density": 0.00293},         # below ρ0, open: the wad must be compressed
-     r"generation_density must be in \(0, 0.00293\) d\^-2 \(\(0, reference_density\)\)"),
+     r"generation_density must be in \(0, 0.00293\) d\^-2, i.e. \(0, reference_density\), "
+     r"got 0.00293"),
 ])
 def test_bad_parameters_name_the_parameter_and_range(kwargs, match):
     with pytest.raises(InputError, match=match):

@@ -92,7 +92,7 @@ class Range:
             return check_int(name, value, int(lo), int(hi))
         if self.or_zero and not isinstance(value, bool) and value == 0:
             return 0.0
-        unit = self.unit + (f" ({self.text(unit=False)})" if self.dependent else "")
+        unit = self.unit + (f", i.e. {self.text(unit=False)}" if self.dependent else "")
         try:
             return check_range(name, value, lo, hi, lo_open=self.lo_open,
                                hi_open=self.hi_open, unit=unit)
