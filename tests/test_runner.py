@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import _thread
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -153,6 +154,17 @@ def test_bad_backend_arguments(tmp_path):
         run_deck(tmp_path / "missing.in", tmp_path, backend="python", quiet=True)
 
 
+@pytest.fixture
+def ctrl_c_raises():
+    """Ctrl-C raises KeyboardInterrupt in this process, as in a terminal: a process
+    started in the background (a pytest-xdist worker among them) inherits SIGINT
+    ignored, and the simulated Ctrl-C would be lost while the 50-million-step run went
+    on for hours."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 def _interrupt_when_running(thermo_path, min_step=1000):
     """Simulate Ctrl-C (KeyboardInterrupt in the main thread) once the run is under way."""
     def watch():
@@ -167,7 +179,7 @@ def _interrupt_when_running(thermo_path, min_step=1000):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_ctrl_c_stops_cleanly_with_a_restart(tmp_path, lj_deck, backend):
+def test_ctrl_c_stops_cleanly_with_a_restart(tmp_path, lj_deck, backend, ctrl_c_raises):
     _interrupt_when_running(tmp_path / "run" / deckmod.THERMO_FILE)
     with pytest.raises(RunInterrupted, match="restart written to") as err:
         run_deck(lj_deck(50_000_000, thermo_every=100), tmp_path / "run", backend=backend,
