@@ -64,7 +64,7 @@ def test_the_fair_estimate_is_within_the_spread_of_its_committed_runs(settings, 
 #: The committed punch-drive runs of the L_p = 25 d scene (docs/attribution.md, the drive).
 PUNCH_RUNS = Path(__file__).parent.parent / "docs" / "study_attribution" / "punch" / \
     "unrelaxed_rho0"
-PUNCH_SEEDS = ["seed2"]
+PUNCH_SEEDS = ["seed2", "seed3"]
 
 
 @pytest.mark.parametrize("seed", PUNCH_SEEDS)
