@@ -74,12 +74,14 @@ def convert(folder: Path) -> list[str]:
         old = pd.read_csv(crossings)[list(ARCHIVED_CROSSING_COLUMNS)]
         new[layout.CROSSINGS_PACKED.name] = pack_table(old)
         gone.append(crossings)
+    old_contacts = {}                  # frame: the old dump as read, to check against
     for dump in sorted(folder.glob(OLD_CONTACTS)):
         k = int(dump.name.split(".")[1])
         with tempfile.TemporaryDirectory() as scratch:
             plain = Path(scratch) / f"contacts.{k:04d}.dump"
             plain.write_bytes(gzip.decompress(dump.read_bytes()))
             new[layout.CONTACTS_PACKED(k)] = pack_contacts(plain)
+            old_contacts[k] = read_pairs_dump(plain)
         gone.append(dump)
     segments = _first(folder, OLD_SEGMENTS)
     if segments is not None:
@@ -100,19 +102,12 @@ def convert(folder: Path) -> list[str]:
             recomputed = read_segments(trial) if crossings is not None \
                 else read_packed_table(trial / layout.SEGMENTS_PACKED.name)
             _check_same(recomputed, pd.read_csv(segments), str(segments))
-        for name in new:
-            if name.startswith("frames/contacts."):
-                k = int(name.split(".")[1])
-                with tempfile.TemporaryDirectory() as plain_dir:
-                    plain = Path(plain_dir) / "c.dump"
-                    plain.write_bytes(gzip.decompress(
-                        (folder / f"frames/contacts.{k:04d}.dump.gz").read_bytes()))
-                    reference = read_pairs_dump(plain)
-                packed = read_contacts(trial, k)
-                if not (np.array_equal(packed.i, reference.i) and
-                        np.allclose(packed.force, reference.force, rtol=FLOAT32_RTOL,
-                                    atol=0.0)):
-                    raise SystemExit(f"{folder / name}: contacts differ after packing")
+        for k, reference in old_contacts.items():
+            packed = read_contacts(trial, k)
+            if not (np.array_equal(packed.i, reference.i) and
+                    np.allclose(packed.force, reference.force, rtol=FLOAT32_RTOL, atol=0.0)):
+                raise SystemExit(f"{folder / layout.CONTACTS_PACKED(k)}: contacts differ "
+                                 "after packing")
     for name, data in new.items():
         target = folder / name
         tmp = target.with_name(f".{target.name}.tmp")

@@ -43,7 +43,8 @@ import pandas as pd
 
 from . import layout
 from .analysis.profile import profile_table
-from .analysis.segments import SEGMENT_COLUMNS, contact_points, interior_segments
+from .analysis.segments import (NETWORKS, SEGMENT_COLUMNS, contact_points,
+                                interior_segments)
 from .errors import FileFormatError, InputError
 from .fileio import atomic_write_set
 from .lammps.dumps import PairsSnapshot, read_atoms_dump, read_pairs_dump
@@ -73,8 +74,6 @@ PROFILE_SLABS = 10
 #: profiles and figures; each contact's overlap (1e-4 to 1e-2 d) is in the contacts
 #: snapshots, as its centre distance in float32.
 POSITION_DIGITS = 3
-#: The segments' networks, in the order the analysis writes them per frame.
-NETWORKS = ("load", "geometric")
 #: Zip time stamp of every packed member: a fixed one keeps the bytes reproducible.
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 

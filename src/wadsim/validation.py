@@ -11,18 +11,20 @@ from .errors import InputError
 
 
 def check_range(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
-                hi_open: bool = False, unit: str = "") -> float:
+                hi_open: bool = False, unit: str = "", or_zero: bool = False) -> float:
     """``value`` as a float if lo ≤ value ≤ hi (lo < value with ``lo_open``, value < hi
-    with ``hi_open``), else raise."""
+    with ``hi_open``), or 0 with ``or_zero``, else raise."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InputError(f"{name} must be a number, got {value!r}")
     value = float(value)
+    if or_zero and value == 0:
+        return 0.0
     below = value <= lo if lo_open else value < lo
     above = value >= hi if hi_open else value > hi
     if not math.isfinite(value) or below or above:
         bracket, close = "(" if lo_open else "[", ")" if hi_open else "]"
-        raise InputError(f"{name} must be in {bracket}{lo:g}, {hi:g}{close}{unit}, "
-                         f"got {value:g}")
+        raise InputError(f"{name} must be {'0 or ' if or_zero else ''}in {bracket}{lo:g}, "
+                         f"{hi:g}{close}{unit}, got {value:g}")
     return value
 
 
@@ -90,17 +92,9 @@ class Range:
         lo, hi = self.bounds(values)
         if self.integer:
             return check_int(name, value, int(lo), int(hi))
-        if self.or_zero and not isinstance(value, bool) and value == 0:
-            return 0.0
         unit = self.unit + (f", i.e. {self.text(unit=False)}" if self.dependent else "")
-        try:
-            return check_range(name, value, lo, hi, lo_open=self.lo_open,
-                               hi_open=self.hi_open, unit=unit)
-        except InputError as exc:
-            if not self.or_zero:
-                raise
-            raise InputError(str(exc).replace(" must be in ", " must be 0 or in ", 1)) \
-                from None
+        return check_range(name, value, lo, hi, lo_open=self.lo_open, hi_open=self.hi_open,
+                           unit=unit, or_zero=self.or_zero)
 
     def text(self, unit: bool = True) -> str:
         def bound(b: Bound) -> str:

@@ -44,8 +44,8 @@ from .mechanism import (bond_tangents, bonds_in_segments, match_crossings, mater
                         nonaffine_displacements, nonaffinity, orientation_summary,
                         orientation_tensor,
                         reference_rates)
-from .segments import (SEGMENT_COLUMNS, contact_points, count_length, exponential_test,
-                       mean_length, segments)
+from .segments import (NETWORKS, SEGMENT_COLUMNS, contact_points, count_length,
+                       exponential_test, mean_length, segments)
 
 DEFAULT_THRESHOLD = 0.05
 #: Two load-bearing crossings of consecutive frames are one contact when they join the same
@@ -271,7 +271,7 @@ class LoadBearingContacts(AnalysisBase):
             "segment_cv": cv, "expon_pvalue": pvalue, "lammps_checked": checked,
             **self._mechanism(frame, positions, load, seg),
         })
-        for network, table in (("load", seg), ("geometric", geo_seg)):
+        for network, table in zip(NETWORKS, (seg, geo_seg)):
             self._segments.append(table.assign(frame=frame, network=network))
         self._crossings.append(crossings.assign(frame=frame))
         force = crossings["force_over_Efd2"].to_numpy()

@@ -18,6 +18,9 @@ import pandas as pd
 from scipy import stats
 
 SEGMENT_COLUMNS = ("fibre", "s_start_over_d", "s_end_over_d", "length_over_d")
+#: The networks segments are measured on, in the order the analysis writes them per frame:
+#: between load-bearing crossings, and between all of them.
+NETWORKS = ("load", "geometric")
 
 
 def contact_points(crossings: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
@@ -39,7 +42,11 @@ def interior_segments(fibre: np.ndarray, s: np.ndarray) -> pd.DataFrame:
     """The segments between successive contact points (``fibre``, ``s``) of each fibre,
     sorted by fibre and s, with columns :data:`SEGMENT_COLUMNS`: what :func:`segments`
     gives without the fibres' ends, which only the dangling ends need."""
-    fibre, s = _sorted_points(fibre, s)
+    return _interior(*_sorted_points(fibre, s))
+
+
+def _interior(fibre: np.ndarray, s: np.ndarray) -> pd.DataFrame:
+    """:func:`interior_segments` of points already sorted by fibre and s."""
     inner = np.flatnonzero(fibre[1:] == fibre[:-1])
     seg = pd.DataFrame({"fibre": fibre[inner], "s_start_over_d": s[inner],
                         "s_end_over_d": s[inner + 1]})
@@ -56,7 +63,7 @@ def segments(fibre: np.ndarray, s: np.ndarray, fibre_start: np.ndarray,
     dangling ends (two per fibre with at least one contact point).
     """
     fibre, s = _sorted_points(fibre, s)
-    seg = interior_segments(fibre, s)
+    seg = _interior(fibre, s)
     if len(fibre):
         first = np.concatenate([[True], fibre[1:] != fibre[:-1]])
         last = np.concatenate([fibre[1:] != fibre[:-1], [True]])
