@@ -5,7 +5,9 @@ tables into today's layout (docs/formats.md, "Archives"): ``crossings.csv.gz`` b
 where the crossings it is recomputed from are kept, else becomes ``segments.npz``. Each
 conversion is checked by reading both back (the segments recomputed from the packed
 crossings against the old table, to float32 precision) before the old file goes; the
-manifest, where the archive has one, is rewritten to list the new files. Folders that are
+manifest, where the archive has one, is rewritten to list the new files. A
+``crossings.npz`` with columns the archive no longer keeps is packed again without them.
+Folders that are
 not archives (a run folder: it holds ``in.wad``) are left alone. An archive made before
 archives kept snapshots has no atom positions, and none can be made for it.
 
@@ -83,12 +85,21 @@ def convert(folder: Path) -> list[str]:
             new[layout.CONTACTS_PACKED(k)] = pack_contacts(plain)
             old_contacts[k] = read_pairs_dump(plain)
         gone.append(dump)
+    # Packed crossings of an earlier layout that kept more columns than the archive now does.
+    packed = folder / layout.CROSSINGS_PACKED.name
+    trimmed = None
+    if crossings is None and packed.is_file():
+        kept = read_packed_table(packed)
+        dropped = [c for c in kept.columns if c not in ARCHIVED_CROSSING_COLUMNS]
+        if dropped:
+            trimmed = kept[list(ARCHIVED_CROSSING_COLUMNS)]
+            new[packed.name] = pack_table(trimmed)
     segments = _first(folder, OLD_SEGMENTS)
     if segments is not None:
         if crossings is None:
             new[layout.SEGMENTS_PACKED.name] = pack_table(pd.read_csv(segments))
         gone.append(segments)
-    if not gone:
+    if not gone and trimmed is None:
         return []
     with tempfile.TemporaryDirectory() as scratch:       # check before anything goes
         trial = Path(scratch)
@@ -98,6 +109,8 @@ def convert(folder: Path) -> list[str]:
         if crossings is not None:
             _check_same(read_crossings(trial), pd.read_csv(crossings)[
                 list(ARCHIVED_CROSSING_COLUMNS)], str(crossings))
+        if trimmed is not None:
+            _check_same(read_crossings(trial), trimmed, str(packed))
         if segments is not None:
             recomputed = read_segments(trial) if crossings is not None \
                 else read_packed_table(trial / layout.SEGMENTS_PACKED.name)
@@ -121,7 +134,8 @@ def convert(folder: Path) -> list[str]:
         atomic_write_text(manifest, json.dumps(listed, indent=1, sort_keys=True))
     for path in gone:
         path.unlink()
-    return [path.relative_to(folder).as_posix() for path in gone]
+    return [path.relative_to(folder).as_posix() for path in gone] + \
+        ([f"{packed.name} (without {', '.join(dropped)})"] if trimmed is not None else [])
 
 
 def main() -> int:

@@ -199,9 +199,16 @@ def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path,
     # pair dump (under MPI each pair must be listed once) all run on two ranks.
     run(mpi_out, TINY, lmp_command=f"{mpiexec} -n 2 {lmp_exe}", quiet=True)
     table = RunDir(mpi_out).frames()
-    grid = re.search(r"(\d+) by (\d+) by (\d+) MPI processor grid",
-                     (mpi_out / "log.lammps").read_text())
-    assert grid and math.prod(int(g) for g in grid.groups()) == 2
+    log = (mpi_out / "log.lammps").read_text()
+    grids = re.findall(r"(\d+) by (\d+) by (\d+) MPI processor grid", log)
+    assert grids and all(math.prod(int(g) for g in grid) == 2 for grid in grids)
+    # Columns at every reload: LAMMPS' own grid cuts z, the box keeps the generated height
+    # and the punch squeezes the wad into its lower half, where one rank would own every
+    # bead. Split across the fibres' random lateral positions, the busier rank owns less
+    # than 1.5x the mean (2 when the other owns none).
+    assert all(grid[2] == "1" for grid in grids)
+    owned = re.findall(r"^Nlocal:\s+([\d.]+) ave\s+([\d.]+) max", log, re.M)
+    assert owned and float(owned[-1][1]) < 1.5 * float(owned[-1][0])
     np.testing.assert_allclose(table["h_over_d"], serial["h_over_d"], rtol=1e-12)
     # Two ranks reorder the force sums, so the contact dynamics take another path to
     # another nearby equilibrium (S differs by 15-25 % between such runs of sparse

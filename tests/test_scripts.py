@@ -110,8 +110,7 @@ def test_compress_archives_converts_an_archive_and_leaves_a_run_folder(tmp_path)
         ["build.json", "crossings.npz", "frames/contacts.0001.npz"]
     kept = read_crossings(archive)
     assert list(kept.columns) == ["frame", "fibre_a", "fibre_b", "s_a_over_d", "s_b_over_d",
-                                  "force_over_Efd2", "n_pairs", "max_overlap_over_d",
-                                  "load_bearing"]
+                                  "force_over_Efd2", "n_pairs", "load_bearing"]
     pd.testing.assert_frame_equal(kept, crossings[list(kept.columns)], rtol=1e-7)
     pd.testing.assert_frame_equal(read_segments(archive), table)
     pairs = read_contacts(archive, 1)
@@ -122,3 +121,16 @@ def test_compress_archives_converts_an_archive_and_leaves_a_run_folder(tmp_path)
     pd.testing.assert_frame_equal(read_segments(lean), table)
     assert module.convert(run) == [] and (run / "segments.csv.gz").is_file()
     assert module.convert(archive) == []                  # converted once
+    # Packed crossings of the layout that kept each crossing's deepest overlap are packed
+    # again without it, the manifest following; the rest of the table is unchanged.
+    from wadsim.archive import pack_table
+    (archive / "crossings.npz").write_bytes(pack_table(crossings[[
+        *kept.columns[:-1], "max_overlap_over_d", "load_bearing"]]))
+    manifest = json.loads((archive / "tables.sha256.json").read_text())
+    manifest["crossings.npz"] = file_digest(archive / "crossings.npz")
+    (archive / "tables.sha256.json").write_text(json.dumps(manifest))
+    assert module.convert(archive) == ["crossings.npz (without max_overlap_over_d)"]
+    pd.testing.assert_frame_equal(read_crossings(archive), kept)
+    assert check_manifest(archive / "tables.sha256.json") == \
+        ["build.json", "crossings.npz", "frames/contacts.0001.npz"]
+    assert module.convert(archive) == []

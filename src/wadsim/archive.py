@@ -56,13 +56,13 @@ log = logging.getLogger(__name__)
 #: The tables every archive holds: what ``wadsim report`` reads, and what identifies the run.
 ARCHIVED_TABLES = (SCENE_FILE, BUILD_FILE, FRAMES_CSV, RESULTS_CSV, THRESHOLDS_CSV)
 #: What an archive keeps of the crossings table: each crossing's fibres, contour
-#: positions, net force, bead pairs, deepest overlap and load-bearing flag, from which
-#: the segments and l_c of every network and threshold are recomputed. The crossing point
-#: and the force vector, which nothing is recomputed from, stay behind: they would more
-#: than double the file (the positions of three frames are in ``frames/atoms.xtc``).
+#: positions, net force, bead pairs and load-bearing flag, from which the segments and
+#: l_c of every network and threshold are recomputed. The crossing point, the force vector
+#: and the deepest overlap, which nothing is recomputed from, stay behind: the first two
+#: would more than double the file, the overlap alone is a quarter of it (the positions
+#: and the bead pairs' distances of three frames are in ``frames/``).
 ARCHIVED_CROSSING_COLUMNS = ("frame", "fibre_a", "fibre_b", "s_a_over_d", "s_b_over_d",
-                             "force_over_Efd2", "n_pairs", "max_overlap_over_d",
-                             "load_bearing")
+                             "force_over_Efd2", "n_pairs", "load_bearing")
 #: Files a run writes only in some scenes: a relaxed reference's resets, and the record of
 #: a reference taken from another run (which run it was).
 OPTIONAL_TABLES = (RESETS_CSV, REFERENCE_SOURCE_FILE)

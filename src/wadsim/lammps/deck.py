@@ -228,6 +228,20 @@ def end_lines() -> list[str]:
 #: Neighbour-list skin [d]: contacts form at d, so a skin of 0.3 d rebuilds the list only
 #: after a bead moved 0.15 d.
 NEIGHBOR_SKIN = 0.3
+
+#: The domain decomposition: columns through the box's full height. The box keeps the
+#: generated wad's height while the top punch moves down (the box is never changed, see
+#: :func:`wadsim.protocol.compression.atoms_dump_lines`), so LAMMPS' own grid, which cuts
+#: the longest side (z), leaves the ranks above the punch without a bead once the wad is
+#: squeezed below the cut: on 2 ranks from rho0 on, one rank held all 37,847 beads of the
+#: L_p = 25 d wad (``scripts/bench_scaling.py``). Columns keep each rank's share of the wad
+#: at every frame. A no-op on one rank.
+DECOMPOSITION = "processors * * 1"
+#: Then the columns' walls are shifted in x and y until no rank owns more than 5 % above
+#: the mean (``balance``, at every read: the wad's lateral layout barely changes as it is
+#: squeezed along z). The paper_loaded wad's 347 fibres left the busiest of 64 equal
+#: columns with 1.5x the mean. A no-op on one rank.
+BALANCE = "balance 1.05 shift xy 20 1.02"
 #: bond_style bpm/rotational with ``break no`` still checks its damage criterion and stops
 #: with an error when it exceeds 1; these critical forces/torques keep it far below that.
 _NEVER_BREAK = 1e300
@@ -273,21 +287,26 @@ def model_lines(coeffs, data_file: str | None = None, *, boundary: str = "f f f"
     """
     if (data_file is None) == (restart_file is None):
         raise ValueError("give exactly one of data_file and restart_file")
+    # A restart file keeps no grid and `clear` forgets it: given before every read.
+    decomposition = ["# Columns through the box's height: every rank keeps beads as the "
+                     "wad is squeezed.", DECOMPOSITION]
     if restart_file is not None:
-        topology = [f"read_restart {restart_file}"]
+        topology = decomposition + [f"read_restart {restart_file}"]
     elif coeffs.representation == "bpm":
-        topology = template_lines("model_bpm", boundary=boundary, data_file=data_file,
-                                  kr=coeffs.bond_kr, ks=coeffs.bond_ks, kt=coeffs.bond_kt,
-                                  kb=coeffs.bond_kb, never=_NEVER_BREAK,
-                                  gn=coeffs.bond_gn, gs=coeffs.bond_gs, gr=coeffs.bond_gr,
-                                  gt=coeffs.bond_gt)
+        topology = decomposition + template_lines(
+            "model_bpm", boundary=boundary, data_file=data_file,
+            kr=coeffs.bond_kr, ks=coeffs.bond_ks, kt=coeffs.bond_kt, kb=coeffs.bond_kb,
+            never=_NEVER_BREAK, gn=coeffs.bond_gn, gs=coeffs.bond_gs, gr=coeffs.bond_gr,
+            gt=coeffs.bond_gt)
     else:
-        topology = template_lines("model_angle", boundary=boundary, data_file=data_file)
+        topology = decomposition + template_lines("model_angle", boundary=boundary,
+                                                  data_file=data_file)
+    # balance sets the ghosts up, which bpm bonds allow only once they carry velocities.
     return topology + template_lines(
         "contacts", contact_modulus=coeffs.contact_modulus, poisson=coeffs.poisson_ratio,
         tangential=tangential_model(coeffs.friction),
         comm_cutoff=1.0 + NEIGHBOR_SKIN + 2 * coeffs.bead_spacing, skin=NEIGHBOR_SKIN,
-        timestep=coeffs.timestep)
+        timestep=coeffs.timestep) + [BALANCE]
 
 
 def integrator_lines(coeffs, group: str = "all", fix_id: str = "wadsim_integrate") -> list[str]:
