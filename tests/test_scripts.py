@@ -134,3 +134,29 @@ def test_compress_archives_converts_an_archive_and_leaves_a_run_folder(tmp_path)
     assert check_manifest(archive / "tables.sha256.json") == \
         ["build.json", "crossings.npz", "frames/contacts.0001.npz"]
     assert module.convert(archive) == []
+
+
+def test_bench_scaling_reads_lammps_histograms_and_inverts_its_model(monkeypatch):
+    """The counts come from LAMMPS' end-of-run histograms; the ghost cost c solved from a
+    2-rank efficiency gives that efficiency back through the model
+    1 / (imbalance · (1 + c · ghost_share))."""
+    import importlib.util
+
+    monkeypatch.syspath_prepend(str(Path(__file__).parent.parent / "scripts"))  # benchtools
+    spec = importlib.util.spec_from_file_location(
+        "bench_scaling", Path(__file__).parent.parent / "scripts" / "bench_scaling.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    # As LAMMPS 22 Jul 2025 prints them after a run on 2 ranks.
+    log = ("Nlocal:        18923.5 ave       19393 max       18454 min\n"
+           "Histogram: 1 0 0 0 0 0 0 0 0 1\n"
+           "Nghost:          927.5 ave         948 max         907 min\n"
+           "Histogram: 1 0 0 0 0 0 0 0 0 1\n")
+    got = module.counts(log)
+    assert got["imbalance"] == pytest.approx(19393 / 18923.5, rel=1e-12)
+    assert got["ghost_share"] == pytest.approx(927.5 / 18923.5, rel=1e-12)
+    c = module.ghost_cost(0.8, got["imbalance"], got["ghost_share"])
+    assert 1 / (got["imbalance"] * (1 + c * got["ghost_share"])) == pytest.approx(0.8, rel=1e-12)
+    # An efficiency the imbalance alone explains leaves the ghosts free.
+    assert module.ghost_cost(1 / got["imbalance"], got["imbalance"], got["ghost_share"]) == \
+        pytest.approx(0.0, abs=1e-12)
