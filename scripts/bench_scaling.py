@@ -48,6 +48,7 @@ from pathlib import Path
 import pandas as pd
 from benchtools import report
 
+from wadsim import layout
 from wadsim.lammps import deck as deckmod
 from wadsim.protocol.compression import punch_lines
 from wadsim.rundir import RunDir
@@ -70,8 +71,9 @@ def states(run: RunDir) -> list[tuple[str, Path, float, float]]:
     """(label, restart or data file, gap h/d, rho·d²) of rho0 and of the densest checkpoint;
     of a folder that was only built, the generated wad (its lateral layout is the one every
     frame keeps: the compaction squeezes z alone)."""
-    checkpoints = sorted(run.path.glob("checkpoint.[0-9][0-9][0-9][0-9].restart"))
-    reference = run.path / "reference.restart"
+    checkpoints = sorted(p for p in run.path.glob(layout.CHECKPOINT.glob)
+                         if p.name.split(".")[1].isdigit())
+    reference = run.path / layout.REFERENCE_RESTART.name
     if not reference.exists() and not checkpoints and run.data.is_file():
         record = run.record()
         return [("built", run.data, record.top_start, record.start_density)]

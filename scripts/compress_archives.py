@@ -7,9 +7,9 @@ conversion is checked by reading both back (the segments recomputed from the pac
 crossings against the old table, to float32 precision) before the old file goes; the
 manifest, where the archive has one, is rewritten to list the new files. A
 ``crossings.npz`` with columns the archive no longer keeps is packed again without them.
-Folders that are
-not archives (a run folder: it holds ``in.wad``) are left alone. An archive made before
-archives kept snapshots has no atom positions, and none can be made for it.
+Folders that are not archives (a run folder: it holds ``in.wad``) are left alone. An
+archive made before archives kept snapshots has no atom positions, and none can be made
+for it.
 
     python scripts/compress_archives.py docs
 """

@@ -204,8 +204,8 @@ def test_the_same_deck_runs_under_mpiexec_and_repeats_on_as_many_ranks(tmp_path,
     assert grids and all(math.prod(int(g) for g in grid) == 2 for grid in grids)
     # Columns at every reload: LAMMPS' own grid cuts z, the box keeps the generated height
     # and the punch squeezes the wad into its lower half, where one rank would own every
-    # bead. Split across the fibres' random lateral positions, the busier rank owns less
-    # than 1.5x the mean (2 when the other owns none).
+    # bead (2x the mean). The columns are balanced to 5 % at each read; what a frame's
+    # ramp and hold move across the cut leaves the busier rank far below 2x.
     assert all(grid[2] == "1" for grid in grids)
     owned = re.findall(r"^Nlocal:\s+([\d.]+) ave\s+([\d.]+) max", log, re.M)
     assert owned and float(owned[-1][1]) < 1.5 * float(owned[-1][0])

@@ -160,3 +160,24 @@ def test_bench_scaling_reads_lammps_histograms_and_inverts_its_model(monkeypatch
     # An efficiency the imbalance alone explains leaves the ghosts free.
     assert module.ghost_cost(1 / got["imbalance"], got["imbalance"], got["ghost_share"]) == \
         pytest.approx(0.0, abs=1e-12)
+
+
+def test_wave_hold_model_fits_the_power_of_the_scale(monkeypatch):
+    """T0 = A·L_p^alpha through per-L_p means: exact on periods made by that law, whatever
+    the scatter of the realizations around each mean."""
+    import importlib.util
+
+    import pandas as pd
+
+    monkeypatch.syspath_prepend(str(Path(__file__).parent.parent / "scripts"))  # benchtools
+    spec = importlib.util.spec_from_file_location(
+        "wave_hold_model", Path(__file__).parent.parent / "scripts" / "wave_hold_model.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    lp = [20.0, 20.0, 25.0, 25.0, 35.0]
+    scatter = [0.9, 1.1, 1.2, 0.8, 1.0]           # means 1 at every L_p
+    rows = pd.DataFrame({"persistence_length_over_d": lp,
+                         "T0_deck_over_tau": [1.3e3 * p**1.2 * f for p, f in zip(lp, scatter)]})
+    alpha, t_ref, lp_ref = module.fit_scale(rows, "T0_deck_over_tau")
+    assert alpha == pytest.approx(1.2, rel=1e-9)
+    assert lp_ref == 20.0 and t_ref == pytest.approx(1.3e3 * 20**1.2, rel=1e-12)
