@@ -176,14 +176,14 @@ def _run_one(out: Path, scene: Scene, woodpile: tuple[str, float] | None = None)
 def _estimate_s(out: Path) -> float:
     """What ``wadsim build`` estimates for the run in ``out`` (computed again from its
     build, so that a changed estimate can be checked against runs made before)."""
-    from wadsim.builder import ATOM_STEPS_PER_S, expected_steps, hold_fraction
+    from wadsim.builder import ATOM_STEPS_PER_S, expected_steps, hold_shares
     from wadsim.rundir import RunDir
 
     run_dir = RunDir(out)
     record = run_dir.record()
     rate = ATOM_STEPS_PER_S[record.coefficients.representation]
-    fraction = hold_fraction(run_dir.scene().protocol)
-    return expected_steps(record.frames, record.total_steps, fraction) * record.n_beads / rate
+    shares = hold_shares(run_dir.scene().protocol)
+    return expected_steps(record.frames, record.total_steps, shares) * record.n_beads / rate
 
 
 def _loaded(results: pd.DataFrame) -> pd.DataFrame:

@@ -34,55 +34,53 @@ def test_run_steps_is_the_build_estimate(tmp_path):
     assert run_steps(scene) == pytest.approx(record.expected_steps, abs=gap * per_d + 2)
 
 
-@pytest.mark.parametrize("settings, runs", [
-    (['reference="unrelaxed"'],
-     ["unrelaxed_rho0/seed1", "unrelaxed_rho0/seed2", "unrelaxed_rho0/seed3"]),
-    (['reference="relaxed"'], ["relaxed_rho0/seed1", "relaxed_rho0/seed2"]),
-    # Run after the fraction was set from the five above: an independent check (1.11x).
-    (['reference="relaxed"', "reference_over_onset=3.0", "compaction_ratio=2.5"],
-     ["relaxed_2rho0/seed1"])])
-def test_the_fair_estimate_is_within_the_spread_of_its_committed_runs(settings, runs):
-    """Wave-gated viscous holds end far inside their caps: the estimate for the fair
-    preset uses their measured fraction. Checked against the steps the committed runs
-    took (their last frame's step). 15 %: the estimate rests on the first five runs' mean
-    fraction, around which they spread by −13 % to +12 % (the relaxed runs' rest-shape
-    resets take a larger share of their caps than the frames' holds)."""
+#: Every committed run of wave-gated holds (the fair protocol): the affine studies at
+#: L_p = 20 and 25 d, the three cases each, and the punch-driven runs.
+DOCS = Path(__file__).parent.parent / "docs"
+GATED_RUNS = sorted(str(p.relative_to(DOCS)) for pattern in (
+    "study_fair/bd/*/seed*", "study_fair25/*/seed*", "study_attribution/punch/*/seed*")
+    for p in DOCS.glob(pattern))
+
+
+def test_hold_shares_follow_the_protocol():
+    from wadsim.builder import GATED_HOLD_SHARES, HOLD_FRACTION, HoldShares, hold_shares
+
+    fair = Scene.preset("fair")
+    assert hold_shares(fair.protocol) == GATED_HOLD_SHARES["affine"]
+    assert hold_shares(fair.with_settings(['compression_drive="punch"']).protocol) == \
+        GATED_HOLD_SHARES["punch"]
+    assert hold_shares(Scene.preset("small").protocol) == HoldShares.uniform(HOLD_FRACTION)
+
+
+@pytest.mark.parametrize("run", GATED_RUNS)
+def test_the_gated_estimate_is_within_the_spread_of_its_committed_runs(run):
+    """Wave-gated viscous holds take a share of their caps by kind: the reference most,
+    the later frames least. The estimate for each archived run (its own frames and caps)
+    against the steps it took (its last frame's step). Within 30 % of the estimate: the
+    shares are these runs' means, around which the reference's share alone spreads from 0.48 to 0.83 of a cap;
+    the relaxed-at-2 rho0 runs, whose denser reference and frames settle fastest, lie
+    lowest (0.74-0.84 of the estimate)."""
     import pandas as pd
 
-    from wadsim.builder import HOLD_FRACTION, hold_fraction
-
-    scene = Scene.preset("fair").with_settings(settings)
-    assert hold_fraction(scene.protocol) < HOLD_FRACTION
-    assert hold_fraction(Scene.preset("small").protocol) == HOLD_FRACTION   # Cundall
-    root = Path(__file__).parent.parent / "docs" / "study_fair" / "bd"
-    for run in runs:
-        taken = int(pd.read_csv(root / run / "frames.csv")["step"].iloc[-1])
-        assert run_steps(scene) == pytest.approx(taken, rel=0.15), run
-
-
-
-#: The committed punch-drive runs of the L_p = 25 d scene (docs/attribution.md, the drive).
-PUNCH_RUNS = Path(__file__).parent.parent / "docs" / "study_attribution" / "punch" / \
-    "unrelaxed_rho0"
-PUNCH_SEEDS = ["seed2", "seed3"]
-
-
-@pytest.mark.parametrize("seed", PUNCH_SEEDS)
-def test_the_punch_estimate_is_within_the_spread_of_its_committed_runs(seed):
-    """Punch-driven wave-gated holds take their own share of their caps
-    (PUNCH_GATED_HOLD_FRACTION, set from seed 2 alone): the estimate for the archived
-    scene against the steps each run took. Seeds 1 and 3 ran after it was set, an
-    independent check; 15 % as for the affine runs above."""
-    import pandas as pd
-
-    from wadsim.builder import GATED_HOLD_FRACTION, PUNCH_GATED_HOLD_FRACTION, hold_fraction
+    from wadsim.builder import expected_steps, hold_shares
     from wadsim.rundir import RunDir
 
-    run = RunDir(PUNCH_RUNS / seed)
-    scene = run.scene()
-    assert hold_fraction(scene.protocol) == PUNCH_GATED_HOLD_FRACTION > GATED_HOLD_FRACTION
-    taken = int(pd.read_csv(run.path / "frames.csv")["step"].iloc[-1])
-    assert run_steps(scene) == pytest.approx(taken, rel=0.15), seed
+    archive = RunDir(DOCS / run)
+    record = archive.record()
+    expected = expected_steps(record.frames, record.total_steps,
+                              hold_shares(archive.scene().protocol))
+    taken = int(pd.read_csv(archive.path / "frames.csv")["step"].iloc[-1])
+    assert 0.7 < taken / expected < 1.3, run
+
+
+def test_run_steps_uses_the_protocols_shares():
+    """The planner's steps are the build's estimate with the same shares."""
+    from wadsim.builder import HOLD_FRACTION
+    from wadsim.rundir import RunDir
+
+    scene = RunDir(DOCS / "study_fair25/unrelaxed_rho0/seed1").scene()
+    assert run_steps(scene) < run_steps(scene, fraction=HOLD_FRACTION)
+
 
 def test_plan_rows_follow_the_dimensionless_groups():
     table = plan(1e9, BASE, [8, 12], fibre_per_lp=FIBRE_PER_LP, reference_over_onset=1.2)

@@ -45,18 +45,35 @@ ATOM_STEPS_PER_S = {"bpm": 3.0e6, "angle": 7.5e6}
 #: Fraction of the hold steps a run takes on average (holds end once the frame settles):
 #: 0.41-0.78 over the smoke preset and the nine runs of the README's reduced study.
 HOLD_FRACTION = 0.6
-#: The same for viscous holds gated at the slowest wave period (``relaxation =
-#: "viscous"``, ``stall_wave_periods`` > 0): 0.18-0.20 (unrelaxed, three seeds) and
-#: 0.24-0.25 (relaxed, two seeds, whose rest-shape resets stall at about a third of their
-#: caps) on the fair preset's runs (docs/study_fair/bd). Their caps (``relax_time``)
-#: must exceed the wave period at ρ0, which shortens as the wad stiffens, so the denser
-#: frames settle far inside them.
-GATED_HOLD_FRACTION = 0.21
-#: The same where the compression frames move the punches (``compression_drive =
-#: "punch"``), whose holds come to rest over the wad's slowest wave from one face: 0.264
-#: over the whole L_p = 25 d punch run of seed 2 (354,400 of its steps, 37,771 of them
-#: ramps, against a cap of 1,237,771; docs/benchmarks.md), its compaction affine.
-PUNCH_GATED_HOLD_FRACTION = 0.26
+
+
+@dataclass(frozen=True)
+class HoldShares:
+    """The share of its cap each kind of hold is expected to take: the reference's (the
+    first hold at ρ0), the later frames' and the rest (compaction frames' holds, a relaxed
+    reference's rest-shape resets, protocol checks)."""
+
+    reference: float
+    later: float
+    other: float
+
+    @classmethod
+    def uniform(cls, fraction: float) -> "HoldShares":
+        return cls(fraction, fraction, fraction)
+
+
+#: Wave-gated viscous holds (``relaxation = "viscous"``, ``stall_wave_periods`` > 0), as the
+#: committed fair runs took them (docs/study_fair/bd, docs/study_fair25,
+#: docs/study_attribution/punch; 21 runs): the reference, held over the wad's slowest wave
+#: where that wave is longest, 0.48-0.83 of its cap (mean 0.65 over the nine wads and
+#: references); a later frame after an affine squeeze 0.076-0.151 (mean 0.12), after a
+#: punch's 0.21-0.23 (0.22: a punch moves the wad from one face, which then comes to rest
+#: over the slowest wave); the resets of a relaxed reference 0.26-0.40 (0.34; compaction
+#: frames' holds, which no committed fair run has, are given that share too). One share for
+#: all holds, as before, held for 12-frame runs only, where the later frames outnumber the
+#: reference: a run of few frames took twice its estimate.
+GATED_HOLD_SHARES = {"affine": HoldShares(0.65, 0.12, 0.34),
+                     "punch": HoldShares(0.65, 0.22, 0.34)}
 #: LAMMPS memory per bead (bpm/sphere, neighbour lists, wall-contact arrays), measured by
 #: scripts/bench_throughput.py: 284 MiB at 50k beads, 1096 MiB at 200k (one rank).
 BYTES_PER_BEAD = 5700
@@ -65,24 +82,28 @@ BYTES_PER_BEAD = 5700
 ENERGY_ALLOWANCE_OVERLAP = 1e-3
 
 
-def hold_fraction(protocol) -> float:
-    """Fraction of its hold steps a run of ``protocol`` is expected to take: measured
-    separately for wave-gated viscous holds after an affine squeeze
-    (:data:`GATED_HOLD_FRACTION`) and after a punch's (:data:`PUNCH_GATED_HOLD_FRACTION`),
-    and for the others (:data:`HOLD_FRACTION`)."""
+def hold_shares(protocol) -> HoldShares:
+    """The shares of their caps a run of ``protocol``'s holds are expected to take: by kind
+    of hold and drive for wave-gated viscous holds (:data:`GATED_HOLD_SHARES`), one share
+    for the others (:data:`HOLD_FRACTION`)."""
     gated = protocol.relaxation == "viscous" and protocol.stall_wave_periods > 0
     if not gated:
-        return HOLD_FRACTION
-    return PUNCH_GATED_HOLD_FRACTION if protocol.compression_drive == "punch" \
-        else GATED_HOLD_FRACTION
+        return HoldShares.uniform(HOLD_FRACTION)
+    return GATED_HOLD_SHARES[protocol.compression_drive]
 
 
 def expected_steps(frames: list[Frame] | tuple[Frame, ...], total_steps: int,
-                   fraction: float = HOLD_FRACTION) -> int:
-    """Steps a run is expected to take: every ramp, and ``fraction`` of the hold steps
-    (``total_steps`` minus the ramps: frame holds and relaxation holds)."""
+                   shares: HoldShares | float = HOLD_FRACTION) -> int:
+    """Steps a run is expected to take: every ramp, and each hold's share of its steps
+    (``shares``, or one fraction for every hold): the reference's, the later frames' and,
+    for the rest of ``total_steps`` (the relaxation holds), ``shares.other``."""
+    if not isinstance(shares, HoldShares):
+        shares = HoldShares.uniform(float(shares))
     ramps = sum(f.ramp_steps for f in frames)
-    return int(round(ramps + fraction * (total_steps - ramps)))
+    by_kind = {"reference": shares.reference, "compaction": shares.other}
+    frame_holds = sum(f.hold_steps for f in frames)
+    expected = ramps + sum(by_kind.get(f.stage, shares.later) * f.hold_steps for f in frames)
+    return int(round(expected + shares.other * (total_steps - ramps - frame_holds)))
 
 
 def initial_energy(wad: Wad, coeffs: Coefficients) -> float:
@@ -198,7 +219,7 @@ def build(scene: Scene, out: str | os.PathLike, wad: Wad | None = None, *,
     reference = next(f.index for f in frames if f.stage == "reference")
     reference_deck = deck_through_frame(deck.text(), reference)
     rate = ATOM_STEPS_PER_S[coeffs.representation]
-    expected = expected_steps(frames, deck.total_steps, hold_fraction(scene.protocol))
+    expected = expected_steps(frames, deck.total_steps, hold_shares(scene.protocol))
     record = BuildRecord(
         n_fibres=wad.n_fibres, n_beads=wad.n_beads, side=side, top_start=top_start,
         total_length=total_length, reference_density=g.reference_density,

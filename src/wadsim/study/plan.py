@@ -22,7 +22,7 @@ from dataclasses import replace
 
 import pandas as pd
 
-from ..builder import ATOM_STEPS_PER_S, BYTES_PER_BEAD, expected_steps, hold_fraction
+from ..builder import ATOM_STEPS_PER_S, BYTES_PER_BEAD, expected_steps, hold_shares
 from ..errors import InputError
 from ..fibres.generate import generate_wad
 from ..fibres.parameters import GenerationParameters
@@ -65,7 +65,7 @@ def mean_fibre_length(persistence_length: float, bead_spacing: float, seed: int 
 
 def run_steps(scene: Scene, fraction: float | None = None) -> int:
     """Steps ``scene``'s run is expected to take (every ramp, ``fraction`` of every hold,
-    by default the protocol's :func:`wadsim.builder.hold_fraction`;
+    by default the protocol's shares by kind of hold, :func:`wadsim.builder.hold_shares`;
     :func:`wadsim.builder.expected_steps`), from its schedule and deck alone: the
     generated wad is as high as its generation density makes it."""
     if not scene.resolved:
@@ -80,7 +80,7 @@ def run_steps(scene: Scene, fraction: float | None = None) -> int:
     deck = compression_deck(scene.protocol, coeffs, g.box_side, top, g.total_length, frames,
                             energy_floor=0.0)
     return expected_steps(frames, deck.total_steps,
-                          hold_fraction(scene.protocol) if fraction is None else fraction)
+                          hold_shares(scene.protocol) if fraction is None else fraction)
 
 
 #: The paper's study: (reference, ρ0 as a multiple of the base ρ0) of each case.
