@@ -24,6 +24,20 @@ def _options(path: Path) -> list[tuple[str, ...]]:
                   and isinstance(a.value, str)) for call in calls]
 
 
+def _script(name: str, monkeypatch=None):
+    """The script ``scripts/NAME.py`` as a module (with ``scripts/`` on the path where it
+    imports benchtools)."""
+    import importlib.util
+
+    if monkeypatch is not None:
+        monkeypatch.syspath_prepend(str(Path(__file__).parent.parent / "scripts"))
+    spec = importlib.util.spec_from_file_location(
+        name, Path(__file__).parent.parent / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)
 def test_a_script_writes_where_o_output_says(path):
     options = _options(path)
@@ -49,7 +63,6 @@ def test_compress_archives_converts_an_archive_and_leaves_a_run_folder(tmp_path)
     again (checked against the analysis' own segments() with the fibres' ends), and an
     archive without crossings keeps its segments, packed. A run folder is left alone."""
     import gzip
-    import importlib.util
     import json
 
     import numpy as np
@@ -59,10 +72,7 @@ def test_compress_archives_converts_an_archive_and_leaves_a_run_folder(tmp_path)
     from wadsim.archive import read_contacts, read_crossings, read_segments
     from wadsim.fileio import check_manifest, file_digest
 
-    spec = importlib.util.spec_from_file_location(
-        "compress_archives", Path(__file__).parent.parent / "scripts" / "compress_archives.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _script("compress_archives")
     # Two frames of crossings among four fibres of 10 d; fibre 1 is crossed three times.
     crossings = pd.DataFrame({
         "frame": [0, 0, 0, 1, 1], "fibre_a": [0, 1, 1, 0, 1], "fibre_b": [1, 2, 3, 1, 2],
@@ -140,13 +150,7 @@ def test_bench_scaling_reads_lammps_histograms_and_inverts_its_model(monkeypatch
     """The counts come from LAMMPS' end-of-run histograms; the ghost cost c solved from a
     2-rank efficiency gives that efficiency back through the model
     1 / (imbalance · (1 + c · ghost_share))."""
-    import importlib.util
-
-    monkeypatch.syspath_prepend(str(Path(__file__).parent.parent / "scripts"))  # benchtools
-    spec = importlib.util.spec_from_file_location(
-        "bench_scaling", Path(__file__).parent.parent / "scripts" / "bench_scaling.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _script("bench_scaling", monkeypatch)
     # As LAMMPS 22 Jul 2025 prints them after a run on 2 ranks.
     log = ("Nlocal:        18923.5 ave       19393 max       18454 min\n"
            "Histogram: 1 0 0 0 0 0 0 0 0 1\n"
@@ -165,15 +169,9 @@ def test_bench_scaling_reads_lammps_histograms_and_inverts_its_model(monkeypatch
 def test_wave_hold_model_fits_the_power_of_the_scale(monkeypatch):
     """T0 = A·L_p^alpha through per-L_p means: exact on periods made by that law, whatever
     the scatter of the realizations around each mean."""
-    import importlib.util
-
     import pandas as pd
 
-    monkeypatch.syspath_prepend(str(Path(__file__).parent.parent / "scripts"))  # benchtools
-    spec = importlib.util.spec_from_file_location(
-        "wave_hold_model", Path(__file__).parent.parent / "scripts" / "wave_hold_model.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _script("wave_hold_model", monkeypatch)
     lp = [20.0, 20.0, 25.0, 25.0, 35.0]
     scatter = [0.9, 1.1, 1.2, 0.8, 1.0]           # means 1 at every L_p
     rows = pd.DataFrame({"persistence_length_over_d": lp,
