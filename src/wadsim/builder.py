@@ -64,7 +64,7 @@ class HoldShares:
 
 #: Wave-gated viscous holds (``relaxation = "viscous"``, ``stall_wave_periods`` > 0), as the
 #: committed fair runs took them (docs/study_fair/bd, docs/study_fair25,
-#: docs/study_attribution/punch; 21 runs): the reference, held over the wad's slowest wave
+#: docs/study_attribution/punch; 19 runs): the reference, held over the wad's slowest wave
 #: where that wave is longest, 0.48-0.83 of its cap (mean 0.65 over the nine wads and
 #: references); a later frame after an affine squeeze 0.076-0.151 (mean 0.12), after a
 #: punch's 0.21-0.23 (0.22: a punch moves the wad from one face, which then comes to rest
