@@ -38,22 +38,19 @@ efficiency under balanced columns (or given, ``--ghost-cost``, for a wad not tim
 from __future__ import annotations
 
 import argparse
-import os
 import re
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import pandas as pd
-from benchtools import report
+from benchtools import LOOP, report, run_bench_deck
 
 from wadsim import layout
 from wadsim.lammps import deck as deckmod
 from wadsim.protocol.compression import punch_lines
 from wadsim.rundir import RunDir
 
-BIN = Path(sys.executable).parent
 GRIDS = ("lammps", "columns", "balanced")
 #: A hold's damping: the fix costs the same whatever its fraction.
 CUNDALL_FRACTION = 0.5
@@ -64,7 +61,6 @@ COUNT_COLUMNS = ["state", "rho_d2", "gap_over_d", "grid", "ranks", "owned_mean",
 
 _HISTOGRAM = re.compile(r"^(Nlocal|Nghost):\s+([\d.eE+-]+) ave\s+([\d.eE+-]+) max\s+"
                         r"([\d.eE+-]+) min", re.M)
-_LOOP = re.compile(r"Loop time of ([\d.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")
 
 
 def states(run: RunDir) -> list[tuple[str, Path, float, float]]:
@@ -107,21 +103,6 @@ def hold_deck(record, state: str, gap: float, grid: str, steps: int | None) -> s
     return "\n".join(lines) + "\n"
 
 
-def _lammps(folder: Path, text: str, ranks: int, seconds: float | None = None) -> str:
-    deck = folder / "in.bench"
-    timer = f"timer timeout {seconds} every 10\n" if seconds else ""
-    deck.write_text(timer + text)
-    cmd = [str(BIN / "mpiexec"), "-n", str(ranks)] if ranks > 1 else []
-    cmd += [str(BIN / "lmp"), "-in", deck.name, "-log", "bench.log", "-screen", "none"]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, env=env)
-    log = (folder / "bench.log").read_text()
-    if proc.returncode:
-        errors = [ln for ln in log.splitlines() if "ERROR" in ln] or [proc.stderr[-500:]]
-        sys.exit(f"benchmark deck failed ({ranks} ranks): {errors[0]}")
-    return log
-
-
 def counts(log: str) -> dict:
     """Mean and largest owned beads and mean ghosts per rank, from the end-of-run histograms."""
     found = {name: (float(ave), float(high)) for name, ave, high, _ in _HISTOGRAM.findall(log)}
@@ -132,7 +113,7 @@ def counts(log: str) -> dict:
 
 
 def throughput(log: str) -> float:
-    loop = _LOOP.search(log)
+    loop = LOOP.search(log)
     return int(loop[4]) * int(loop[3]) / float(loop[1])
 
 
@@ -180,14 +161,15 @@ def main() -> None:
             (folder / source.name).symlink_to(source.resolve())
             for grid in args.grids:
                 for ranks in args.count_ranks:
-                    log = _lammps(folder, hold_deck(record, source.name, gap, grid, None), ranks)
+                    deck = hold_deck(record, source.name, gap, grid, None)
+                    log = run_bench_deck(folder, deck, ranks)
                     rows.append({"state": label, "rho_d2": rho, "gap_over_d": gap, "grid": grid,
                                  "ranks": ranks, **counts(log)})
                 for ranks in args.time_ranks:
                     if ranks == 1 and grid != args.grids[0]:
                         continue                      # one rank has no grid
-                    log = _lammps(folder, hold_deck(record, source.name, gap, grid, 10**7),
-                                  ranks, args.seconds)
+                    deck = hold_deck(record, source.name, gap, grid, 10**7)
+                    log = run_bench_deck(folder, deck, ranks, args.seconds)
                     row = {"state": label, "rho_d2": rho, "gap_over_d": gap, "grid": grid,
                            "ranks": ranks, "atom_steps_per_s": throughput(log), **counts(log)}
                     rows.append(row)

@@ -30,19 +30,16 @@ from __future__ import annotations
 
 import argparse
 import re
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from benchtools import report
+from benchtools import LOOP, report, run_bench_deck
 
 from wadsim.builder import build
 from wadsim.scene import Scene
 
-BIN = Path(sys.executable).parent
 
 BARE = """units lj
 atom_style bpm/sphere
@@ -100,24 +97,14 @@ def ablated(deck_lines: list[str], level: int) -> list[str]:
     return lines
 
 
-_LOOP = re.compile(r"Loop time of ([\d.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")
 _SECTION = re.compile(r"^(Pair|Bond|Neigh|Comm|Output|Modify|Other)\s*\|.*\|\s*([\d.]+)\s*$",
                       re.M)
 _MEMORY = re.compile(r"Per MPI rank memory allocation \(min/avg/max\) = [\d.]+ \| ([\d.]+) \|")
 
 
 def _measure(folder: Path, deck_text: str, seconds: float, ranks: int) -> dict:
-    deck = folder / "in.bench"
-    deck.write_text(f"timer timeout {seconds} every 10\n" + deck_text)
-    lmp = [str(BIN / "lmp")]
-    cmd = ([str(BIN / "mpiexec"), "-n", str(ranks)] if ranks > 1 else []) + lmp + \
-        ["-in", deck.name, "-log", "bench.log", "-screen", "none"]
-    proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
-    log = (folder / "bench.log").read_text()
-    if proc.returncode:
-        errors = [ln for ln in log.splitlines() if "ERROR" in ln] or [proc.stderr[-500:]]
-        sys.exit(f"benchmark deck failed ({ranks} ranks): {errors[0]}")
-    loop = _LOOP.search(log)            # the first run: the first frame's punch ramp
+    log = run_bench_deck(folder, deck_text, ranks, seconds)
+    loop = LOOP.search(log)             # the first run: the first frame's punch ramp
     wall, _, steps, atoms = float(loop[1]), int(loop[2]), int(loop[3]), int(loop[4])
     after = log[loop.end():]
     split = {f"{name.lower()}_pct": float(pct) for name, pct in _SECTION.findall(after)[:7]}
