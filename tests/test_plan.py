@@ -50,6 +50,9 @@ def test_hold_shares_follow_the_protocol():
     assert hold_shares(fair.with_settings(['compression_drive="punch"']).protocol) == \
         GATED_HOLD_SHARES["punch"]
     assert hold_shares(Scene.preset("small").protocol) == HoldShares.uniform(HOLD_FRACTION)
+    # A minimum hold no committed run has measured: the plan takes every cap whole.
+    assert hold_shares(fair.with_settings(["settle_wave_periods=2"]).protocol) == \
+        HoldShares.uniform(1.0)
 
 
 @pytest.mark.parametrize("run", GATED_RUNS)

@@ -274,6 +274,63 @@ def test_the_wave_gate_is_written_only_where_the_scene_asks_for_it(tmp_path):
     assert len(gated) == scene.protocol.n_frames
 
 
+def test_the_settle_gate_joins_the_tolerances_only_from_rho0_on(tmp_path):
+    """``settle_wave_periods`` adds "held that many wave periods" to the settled test of
+    every hold from rho0 on (so the row's ``settled`` says both), and to no other; it
+    brings the wave period with it where the stall gate is off."""
+    lines = _deck(tmp_path, "settle_wave_periods=2.5", "stall_wave_periods=0.0",
+                  'reference="relaxed"')
+    assert any(ln.startswith("variable wadsim_wave_period ") for ln in lines)
+    tests = [ln for ln in lines if ln.startswith("variable settled equal ")]
+    gate = "&& ((step-v_wadsim_hold_start)*dt >= 2.5*v_wadsim_wave_period)"
+    gated = [ln for ln in tests if gate in ln]
+    scene = TINY.with_settings(['reference="relaxed"'])
+    assert len(tests) == (scene.protocol.n_compaction_frames + scene.protocol.n_frames
+                          + scene.protocol.relax_iterations)
+    assert len(gated) == scene.protocol.n_frames
+    assert all(ln.endswith(gate + '"') for ln in gated)
+    # No gate asked: the deck is the one it was (the committed runs' decks stay valid).
+    plain = _deck(tmp_path / "plain")
+    assert not any("wadsim_wave_period" in ln for ln in plain)
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_from_rho0_on_a_frame_settles_only_after_its_wave_periods(tmp_path):
+    """Held to the tolerances alone (no stall), the tiny wad's densest frame settles at its
+    first passage, 1.3 periods of the deck's estimate T = 2h·√(ρ·μ/(2·S_top)) into its
+    hold; with ``settle_wave_periods`` = 2 it holds on to 2 periods, recomputed here from
+    its row, and still settles, and no frame from rho0 on settles sooner."""
+    k = 2.0
+    scene = TINY.with_settings(["stall_fraction=1.0", "relax_steps=20000"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PhysicsWarning)
+        plain = wadsim.run(tmp_path / "plain", scene, quiet=True, analyse=False)
+        gated = wadsim.run(tmp_path / "gated",
+                           scene.with_settings([f"settle_wave_periods={k}"]),
+                           quiet=True, analyse=False)
+    dt = RunDir(tmp_path / "gated").record().timestep
+
+    def periods_held(table):
+        loaded = table[table["stage"] != "compaction"]
+        estimate = 2 * loaded["h_over_d"] * np.sqrt(loaded["rho_d2"] * math.pi / 4
+                                                    / (2 * loaded["S_top_over_Ef"].abs()))
+        return loaded, loaded["hold_steps"] * dt / estimate
+
+    loaded_plain, held_plain = periods_held(plain)
+    loaded, held = periods_held(gated)
+    assert loaded_plain["settled"].iloc[-1] and held_plain.iloc[-1] < k, \
+        "premise: the densest frame settles within k periods when not gated"
+    assert loaded["settled"].iloc[-1]
+    assert loaded["hold_steps"].iloc[-1] > loaded_plain["hold_steps"].iloc[-1]
+    settled = loaded["settled"].astype(bool)
+    # The gate is tested at the step the row records, so the bound is exact up to rounding.
+    assert np.all(held[settled] >= k * (1 - 1e-9))
+    # The compaction hold is not gated.
+    np.testing.assert_array_equal(plain[plain["stage"] == "compaction"]["hold_steps"],
+                                  gated[gated["stage"] == "compaction"]["hold_steps"])
+
+
 @pytest.mark.lammps
 @pytest.mark.slow
 def test_from_rho0_on_a_hold_stalls_only_after_its_wave_periods(tmp_path):

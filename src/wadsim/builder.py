@@ -84,8 +84,14 @@ ENERGY_ALLOWANCE_OVERLAP = 1e-3
 
 def hold_shares(protocol) -> HoldShares:
     """The shares of their caps a run of ``protocol``'s holds are expected to take: by kind
-    of hold and drive for wave-gated viscous holds (:data:`GATED_HOLD_SHARES`), one share
-    for the others (:data:`HOLD_FRACTION`)."""
+    of hold and drive for wave-gated viscous holds (:data:`GATED_HOLD_SHARES`), the whole
+    cap for holds with a minimum length (``settle_wave_periods``), one share for the
+    others (:data:`HOLD_FRACTION`)."""
+    if protocol.settle_wave_periods > 0:
+        # Holds that may not settle before so many wave periods: no run of this kind is
+        # measured yet, and the cap must exceed those periods at ρ0 for a frame to settle
+        # at all, so a plan takes the cap until one is.
+        return HoldShares.uniform(1.0)
     gated = protocol.relaxation == "viscous" and protocol.stall_wave_periods > 0
     if not gated:
         return HoldShares.uniform(HOLD_FRACTION)

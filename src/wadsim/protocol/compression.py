@@ -188,8 +188,8 @@ def viscous_damping_time(protocol: ProtocolParameters, coeffs, side: float) -> f
 
 
 def relaxation_lines(protocol: ProtocolParameters, coeffs, side: float) -> list[str]:
-    """The force residual (:func:`residual_lines`; with ``stall_wave_periods`` the wave
-    period its gate needs, :func:`wave_period_lines`), then the damping of the scene's
+    """The force residual (:func:`residual_lines`; with ``stall_wave_periods`` or
+    ``settle_wave_periods`` the wave period their gates need, :func:`wave_period_lines`), then the damping of the scene's
     ``relaxation``; both after the wall fixes, so that wall forces count and are damped.
 
     ``cundall``: Cundall damping removes a fraction γ of each force component that
@@ -203,7 +203,7 @@ def relaxation_lines(protocol: ProtocolParameters, coeffs, side: float) -> list[
     """
     p = protocol
     lines = residual_lines()
-    if p.stall_wave_periods > 0:
+    if p.stall_wave_periods > 0 or p.settle_wave_periods > 0:
         lines += wave_period_lines(coeffs.mass_per_length)
     if p.relaxation == "viscous":
         tau_t = viscous_damping_time(p, coeffs, side)
@@ -338,7 +338,9 @@ def settle_lines(label: str, steps: int, protocol: ProtocolParameters,
       the lateral walls' friction share included: S_top = S_bottom + S_walls), kinetic
       energy ≤ ``ke_tolerance`` × F·h (punch force times gap, which exceeds the stored energy
       ∫F dh by a factor of order n − 1 for S ∼ ρ^n) and the force residual ≤
-      ``residual_tolerance`` (checked every 100 steps by ``fix halt``);
+      ``residual_tolerance`` (checked every 100 steps by ``fix halt``) and, with
+      ``wave_gate`` and ``settle_wave_periods``, the hold has lasted that many wave
+      periods (so ``v_settled``, which the frame's row records, says both);
     - stalled, when ``stall_fraction`` < 1 and the best residual of the checks made every
       ``stall_fraction·steps/STALL_CHECKS`` steps has not fallen by :data:`STALL_FACTOR`
       in :data:`STALL_CHECKS` checks and, with ``wave_gate``, the hold has lasted
@@ -353,6 +355,10 @@ def settle_lines(label: str, steps: int, protocol: ProtocolParameters,
     hold_min = min(MIN_HOLD_STEPS, steps)
     codes = HOLD_ENDS
     imbalance = "v_s_top - v_s_bottom - v_s_walls" if walls else "v_s_top - v_s_bottom"
+    held_long_enough = ""
+    if wave_gate and p.settle_wave_periods > 0:
+        held_long_enough = (f" && ((step-v_wadsim_hold_start)*dt >= "
+                            f"{p.settle_wave_periods:.17g}*v_wadsim_wave_period)")
     lines = [
         "variable wadsim_hold_start equal $(step)",
         f"variable wadsim_hold_last equal $(step+{steps})",
@@ -360,7 +366,7 @@ def settle_lines(label: str, steps: int, protocol: ProtocolParameters,
         "variable settled equal "
         f'"(abs({imbalance}) <= {p.force_tolerance:.17g}*abs(v_s_top) + 1e-12) && '
         f'(ke <= {p.ke_tolerance:.17g}*abs(c_wadsim_top_fz)*v_gap) && '
-        f'(v_wadsim_residual <= {p.residual_tolerance:.17g})"',
+        f'(v_wadsim_residual <= {p.residual_tolerance:.17g}){held_long_enough}"',
         "fix wadsim_settle all halt 100 v_settled > 0 error continue message no",
     ]
     done = f"{label}_done"

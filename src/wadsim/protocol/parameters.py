@@ -101,6 +101,14 @@ class ProtocolParameters:
         0.1-0.4 T left punch forces 20-36 % apart (docs/relaxation.md). 0 (the default)
         lets the residual alone decide; the holds before ρ0, which bear no load, and the
         rest-shape resets are never gated.
+    settle_wave_periods : float
+        From ρ0 on, a hold may end as settled only once it has lasted this many of the
+        same wave periods, holding on past its first passage of the tolerances; one that
+        reaches its cap sooner ends unsettled, so the cap (``relax_time``) must exceed
+        this many periods at ρ0, where the period is longest. Without it (0, the
+        default) a frame ends at the first check that passes every tolerance, which in a
+        wad still drifting over its slowest wave is a first passage; a run with it
+        against one without measures what that costs in S and l_c (docs/relaxation.md).
     relaxation : str
         How holds remove kinetic energy: ``"cundall"`` or ``"viscous"``. Cundall damping
         (``damping``) removes a fraction of each force component; ``viscous`` drags every
@@ -196,6 +204,7 @@ class ProtocolParameters:
     residual_tolerance: float = 0.05
     stall_fraction: float = 0.25
     stall_wave_periods: float = 0.0
+    settle_wave_periods: float = 0.0
     relaxation: str = "cundall"
     ramp_relaxation: str | None = None
     damping: float = 0.5
@@ -229,6 +238,7 @@ class ProtocolParameters:
         "residual_tolerance": Range(0.0, 1e3, lo_open=True),
         "stall_fraction": Range(0.0, 1.0, lo_open=True),
         "stall_wave_periods": Range(0.0, 100.0),
+        "settle_wave_periods": Range(0.0, 100.0),
         "damping": Range(0.0, 0.99),
         "viscous_time": Range(1.0, 1e9, unit=" time units"),
         "rotation_damping_time": Range(0.1, 1e6, unit=" time units"),
