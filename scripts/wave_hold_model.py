@@ -74,6 +74,8 @@ def fit_scale(rows: pd.DataFrame, column: str) -> tuple[float, float, float]:
     """(alpha, T0 at the smallest L_p, that L_p) of T0 ∝ L_p^alpha through the per-L_p
     means of ``column`` (one of the two estimates of T0)."""
     means = rows.groupby("persistence_length_over_d")[column].mean().dropna()
+    if means.empty:     # the neighbour estimate of runs recorded at their reference only
+        return float("nan"), float("nan"), float("nan")
     if len(means) < 2:
         return float("nan"), float(means.iloc[0]), float(means.index[0])
     alpha, _ = np.polyfit(np.log(means.index.to_numpy(float)), np.log(means.to_numpy()), 1)

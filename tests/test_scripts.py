@@ -4,6 +4,7 @@ go (``--out`` is kept as an alias), and ``--help`` says what a script does."""
 from __future__ import annotations
 
 import ast
+import math
 from pathlib import Path
 
 import pytest
@@ -179,3 +180,6 @@ def test_wave_hold_model_fits_the_power_of_the_scale(monkeypatch):
     alpha, t_ref, lp_ref = module.fit_scale(rows, "T0_deck_over_tau")
     assert alpha == pytest.approx(1.2, rel=1e-9)
     assert lp_ref == 20.0 and t_ref == pytest.approx(1.3e3 * 20**1.2, rel=1e-12)
+    # Runs recorded at their reference only have no neighbour estimate: no fit, not a crash.
+    rows["T0_neighbour_over_tau"] = float("nan")
+    assert all(math.isnan(x) for x in module.fit_scale(rows, "T0_neighbour_over_tau"))
