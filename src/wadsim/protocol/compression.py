@@ -189,8 +189,9 @@ def viscous_damping_time(protocol: ProtocolParameters, coeffs, side: float) -> f
 
 def relaxation_lines(protocol: ProtocolParameters, coeffs, side: float) -> list[str]:
     """The force residual (:func:`residual_lines`; with ``stall_wave_periods`` or
-    ``settle_wave_periods`` the wave period their gates need, :func:`wave_period_lines`), then the damping of the scene's
-    ``relaxation``; both after the wall fixes, so that wall forces count and are damped.
+    ``settle_wave_periods`` the wave period their gates need, :func:`wave_period_lines`),
+    then the damping of the scene's ``relaxation``; both after the wall fixes, so that wall
+    forces count and are damped.
 
     ``cundall``: Cundall damping removes a fraction γ of each force component that
     accelerates a bead, so it vanishes at equilibrium and adds no drag to the punch
