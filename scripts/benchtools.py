@@ -3,6 +3,7 @@ run a benchmark deck under LAMMPS on one rank or several."""
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -35,7 +36,9 @@ def run_bench_deck(folder: Path, deck_text: str, ranks: int,
     deck.write_text(timer + deck_text)
     cmd = [str(BIN / "mpiexec"), "-n", str(ranks)] if ranks > 1 else []
     cmd += [str(BIN / "lmp"), "-in", deck.name, "-log", "bench.log", "-screen", "none"]
-    proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
+    # One thread a rank: a user's OMP_NUM_THREADS would otherwise multiply the timed ranks.
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, env=env)
     log = (folder / "bench.log").read_text()
     if proc.returncode:
         errors = [ln for ln in log.splitlines() if "ERROR" in ln] or [proc.stderr[-500:]]
@@ -44,8 +47,6 @@ def run_bench_deck(folder: Path, deck_text: str, ranks: int,
 
 
 if __name__ == "__main__":
-    import sys
-
     print(__doc__.strip())
     print("A module the benchmark scripts import (report); it has nothing to "
           "run. The benchmarks are scripts/bench_*.py: `python scripts/bench_NAME.py "
