@@ -274,6 +274,15 @@ def test_the_wave_gate_is_written_only_where_the_scene_asks_for_it(tmp_path):
     assert len(gated) == scene.protocol.n_frames
 
 
+def _periods_held(table: pd.DataFrame, dt: float) -> tuple[pd.DataFrame, pd.Series]:
+    """The frames from rho0 on and how long each held in periods of the deck's estimate
+    T = 2h·√(ρ·μ/(2·S_top)) (μ = π/4, the fibre's mass per length), recomputed from the rows."""
+    loaded = table[table["stage"] != "compaction"]
+    estimate = 2 * loaded["h_over_d"] * np.sqrt(loaded["rho_d2"] * math.pi / 4
+                                                / (2 * loaded["S_top_over_Ef"].abs()))
+    return loaded, loaded["hold_steps"] * dt / estimate
+
+
 def test_the_settle_gate_joins_the_tolerances_only_from_rho0_on(tmp_path):
     """``settle_wave_periods`` adds "held that many wave periods" to the settled test of
     every hold from rho0 on (so the row's ``settled`` says both), and to no other; it
@@ -310,15 +319,8 @@ def test_from_rho0_on_a_frame_settles_only_after_its_wave_periods(tmp_path):
                            scene.with_settings([f"settle_wave_periods={k}"]),
                            quiet=True, analyse=False)
     dt = RunDir(tmp_path / "gated").record().timestep
-
-    def periods_held(table):
-        loaded = table[table["stage"] != "compaction"]
-        estimate = 2 * loaded["h_over_d"] * np.sqrt(loaded["rho_d2"] * math.pi / 4
-                                                    / (2 * loaded["S_top_over_Ef"].abs()))
-        return loaded, loaded["hold_steps"] * dt / estimate
-
-    loaded_plain, held_plain = periods_held(plain)
-    loaded, held = periods_held(gated)
+    loaded_plain, held_plain = _periods_held(plain, dt)
+    loaded, held = _periods_held(gated, dt)
     assert loaded_plain["settled"].iloc[-1] and held_plain.iloc[-1] < k, \
         "premise: the densest frame settles within k periods when not gated"
     assert loaded["settled"].iloc[-1]
@@ -348,12 +350,10 @@ def test_from_rho0_on_a_hold_stalls_only_after_its_wave_periods(tmp_path):
     ref_gated = gated[gated["stage"] == "reference"].iloc[0]
     assert ref_plain["hold_end"] == "stalled", "premise: without the gate rho0 stalls"
     assert ref_gated["hold_steps"] > ref_plain["hold_steps"]
-    loaded = gated[gated["stage"] != "compaction"]
-    estimate = 2 * loaded["h_over_d"] * np.sqrt(loaded["rho_d2"] * math.pi / 4
-                                                / (2 * loaded["S_top_over_Ef"].abs()))
+    loaded, held = _periods_held(gated, dt)
     stalled = loaded["hold_end"] == "stalled"
     # The gate is tested at the step the row records, so the bound is exact up to rounding.
-    assert np.all(loaded.loc[stalled, "hold_steps"] * dt >= k * estimate[stalled] * (1 - 1e-9))
+    assert np.all(held[stalled] >= k * (1 - 1e-9))
     # The compaction hold is not gated: it stalls as it did without the gate.
     comp_plain = plain[plain["stage"] == "compaction"]["hold_steps"].to_numpy()
     comp_gated = gated[gated["stage"] == "compaction"]["hold_steps"].to_numpy()
