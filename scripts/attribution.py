@@ -11,6 +11,8 @@ writes attribution.csv (slope and n per condition and estimator: the paper's, th
 Poisson ML L/(2N), and what censoring by fibre ends alone predicts; realization
 intervals; the groups), attribution_realizations.csv, attribution_effects.csv (each
 condition against the baseline: paired by seed where they share wads, Welch where not),
+attribution_frames.csv (frame by frame against the baseline's run of the same wad at the
+same density: the ratios of S and of both l_c estimators, and the holds),
 attribution_extrapolation.csv (slope = s_inf + a*d/l_c(rho0) over the --scale
 conditions) and fig_attribution.png, as one set (see wadsim.study.attribution).
 """

@@ -13,8 +13,8 @@ import pytest
 
 from test_report import BREAK, _write_run, build_record, study  # noqa: F401 (fixtures)
 from wadsim.study.attribution import (ATTRIBUTION_CSV, ATTRIBUTION_EFFECTS_CSV,
-                                      ESTIMATORS_CSV, EXTRAPOLATION_CSV, attribution,
-                                      extrapolate)
+                                      ESTIMATORS_CSV, EXTRAPOLATION_CSV, FRAMES_CSV,
+                                      attribution, extrapolate)
 from wadsim.study.inference import GROUP_COLUMNS, INFERENCE_COLUMNS
 from wadsim.study.report import INFERENCE_CSV, PAIRED_CSV, REALIZATIONS_CSV, report
 
@@ -111,3 +111,36 @@ def test_extrapolation_recovers_a_stated_model():
     assert row["slope_at_infinite_lc0"] == pytest.approx(-0.5, abs=1e-9)
     assert row["coefficient_d_over_lc0"] == pytest.approx(-3.0, abs=1e-8)
     assert row["lo"] <= -0.5 <= row["hi"]
+
+
+def test_frame_contrasts_pair_each_wad_at_each_density(study, build_record, tmp_path):
+    """A condition that holds the same wads longer (settle_wave_periods, a protocol key:
+    same_wads holds) and whose results are the baseline's with S × 1.1 and l_c × 0.9
+    from the second frame on: the frames table gives those ratios exactly, frame by
+    frame and seed by seed, and 1 at ρ0 (the same rng draws: identical files there)."""
+    _, outs = study
+    unrelaxed = [o for o in outs if o.name.startswith("unrelaxed")]
+    longer = []
+    for seed in (1, 2):             # two of the baseline's three seeds: only they pair
+        out = tmp_path / f"longer{seed}"
+        _write_run(out, "unrelaxed", seed, build_record, ["settle_wave_periods=2"])
+        results = pd.read_csv(out / "results.csv")
+        later = results["frame"] >= 1
+        for column, factor in (("S_over_Ef", 1.1), ("S_top_over_Ef", 1.1),
+                               ("S_bottom_over_Ef", 1.1), ("lc_over_d", 0.9)):
+            results.loc[later, column] *= factor
+        results.to_csv(out / "results.csv", index=False)
+        longer.append(out)
+    out = tmp_path / "attr"
+    attribution({"base": unrelaxed, "longer": longer}, out, baseline="base")
+    frames = pd.read_csv(out / FRAMES_CSV)
+    assert set(frames["seed"]) == {1, 2} and (frames["condition"] == "longer").all()
+    n_frames = len(pd.read_csv(unrelaxed[0] / "results.csv"))
+    assert len(frames) == 2 * n_frames
+    first = frames["frame"] == 0
+    np.testing.assert_allclose(frames.loc[first, ["S_ratio", "lc_ratio"]], 1.0, rtol=1e-12)
+    np.testing.assert_allclose(frames.loc[~first, "S_ratio"], 1.1, rtol=1e-12)
+    np.testing.assert_allclose(frames.loc[~first, "lc_ratio"], 0.9, rtol=1e-12)
+    # The Poisson ML spacing was left alone: ratio 1 everywhere.
+    np.testing.assert_allclose(frames["lc_count_ratio"], 1.0, rtol=1e-12)
+    np.testing.assert_allclose(frames["rho_over_rho0"].iloc[0], 1.0)

@@ -43,6 +43,12 @@ ATTRIBUTION_EFFECTS_CSV = "attribution_effects.csv"
 EXTRAPOLATION_CSV = "attribution_extrapolation.csv"
 ATTRIBUTION_FIGURE = "fig_attribution"
 ESTIMATORS_CSV = "attribution_estimators.csv"
+FRAMES_CSV = "attribution_frames.csv"
+#: What a frame of a condition is compared on with the same frame of the baseline's run
+#: of the same wad: the stress, both estimators of l_c, and how long each was held.
+FRAME_VALUES = {"S": "S_over_Ef", "lc": "lc_over_d", "lc_count": "lc_count_over_d"}
+FRAME_COLUMNS = ("condition", "baseline", "seed", "frame", "rho_d2", "rho_over_rho0",
+                 *(f"{k}_ratio" for k in FRAME_VALUES), "hold_steps", "baseline_hold_steps")
 #: Estimator differences within each condition, paired by realization (the same frames):
 #: what censoring does to the slope (theory, and measured), and what it leaves.
 ESTIMATOR_CONTRASTS = (("paper", "poisson ML"), (CENSORING_ESTIMATOR, "poisson ML"),
@@ -118,6 +124,46 @@ def estimator_contrasts(realizations: pd.DataFrame,
     return pd.DataFrame(rows, columns=list(ESTIMATOR_COLUMNS))
 
 
+def frame_contrasts(cases, baseline) -> pd.DataFrame:
+    """attribution_frames.csv: every frame of every condition that shares its wads with
+    ``baseline`` (the same seed and generation), against the baseline's frame of the
+    same wad at the same density (to 1e-9): the ratios of S and of both l_c estimators,
+    and both holds. A density either run lacks, or did not keep as settled, is left out.
+
+    Where two conditions differ only in how long a frame is held, the ratio is what the
+    shorter hold's first passage misses, frame by frame, on one wad (the settling error),
+    which the slopes alone would average away."""
+    from .inference import same_wads
+
+    def keyed(t: pd.DataFrame) -> pd.DataFrame:
+        return t.assign(rho_key=np.round(np.log(t["rho_d2"].to_numpy(float)), 9))
+
+    rows = []
+    base_by_seed = dict(zip(baseline.seeds, realization_tables(baseline)))
+    for case in cases:
+        if case is baseline or not same_wads(case, baseline):
+            continue
+        for seed, t in zip(case.seeds, realization_tables(case)):
+            if seed not in base_by_seed:
+                continue
+            both = keyed(t).merge(keyed(base_by_seed[seed]), on="rho_key",
+                                  suffixes=("", "_base"), validate="one_to_one")
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratios = {f"{k}_ratio": both[c].to_numpy(float)
+                          / both[f"{c}_base"].to_numpy(float)
+                          for k, c in FRAME_VALUES.items() if c in t and c in both}
+            holds = {name: both[c] if c in both else np.nan
+                     for name, c in (("hold_steps", "hold_steps"),
+                                     ("baseline_hold_steps", "hold_steps_base"))}
+            rows.append(pd.DataFrame({
+                "condition": case.label, "baseline": baseline.label, "seed": seed,
+                "frame": both["frame"], "rho_d2": both["rho_d2"],
+                "rho_over_rho0": both["rho_d2"] / case.rho0, **ratios, **holds}))
+    if not rows:
+        return pd.DataFrame(columns=list(FRAME_COLUMNS))
+    return pd.concat(rows, ignore_index=True).reindex(columns=list(FRAME_COLUMNS))
+
+
 def extrapolate(table: pd.DataFrame, conditions: list[str],
                 confidence: float = CONFIDENCE) -> pd.DataFrame:
     """The model slope = s∞ + a·(d/l_c(ρ0)) over the ``conditions`` of a scale series,
@@ -160,6 +206,7 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
     per condition and estimator, with the groups), ``attribution_realizations.csv``,
     ``attribution_effects.csv`` (every condition against ``baseline``, or every pair),
     ``attribution_estimators.csv`` (:func:`estimator_contrasts`),
+    ``attribution_frames.csv`` (:func:`frame_contrasts`, with a baseline),
     ``attribution_extrapolation.csv`` (over the ``scale`` conditions, if two or more)
     and ``fig_attribution.{png,pdf}`` (the slope against l_c(ρ0) and against fibre
     length over l_c(ρ0)) as one set in ``out``; returns the table."""
@@ -190,6 +237,8 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
         effects = effects[(effects["case_a"] == baseline) | (effects["case_b"] == baseline)]
     extrapolation = extrapolate(table.rename(columns={"condition": "case"}), scale or [])
     contrasts = estimator_contrasts(realizations)
+    frames = frame_contrasts(cases, cases[list(conditions).index(baseline)]) \
+        if baseline is not None else pd.DataFrame(columns=list(FRAME_COLUMNS))
     from .plotting import plot_attribution
 
     write_output_set(Path(out), {
@@ -200,6 +249,7 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
                                                          "case_b": "condition_b"})
         .to_csv(index=False),
         ESTIMATORS_CSV: contrasts.to_csv(index=False),
+        FRAMES_CSV: frames.to_csv(index=False),
         EXTRAPOLATION_CSV: extrapolation.to_csv(index=False)},
         [(ATTRIBUTION_FIGURE, lambda: plot_attribution(table))])
     return table
