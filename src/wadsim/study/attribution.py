@@ -33,7 +33,7 @@ from ..analysis.scaling import CONFIDENCE
 from ..analysis.segments import poisson_interior_mean
 from ..errors import InputError
 from .inference import (INFERENCE_COLUMNS, REALIZATION_COLUMNS, case_comparisons,
-                        case_inference, realization_tables, run_fibre_lengths)
+                        case_inference, realization_tables, run_fibre_lengths, same_wads)
 from .report import load_cases, write_output_set
 
 CENSORING_ESTIMATOR = "censoring theory"
@@ -133,8 +133,6 @@ def frame_contrasts(cases, baseline) -> pd.DataFrame:
     Where two conditions differ only in how long a frame is held, the ratio is what the
     shorter hold's first passage misses, frame by frame, on one wad (the settling error),
     which the slopes alone would average away."""
-    from .inference import same_wads
-
     def keyed(t: pd.DataFrame) -> pd.DataFrame:
         return t.assign(rho_key=np.round(np.log(t["rho_d2"].to_numpy(float)), 9))
 
