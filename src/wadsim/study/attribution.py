@@ -133,8 +133,13 @@ def frame_contrasts(cases, baseline) -> pd.DataFrame:
     Where two conditions differ only in how long a frame is held, the ratio is what the
     shorter hold's first passage misses, frame by frame, on one wad (the settling error),
     which the slopes alone would average away."""
+    # Every table brings the same columns (NaN where a run lacks one), so that the merge
+    # suffixes each of them and a column only one side has cannot pass as the other's.
+    columns = ["frame", "rho_d2", "hold_steps", *FRAME_VALUES.values()]
+
     def keyed(t: pd.DataFrame) -> pd.DataFrame:
-        return t.assign(rho_key=np.round(np.log(t["rho_d2"].to_numpy(float)), 9))
+        return t.reindex(columns=columns).assign(
+            rho_key=np.round(np.log(t["rho_d2"].to_numpy(float)), 9))
 
     rows = []
     base_by_seed = dict(zip(baseline.seeds, realization_tables(baseline)))
@@ -149,14 +154,13 @@ def frame_contrasts(cases, baseline) -> pd.DataFrame:
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratios = {f"{k}_ratio": both[c].to_numpy(float)
                           / both[f"{c}_base"].to_numpy(float)
-                          for k, c in FRAME_VALUES.items() if c in t and c in both}
-            holds = {name: both[c] if c in both else np.nan
-                     for name, c in (("hold_steps", "hold_steps"),
-                                     ("baseline_hold_steps", "hold_steps_base"))}
+                          for k, c in FRAME_VALUES.items()}
             rows.append(pd.DataFrame({
                 "condition": case.label, "baseline": baseline.label, "seed": seed,
                 "frame": both["frame"], "rho_d2": both["rho_d2"],
-                "rho_over_rho0": both["rho_d2"] / case.rho0, **ratios, **holds}))
+                "rho_over_rho0": both["rho_d2"] / case.rho0, **ratios,
+                "hold_steps": both["hold_steps"],
+                "baseline_hold_steps": both["hold_steps_base"]}))
     if not rows:
         return pd.DataFrame(columns=list(FRAME_COLUMNS))
     return pd.concat(rows, ignore_index=True).reindex(columns=list(FRAME_COLUMNS))
