@@ -13,6 +13,8 @@ intervals; the groups), attribution_realizations.csv, attribution_effects.csv (e
 condition against the baseline: paired by seed where they share wads, Welch where not),
 attribution_frames.csv (frame by frame against the baseline's run of the same wad at the
 same density: the ratios of S and of both l_c estimators, and the holds),
+attribution_frame_effects.csv (those ratios per frame over the seeds: geometric mean and
+t interval),
 attribution_extrapolation.csv (slope = s_inf + a*d/l_c(rho0) over the --scale
 conditions) and fig_attribution.png, as one set (see wadsim.study.attribution).
 """

@@ -13,7 +13,8 @@ import pytest
 
 from test_report import BREAK, _write_run, build_record, study  # noqa: F401 (fixtures)
 from wadsim.study.attribution import (ATTRIBUTION_CSV, ATTRIBUTION_EFFECTS_CSV,
-                                      ESTIMATORS_CSV, EXTRAPOLATION_CSV, FRAMES_CSV,
+                                      ESTIMATORS_CSV, EXTRAPOLATION_CSV,
+                                      FRAME_EFFECTS_CSV, FRAMES_CSV,
                                       attribution, extrapolate)
 from wadsim.study.inference import GROUP_COLUMNS, INFERENCE_COLUMNS
 from wadsim.study.report import INFERENCE_CSV, PAIRED_CSV, REALIZATIONS_CSV, report
@@ -115,19 +116,23 @@ def test_extrapolation_recovers_a_stated_model():
 
 def test_frame_contrasts_pair_each_wad_at_each_density(study, build_record, tmp_path):
     """A condition that holds the same wads longer (settle_wave_periods, a protocol key:
-    same_wads holds) and whose results are the baseline's with S × 1.1 and l_c × 0.9
-    from the second frame on: the frames table gives those ratios exactly, frame by
-    frame and seed by seed, and 1 at ρ0 (the same rng draws: identical files there)."""
+    same_wads holds) and whose results are the baseline's with S × 1.1 (seed 1) and
+    × 1.21 (seed 2), l_c × 0.9, from the second frame on: the frames table gives those
+    ratios exactly, frame by frame and seed by seed, and 1 at ρ0 (the same rng draws:
+    identical files there); the frame effects are their geometric means with the t
+    interval of two log ratios."""
     _, outs = study
     unrelaxed = [o for o in outs if o.name.startswith("unrelaxed")]
     longer = []
+    s_factor = {1: 1.1, 2: 1.21}
     for seed in (1, 2):             # two of the baseline's three seeds: only they pair
         out = tmp_path / f"longer{seed}"
         _write_run(out, "unrelaxed", seed, build_record, ["settle_wave_periods=2"])
         results = pd.read_csv(out / "results.csv")
         later = results["frame"] >= 1
-        for column, factor in (("S_over_Ef", 1.1), ("S_top_over_Ef", 1.1),
-                               ("S_bottom_over_Ef", 1.1), ("lc_over_d", 0.9)):
+        for column, factor in (("S_over_Ef", s_factor[seed]),
+                               ("S_top_over_Ef", s_factor[seed]),
+                               ("S_bottom_over_Ef", s_factor[seed]), ("lc_over_d", 0.9)):
             results.loc[later, column] *= factor
         results.to_csv(out / "results.csv", index=False)
         longer.append(out)
@@ -139,8 +144,27 @@ def test_frame_contrasts_pair_each_wad_at_each_density(study, build_record, tmp_
     assert len(frames) == 2 * n_frames
     first = frames["frame"] == 0
     np.testing.assert_allclose(frames.loc[first, ["S_ratio", "lc_ratio"]], 1.0, rtol=1e-12)
-    np.testing.assert_allclose(frames.loc[~first, "S_ratio"], 1.1, rtol=1e-12)
+    for seed, factor in s_factor.items():
+        mine = ~first & (frames["seed"] == seed)
+        np.testing.assert_allclose(frames.loc[mine, "S_ratio"], factor, rtol=1e-12)
     np.testing.assert_allclose(frames.loc[~first, "lc_ratio"], 0.9, rtol=1e-12)
     # The Poisson ML spacing was left alone: ratio 1 everywhere.
     np.testing.assert_allclose(frames["lc_count_ratio"], 1.0, rtol=1e-12)
     np.testing.assert_allclose(frames["rho_over_rho0"].iloc[0], 1.0)
+
+    effects = pd.read_csv(out / FRAME_EFFECTS_CSV)
+    assert len(effects) == 3 * n_frames and (effects["n_pairs"] == 2).all()
+    later_s = effects[(effects["frame"] >= 1) & (effects["quantity"] == "S")]
+    assert len(later_s) == n_frames - 1
+    # Two log ratios u1 = ln 1.1, u2 = ln 1.21 = 2 u1: mean 1.5 u1, standard error
+    # |u2 − u1|/2 = u1/2, and the 95 % t quantile with one degree of freedom, 12.706
+    # (tables), so the interval is exp(1.5 u1 ± 12.706 u1/2).
+    u1 = np.log(1.1)
+    np.testing.assert_allclose(later_s["ratio"], 1.1 ** 1.5, rtol=1e-12)
+    np.testing.assert_allclose(later_s["lo"], np.exp(1.5 * u1 - 12.7062 * u1 / 2), rtol=1e-4)
+    np.testing.assert_allclose(later_s["hi"], np.exp(1.5 * u1 + 12.7062 * u1 / 2), rtol=1e-4)
+    # Equal ratios in both seeds: a zero-width interval at the ratio; 1 at ρ0.
+    later_lc = effects[(effects["frame"] >= 1) & (effects["quantity"] == "lc")]
+    np.testing.assert_allclose(later_lc[["ratio", "lo", "hi"]], 0.9, rtol=1e-12)
+    np.testing.assert_allclose(
+        effects.loc[effects["frame"] == 0, ["ratio", "lo", "hi"]], 1.0, rtol=1e-12)

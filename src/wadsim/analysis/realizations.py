@@ -115,7 +115,9 @@ def paired_difference(a: pd.Series, b: pd.Series, confidence: float = CONFIDENCE
     if n == 0:
         return nan
     diff = both["b"] - both["a"]
-    if n == 1 or np.ptp(diff.to_numpy()) == 0:
+    # Identical differences (to rounding, as where one estimator is another's multiple):
+    # no spread to test against, and scipy would warn of catastrophic cancellation.
+    if n == 1 or np.ptp(diff.to_numpy()) <= 1e-12 * max(abs(float(diff.mean())), 1.0):
         return {**nan, "difference": float(diff.mean())}
     test = stats.ttest_rel(both["b"], both["a"])
     ci = test.confidence_interval(confidence)

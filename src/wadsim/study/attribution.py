@@ -44,11 +44,14 @@ EXTRAPOLATION_CSV = "attribution_extrapolation.csv"
 ATTRIBUTION_FIGURE = "fig_attribution"
 ESTIMATORS_CSV = "attribution_estimators.csv"
 FRAMES_CSV = "attribution_frames.csv"
+FRAME_EFFECTS_CSV = "attribution_frame_effects.csv"
 #: What a frame of a condition is compared on with the same frame of the baseline's run
 #: of the same wad: the stress, both estimators of l_c, and how long each was held.
 FRAME_VALUES = {"S": "S_over_Ef", "lc": "lc_over_d", "lc_count": "lc_count_over_d"}
 FRAME_COLUMNS = ("condition", "baseline", "seed", "frame", "rho_d2", "rho_over_rho0",
                  *(f"{k}_ratio" for k in FRAME_VALUES), "hold_steps", "baseline_hold_steps")
+FRAME_EFFECT_COLUMNS = ("condition", "baseline", "frame", "rho_over_rho0", "quantity",
+                        "n_pairs", "ratio", "lo", "hi")
 #: Estimator differences within each condition, paired by realization (the same frames):
 #: what censoring does to the slope (theory, and measured), and what it leaves.
 ESTIMATOR_CONTRASTS = (("paper", "poisson ML"), (CENSORING_ESTIMATOR, "poisson ML"),
@@ -166,6 +169,31 @@ def frame_contrasts(cases, baseline) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True).reindex(columns=list(FRAME_COLUMNS))
 
 
+def frame_effects(frames: pd.DataFrame, confidence: float = CONFIDENCE) -> pd.DataFrame:
+    """attribution_frame_effects.csv: at each frame of each condition, the ratios of
+    :func:`frame_contrasts` over the wads both share, as a geometric mean with its
+    Student-t interval over realizations (taken on the log of the ratio, where a
+    multiplicative effect is additive and ratios above and below 1 weigh alike).
+
+    A tidy table: one row per condition, frame and quantity (``S``, ``lc``,
+    ``lc_count``); with one pair the interval is NaN, as for every realization interval.
+    Where the condition is the baseline's wads held longer, this is the first-passage
+    error of the baseline's protocol, frame by frame, with the scatter of the wads."""
+    rows = []
+    for (condition, base, frame), group in frames.groupby(
+            ["condition", "baseline", "frame"], sort=False):
+        for quantity in FRAME_VALUES:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                log_ratio = np.log(group[f"{quantity}_ratio"].to_numpy(float))
+            t = t_interval(log_ratio, confidence)
+            rows.append({"condition": condition, "baseline": base, "frame": frame,
+                         "rho_over_rho0": float(group["rho_over_rho0"].mean()),
+                         "quantity": quantity, "n_pairs": t["n"],
+                         "ratio": float(np.exp(t["mean"])), "lo": float(np.exp(t["lo"])),
+                         "hi": float(np.exp(t["hi"]))})
+    return pd.DataFrame(rows, columns=list(FRAME_EFFECT_COLUMNS))
+
+
 def extrapolate(table: pd.DataFrame, conditions: list[str],
                 confidence: float = CONFIDENCE) -> pd.DataFrame:
     """The model slope = s∞ + a·(d/l_c(ρ0)) over the ``conditions`` of a scale series,
@@ -209,6 +237,7 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
     ``attribution_effects.csv`` (every condition against ``baseline``, or every pair),
     ``attribution_estimators.csv`` (:func:`estimator_contrasts`),
     ``attribution_frames.csv`` (:func:`frame_contrasts`, with a baseline),
+    ``attribution_frame_effects.csv`` (:func:`frame_effects`, over the seeds),
     ``attribution_extrapolation.csv`` (over the ``scale`` conditions, if two or more)
     and ``fig_attribution.{png,pdf}`` (the slope against l_c(ρ0) and against fibre
     length over l_c(ρ0)) as one set in ``out``; returns the table."""
@@ -252,6 +281,7 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
         .to_csv(index=False),
         ESTIMATORS_CSV: contrasts.to_csv(index=False),
         FRAMES_CSV: frames.to_csv(index=False),
+        FRAME_EFFECTS_CSV: frame_effects(frames).to_csv(index=False),
         EXTRAPOLATION_CSV: extrapolation.to_csv(index=False)},
         [(ATTRIBUTION_FIGURE, lambda: plot_attribution(table))])
     return table
