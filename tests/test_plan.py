@@ -38,21 +38,21 @@ def test_run_steps_is_the_build_estimate(tmp_path):
 #: L_p = 20 and 25 d, the three cases each, and the punch-driven runs.
 DOCS = Path(__file__).parent.parent / "docs"
 GATED_RUNS = sorted(str(p.relative_to(DOCS)) for pattern in (
-    "study_fair/bd/*/seed*", "study_fair25/*/seed*", "study_attribution/punch/*/seed*")
-    for p in DOCS.glob(pattern))
+    "study_fair/bd/*/seed*", "study_fair25/*/seed*", "study_attribution/punch/*/seed*",
+    "study_attribution/settling/*/seed*") for p in DOCS.glob(pattern))
 
 
 def test_hold_shares_follow_the_protocol():
-    from wadsim.builder import GATED_HOLD_SHARES, HOLD_FRACTION, HoldShares, hold_shares
+    from wadsim.builder import (GATED_HOLD_SHARES, HOLD_FRACTION, SETTLE_HOLD_SHARES,
+                                HoldShares, hold_shares)
 
     fair = Scene.preset("fair")
     assert hold_shares(fair.protocol) == GATED_HOLD_SHARES["affine"]
     assert hold_shares(fair.with_settings(['compression_drive="punch"']).protocol) == \
         GATED_HOLD_SHARES["punch"]
     assert hold_shares(Scene.preset("small").protocol) == HoldShares.uniform(HOLD_FRACTION)
-    # A minimum hold no committed run has measured: the plan takes every cap whole.
     assert hold_shares(fair.with_settings(["settle_wave_periods=2"]).protocol) == \
-        HoldShares.uniform(1.0)
+        SETTLE_HOLD_SHARES
 
 
 @pytest.mark.parametrize("run", GATED_RUNS)
@@ -62,7 +62,9 @@ def test_the_gated_estimate_is_within_the_spread_of_its_committed_runs(run):
     against the steps it took (its last frame's step). Within 30 % of the estimate: the
     shares are these runs' means, around which the reference's share alone spreads from 0.48 to 0.83 of a cap;
     the relaxed-at-2 rho0 runs, whose denser reference and frames settle fastest, lie
-    lowest (0.74-0.84 of the estimate)."""
+    lowest (0.74-0.84 of the estimate). The settling runs' minimum holds have shares of
+    their own (seed 1's, so that seed 2, when archived, is the check that does not fit
+    itself)."""
     import pandas as pd
 
     from wadsim.builder import expected_steps, hold_shares

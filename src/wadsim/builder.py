@@ -74,6 +74,13 @@ class HoldShares:
 #: reference: a run of few frames took twice its estimate.
 GATED_HOLD_SHARES = {"affine": HoldShares(0.65, 0.12, 0.34),
                      "punch": HoldShares(0.65, 0.22, 0.34)}
+#: Holds with a minimum length (``settle_wave_periods`` > 0), as the committed settling run
+#: took them (docs/study_attribution/settling, seed 1: 2 wave periods, tolerances 5×
+#: tighter, caps of 130,000 τ, affine): the reference 0.75 of its cap, the later frames
+#: 0.53 falling to 0.03 with their periods (0.18 of their caps together). A hold this long
+#: is set by the wad's wave period, not by its cap, so the shares hold for caps near that
+#: one; the relaxation holds, which no such run has, take the gated share.
+SETTLE_HOLD_SHARES = HoldShares(0.75, 0.18, 0.34)
 #: LAMMPS memory per bead (bpm/sphere, neighbour lists, wall-contact arrays), measured by
 #: scripts/bench_throughput.py: 284 MiB at 50k beads, 1096 MiB at 200k (one rank).
 BYTES_PER_BEAD = 5700
@@ -85,13 +92,11 @@ ENERGY_ALLOWANCE_OVERLAP = 1e-3
 def hold_shares(protocol) -> HoldShares:
     """The shares of their caps a run of ``protocol``'s holds are expected to take: by kind
     of hold and drive for wave-gated viscous holds (:data:`GATED_HOLD_SHARES`), the whole
-    cap for holds with a minimum length (``settle_wave_periods``), one share for the
-    others (:data:`HOLD_FRACTION`)."""
+    shares the settling run measured for holds with a minimum length
+    (``settle_wave_periods``, :data:`SETTLE_HOLD_SHARES`), one share for the others
+    (:data:`HOLD_FRACTION`)."""
     if protocol.settle_wave_periods > 0:
-        # Holds that may not settle before so many wave periods: no run of this kind is
-        # measured yet, and the cap must exceed those periods at ρ0 for a frame to settle
-        # at all, so a plan takes the cap until one is.
-        return HoldShares.uniform(1.0)
+        return SETTLE_HOLD_SHARES
     gated = protocol.relaxation == "viscous" and protocol.stall_wave_periods > 0
     if not gated:
         return HoldShares.uniform(HOLD_FRACTION)

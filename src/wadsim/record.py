@@ -157,7 +157,8 @@ class BuildRecord:
                 f"rho·d² {self.start_density:.4g} -> rho0 {self.reference_density:.4g} -> "
                 f"{self.frames[-1].density:.4g} in {len(self.frames)} frames; "
                 f"~{self.expected_steps} steps, about {when(self.estimated_wall_s)} on one "
-                f"core here {self._hold_assumption(share)}, "
+                f"core here if holds last {share:.0%} of their length, as measured for "
+                "this kind of hold, "
                 f"{when(self.estimated_wall_s * SHARED_CORE_SLOWDOWN)} beside another run "
                 f"(at most {self.total_steps} steps, {when(self.max_wall_s)}, if no hold "
                 f"ends early), ~{self.estimated_memory_mib:.0f} MiB; fibres: sharpest bend "
@@ -165,12 +166,6 @@ class BuildRecord:
                 f"{self.shape.closest_pair_over_d:.4g} d, fitted L_p "
                 f"{self.shape.persistence_length_fit:.3g} d\nreference: "
                 f"{self._reference_summary()}")
-
-    @staticmethod
-    def _hold_assumption(share: float) -> str:
-        if share >= 1.0 - 1e-9:
-            return "if every hold runs to its cap (no measured share for this kind of hold)"
-        return f"if holds last {share:.0%} of their length, as measured for this kind of hold"
 
     def _reference_summary(self) -> str:
         from .protocol.onset import contacts_per_fibre, load_bearing_outlook
