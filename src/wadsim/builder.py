@@ -91,7 +91,7 @@ ENERGY_ALLOWANCE_OVERLAP = 1e-3
 
 def hold_shares(protocol) -> HoldShares:
     """The shares of their caps a run of ``protocol``'s holds are expected to take: by kind
-    of hold and drive for wave-gated viscous holds (:data:`GATED_HOLD_SHARES`), the whole
+    of hold and drive for wave-gated viscous holds (:data:`GATED_HOLD_SHARES`), the
     shares the settling run measured for holds with a minimum length
     (``settle_wave_periods``, :data:`SETTLE_HOLD_SHARES`), one share for the others
     (:data:`HOLD_FRACTION`)."""
