@@ -35,7 +35,8 @@ def test_run_steps_is_the_build_estimate(tmp_path):
 
 
 #: Every committed run of wave-gated holds (the fair protocol): the affine studies at
-#: L_p = 20 and 25 d, the three cases each, and the punch-driven runs.
+#: L_p = 20 and 25 d, the three cases each, the punch-driven runs, and the settling runs
+#: (the same holds with a minimum length).
 DOCS = Path(__file__).parent.parent / "docs"
 GATED_RUNS = sorted(str(p.relative_to(DOCS)) for pattern in (
     "study_fair/bd/*/seed*", "study_fair25/*/seed*", "study_attribution/punch/*/seed*",

@@ -80,7 +80,7 @@ GATED_HOLD_SHARES = {"affine": HoldShares(0.65, 0.12, 0.34),
 #: 0.53 falling to 0.03 with their periods (0.18 of their caps together). A hold this long
 #: is set by the wad's wave period, not by its cap, so the shares hold for caps near that
 #: one; the relaxation holds, which no such run has, take the gated share.
-SETTLE_HOLD_SHARES = HoldShares(0.75, 0.18, 0.34)
+SETTLE_HOLD_SHARES = HoldShares(0.75, 0.18, GATED_HOLD_SHARES["affine"].other)
 #: LAMMPS memory per bead (bpm/sphere, neighbour lists, wall-contact arrays), measured by
 #: scripts/bench_throughput.py: 284 MiB at 50k beads, 1096 MiB at 200k (one rank).
 BYTES_PER_BEAD = 5700

@@ -66,6 +66,12 @@ def lag1_autocorrelation(residuals) -> float:
     return float(np.sum(r[1:] * r[:-1]) / np.sum(r * r))
 
 
+def _identical(values: np.ndarray) -> bool:
+    """Whether the values are one value to rounding: then there is no spread to test
+    against, and scipy would warn of catastrophic cancellation."""
+    return bool(np.ptp(values) <= 1e-12 * max(abs(float(np.mean(values))), 1.0))
+
+
 def t_interval(values, confidence: float = CONFIDENCE) -> dict:
     """Mean over realizations with its Student-t interval (n − 1 degrees of freedom):
     ``mean``, ``lo``, ``hi``, ``sd``, ``n``; the interval is NaN for one value."""
@@ -77,7 +83,7 @@ def t_interval(values, confidence: float = CONFIDENCE) -> dict:
     if n == 1:
         return {"mean": float(v[0]), "lo": np.nan, "hi": np.nan, "sd": np.nan, "n": 1}
     # Identical values (to rounding): a zero-width interval, not a NaN or a warning.
-    if np.ptp(v) <= 1e-12 * max(abs(float(v.mean())), 1.0):
+    if _identical(v):
         return {"mean": float(v[0]), "lo": float(v[0]), "hi": float(v[0]), "sd": 0.0,
                 "n": n}
     ci = stats.ttest_1samp(v, 0.0).confidence_interval(confidence)
@@ -115,9 +121,8 @@ def paired_difference(a: pd.Series, b: pd.Series, confidence: float = CONFIDENCE
     if n == 0:
         return nan
     diff = both["b"] - both["a"]
-    # Identical differences (to rounding, as where one estimator is another's multiple):
-    # no spread to test against, and scipy would warn of catastrophic cancellation.
-    if n == 1 or np.ptp(diff.to_numpy()) <= 1e-12 * max(abs(float(diff.mean())), 1.0):
+    # Identical differences (to rounding, as where one estimator is another's multiple).
+    if n == 1 or _identical(diff.to_numpy()):
         return {**nan, "difference": float(diff.mean())}
     test = stats.ttest_rel(both["b"], both["a"])
     ci = test.confidence_interval(confidence)
