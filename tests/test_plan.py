@@ -34,11 +34,11 @@ def test_run_steps_is_the_build_estimate(tmp_path):
     assert run_steps(scene) == pytest.approx(record.expected_steps, abs=gap * per_d + 2)
 
 
-#: Every committed run of wave-gated holds (the fair protocol): the affine studies at
-#: L_p = 20 and 25 d, the three cases each, the punch-driven runs, and the settling runs
-#: (the same holds with a minimum length).
+#: Every committed run that build plans by measured hold shares: the wave-gated holds of
+#: the fair protocol (the affine studies at L_p = 20 and 25 d, the three cases each, and
+#: the punch-driven runs) and the settling runs (the same holds with a minimum length).
 DOCS = Path(__file__).parent.parent / "docs"
-GATED_RUNS = sorted(str(p.relative_to(DOCS)) for pattern in (
+SHARE_PLANNED_RUNS = sorted(str(p.relative_to(DOCS)) for pattern in (
     "study_fair/bd/*/seed*", "study_fair25/*/seed*", "study_attribution/punch/*/seed*",
     "study_attribution/settling/*/seed*") for p in DOCS.glob(pattern))
 
@@ -56,8 +56,8 @@ def test_hold_shares_follow_the_protocol():
         SETTLE_HOLD_SHARES
 
 
-@pytest.mark.parametrize("run", GATED_RUNS)
-def test_the_gated_estimate_is_within_the_spread_of_its_committed_runs(run):
+@pytest.mark.parametrize("run", SHARE_PLANNED_RUNS)
+def test_the_estimate_is_within_the_spread_of_its_committed_runs(run):
     """Wave-gated viscous holds take a share of their caps by kind: the reference most,
     the later frames least. The estimate for each archived run (its own frames and caps)
     against the steps it took (its last frame's step). Within 30 % of the estimate: the
