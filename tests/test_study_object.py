@@ -116,6 +116,60 @@ def test_a_study_folder_is_never_another_studys(tmp_path):
         Study.load(tmp_path / "mine")
 
 
+#: The cheap scan of the L_p = 25 d study's onset (docs/bench/onset/scans/
+#: lp25_box125_affine_b1): Cundall holds of at most 6,000 tau at dt 0.2.
+CUNDALL_SCAN = """
+[onset_scan]
+relaxation = "cundall"
+relax_time = 6000.0
+timestep_fraction = 0.2
+stall_wave_periods = 0.0
+"""
+
+
+def test_the_onset_is_measured_by_the_declared_scan_on_the_bases_wad(tmp_path, monkeypatch):
+    """``[onset_scan]`` overrides the base's holds for the scans alone: the scans get
+    the base's wad (every generation key) with those holds, the tasks keep the base's
+    holds and take the onset measured."""
+    import wadsim.onset
+
+    text = TINY.format(ranks=1).replace("reference_density = 0.1",
+                                        "reference_over_onset = 1.5\n"
+                                        "generation_density = 0.05") + CUNDALL_SCAN
+    path = tmp_path / "declared.toml"
+    path.write_text(text)
+    study = Study.load(path)
+    scan = study.scan_base()
+    assert scan.generation == study.base.generation
+    assert (scan.protocol.relaxation, scan.protocol.relax_time,
+            scan.model.timestep_fraction) == ("cundall", 6000.0, 0.2)
+    assert study.scene("unrelaxed", 1).protocol == study.base.protocol
+
+    scanned = []
+
+    def fake_measure_onset(scene, out, seeds, **options):
+        scanned.append(scene)
+        Path(out).mkdir(parents=True)
+        pd.DataFrame({"seed": seeds, "onset_density": [0.06, 0.07],
+                      "onset_lower": [0.05, 0.06]}).to_csv(Path(out) / "onset.csv",
+                                                           index=False)
+
+    monkeypatch.setattr(wadsim.onset, "measure_onset", fake_measure_onset)
+    made = study.create(tmp_path / "study")
+    assert made.measure_onset(quiet=True) == 0.07            # the largest, as without it
+    assert scanned == [scan]
+    task = made.tasks()[0]
+    assert task.scene.generation.reference_density == pytest.approx(1.5 * 0.07)
+    assert task.scene.protocol.relaxation == study.base.protocol.relaxation
+    # The declaration written keeps the scan: the same study when loaded again.
+    assert Study.load(tmp_path / "study") == study
+    with pytest.raises(InputError, match="onset_scan may set model and protocol keys only"):
+        Study(study.base, study.cases, study.seeds, onset_scan={"box_side": 13.0})
+    with pytest.raises(InputError, match="onset_scan is for a base whose rho0 follows"):
+        Study(Scene.preset("smoke"), study.cases, study.seeds,
+              onset_scan={"relax_time": 6000.0})
+
+
 def test_task_states_are_read_from_the_run_folders(tmp_path):
     study = Study.load(_declaration(tmp_path)).create(tmp_path / "study")
     first, second = study.tasks()

@@ -16,6 +16,10 @@ A study is declared in a TOML file (``study.toml``)::
     [share_reference]               # optional: a case's runs take their frames up to ρ0
     relaxed_rho0 = "unrelaxed_rho0" # from the same seed's run of another case
 
+    [onset_scan]                    # optional: how the onset ρ0 follows is measured,
+    relaxation = "cundall"          # as overrides of the base's model and protocol
+    relax_time = 6000.0
+
 Each task (a case and a seed) is a signac job whose state point is ``{"case", "seed"}``;
 its job folder holds the task's whole scene (``scene.toml``, what the run is built from),
 and its run folder is ``CASE/seedK`` in the study's folder, named for people (a run
@@ -57,7 +61,7 @@ ONSET_FOLDER = "onset"
 RESERVED_NAMES = ("workspace", ONSET_FOLDER, "report")
 #: Every state a task can be in, in the order a study goes through them.
 STATES = ("pending", "built", "running", "stopped", "done", "stale")
-_STUDY_KEYS = ("seeds", "ranks", "base", "cases", "share_reference")
+_STUDY_KEYS = ("seeds", "ranks", "base", "cases", "share_reference", "onset_scan")
 
 
 @dataclass(frozen=True)
@@ -133,6 +137,10 @@ class Study:
     seeds: tuple[int, ...]
     ranks: int = 1
     share_reference: dict[str, str] = field(default_factory=dict)
+    #: Overrides of the base's model and protocol for the onset scans (``[onset_scan]``):
+    #: an onset belongs to the way it was measured, so a study whose ρ0 must stand at the
+    #: same multiple of the onset as another study's declares that study's scan holds.
+    onset_scan: dict[str, Any] = field(default_factory=dict)
     folder: Path | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -155,6 +163,15 @@ class Study:
             raise InputError(f"ranks must be an integer in [1, 100000], got {self.ranks!r}")
         for name in self.cases:               # every case's scene must be valid now
             self.scene(name, self.seeds[0])
+        if self.onset_scan:
+            if self.base.resolved:
+                raise InputError("onset_scan is for a base whose rho0 follows an onset it "
+                                 "does not give (reference_over_onset without "
+                                 "onset_density): this base gives rho0")
+            if self.scan_base().generation != self.base.generation:
+                raise InputError("onset_scan may set model and protocol keys only: the "
+                                 "onset belongs to the base's wad, whose generation keys "
+                                 "it must leave as they are")
         for taker, source in self.share_reference.items():
             if taker not in self.cases or source not in self.cases or taker == source:
                 raise InputError(f"share_reference maps a case to another case of the study "
@@ -180,8 +197,11 @@ class Study:
         shared = mapping.get("share_reference", {})
         if not isinstance(shared, dict):
             raise InputError("share_reference must be a table: TAKER = \"SOURCE\"")
+        scan = mapping.get("onset_scan", {})
+        if not isinstance(scan, dict):
+            raise InputError("onset_scan must be a table of model and protocol keys")
         return cls(base_scene, {k: dict(v) for k, v in cases.items()}, tuple(seeds),
-                   mapping.get("ranks", 1), dict(shared), folder)
+                   mapping.get("ranks", 1), dict(shared), dict(scan), folder)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Study":
@@ -214,6 +234,9 @@ class Study:
         if self.share_reference:
             lines += ["", "[share_reference]"]
             lines += [f"{k} = {toml_value(v)}" for k, v in self.share_reference.items()]
+        if self.onset_scan:
+            lines += ["", "[onset_scan]"]
+            lines += [f"{k} = {toml_value(v)}" for k, v in self.onset_scan.items()]
         return "\n".join(lines) + "\n"
 
     # -- tasks -------------------------------------------------------------------------
@@ -257,15 +280,22 @@ class Study:
                              "scans are another seeds'): no common rho0")
         return combined_onset(found)["max"]
 
+    def scan_base(self) -> Scene:
+        """The scene whose onset scans (:meth:`Scene.onset_scan`) measure the onset: the
+        base with the ``onset_scan`` overrides (its holds, timestep), the same wad."""
+        return Scene.from_mapping(self.onset_scan, base=self.base) if self.onset_scan \
+            else self.base
+
     def measure_onset(self, *, quiet: bool = False, **run_options) -> float:
-        """Scan every seed's wad (``wadsim onset``, in ``onset/``, on the study's ranks),
-        then write every task's scene with the shared onset; returns it."""
+        """Scan every seed's wad (``wadsim onset`` of :meth:`scan_base`, in ``onset/``, on
+        the study's ranks), then write every task's scene with the shared onset; returns
+        it."""
         from ..onset import measure_onset
 
         if self.base.resolved:
             raise InputError("the study's base gives rho0: there is no onset to measure")
-        measure_onset(self.base, self.onset_folder, seeds=list(self.seeds), quiet=quiet,
-                      **{"ranks": self.ranks, **run_options})
+        measure_onset(self.scan_base(), self.onset_folder, seeds=list(self.seeds),
+                      quiet=quiet, **{"ranks": self.ranks, **run_options})
         onset = self.shared_onset()
         self.create(self.folder)               # the tasks' scenes now carry it
         return onset
@@ -311,8 +341,7 @@ class Study:
             folder.mkdir(parents=True, exist_ok=True)
             atomic_write_text(file, text)
         project = signac.init_project(str(folder))
-        study = Study(self.base, self.cases, self.seeds, self.ranks, self.share_reference,
-                      folder)
+        study = replace(self, folder=folder)
         for case in self.cases:
             for seed in self.seeds:
                 job = project.open_job({"case": case, "seed": seed}).init()
@@ -324,13 +353,14 @@ class Study:
 
     def _cannot_extend(self, existing: "Study") -> str:
         """Why this study is not ``existing`` with more realizations ("" where it is: the
-        same cases, base, ranks and shared references, and every seed of ``existing``
-        among more). Adding seeds keeps every run made; it shifts the task numbers of the
-        later cases. A ρ0 that follows an onset measured on the study's seeds would move
+        same cases, base, ranks, shared references and onset scans, and every seed of
+        ``existing`` among more). Adding seeds keeps every run made; it shifts the task
+        numbers of the later cases. A ρ0 that follows an onset measured on the study's seeds would move
         with new seeds, so such a study is not extended."""
         if replace(existing, seeds=self.seeds) != self or \
                 not set(existing.seeds) < set(self.seeds):
-            return ": other cases, base, ranks or shared references, or not more seeds"
+            return (": other cases, base, ranks, shared references or onset scans, or not "
+                    "more seeds")
         if not self.base.resolved:
             return (": its rho0 follows the onset measured on its seeds "
                     f"{list(existing.seeds)}, which more seeds would move")

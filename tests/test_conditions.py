@@ -1,0 +1,93 @@
+"""The declared conditions of the attribution study (scripts/conditions/*.toml) change
+what they name and nothing else: each against the L_p = 25 d study's committed scene of
+the same seed, key by key, and, where ρ0 follows an onset they measure, by that study's
+own scan (the method its onset came from)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from wadsim.scene import Scene
+from wadsim.study.study import Study
+
+ROOT = Path(__file__).parent.parent
+CONDITIONS = ROOT / "scripts" / "conditions"
+STUDY = ROOT / "docs" / "study_fair25" / "unrelaxed_rho0"
+SCAN = ROOT / "docs" / "bench" / "onset" / "scans" / "lp25_box125_affine_b1" / "seed_1"
+#: The keys ρ0's onset sets (measured anew where a condition scans, so they differ).
+ONSET_KEYS = {"onset_density", "reference_density"}
+#: What each condition may change against the study, beyond the seed's own wad.
+CHANGED = {
+    "lp35": {"persistence_length", "box_side", "total_length", "generation_density",
+             "relax_time"} | ONSET_KEYS,
+    "lp50": {"persistence_length", "box_side", "total_length", "generation_density",
+             "relax_time"} | ONSET_KEYS,
+    "b05": {"bead_spacing"},
+}
+
+
+def _differences(a: Scene, b: Scene) -> set[str]:
+    fa, fb = a.to_flat(), b.to_flat()
+    return {k for k in fa.keys() | fb.keys() if fa.get(k) != fb.get(k)}
+
+
+def test_every_declared_condition_is_tested():
+    assert sorted(p.stem for p in CONDITIONS.glob("*.toml")) == sorted(CHANGED)
+
+
+@pytest.mark.parametrize("name", sorted(CHANGED))
+def test_a_condition_changes_only_what_it_names(name):
+    study = Study.load(CONDITIONS / f"{name}.toml")
+    assert list(study.cases) == ["unrelaxed_rho0"] and len(study.seeds) >= 2
+    for seed in study.seeds[:2]:
+        committed = Scene.load(STUDY / f"seed{seed}" / "scene.toml")
+        assert _differences(study.scene("unrelaxed_rho0", seed), committed) == CHANGED[name]
+
+
+@pytest.mark.parametrize("name", ["lp35", "lp50"])
+def test_a_scale_condition_scales_every_length_the_paper_ties_to_lp(name):
+    """Box 5 L_p and 1500 L_p of fibre (the paper's), ρ·L_p² at generation as at 25 d
+    (the same wad in units of L_p, to the 4 digits declared), the hold cap the same
+    fraction of the deck's slowest-wave period T0 at ρ0 as the 25 d study's (T0 measured
+    at each scale, docs/bench/wave_hold_model.csv; within 1 %, the caps being rounded to
+    the hundred τ), the scan's cap scaled as the holds'."""
+    import pandas as pd
+
+    study = Study.load(CONDITIONS / f"{name}.toml")
+    committed = Scene.load(STUDY / "seed1" / "scene.toml")
+    g, g25 = study.base.generation, committed.generation
+    ratio = g.persistence_length / g25.persistence_length
+    assert g.box_side == 5 * g.persistence_length
+    assert g.total_length == 1500 * g.persistence_length
+    assert g.generation_density * ratio ** 2 == pytest.approx(g25.generation_density,
+                                                               rel=1e-4)
+    periods = pd.read_csv(ROOT / "docs" / "bench" / "wave_hold_model.csv")
+    period = periods.groupby("persistence_length_over_d")["T0_deck_over_tau"].mean()
+    cap_over_period_25 = committed.protocol.relax_time / period[25.0]
+    assert study.base.protocol.relax_time / period[g.persistence_length] == \
+        pytest.approx(cap_over_period_25, rel=0.01)
+    scan, scan25 = study.scan_base(), Scene.load(SCAN / "scene.toml")
+    assert scan.protocol.relax_time / scan25.protocol.relax_time == pytest.approx(
+        study.base.protocol.relax_time / committed.protocol.relax_time, rel=0.01)
+
+
+@pytest.mark.parametrize("name", ["lp35", "lp50"])
+def test_a_condition_that_measures_its_onset_uses_the_studys_scan(name):
+    """The scan this condition runs and the one the 25 d study's onset came from differ
+    in scale alone: the same frames in units of L_p (first at 1.1 x the generation
+    density, 2^(1/4) apart), the same holds, timestep and stall, the cap scaled (above).
+    An onset belongs to the way it was measured, so ρ0/onset is the same only so."""
+    study = Study.load(CONDITIONS / f"{name}.toml")
+    assert study.needs_onset()
+    scan, scan25 = study.scan_base().onset_scan(), Scene.load(SCAN / "scene.toml")
+    scale = {"persistence_length", "box_side", "total_length", "generation_density",
+             "reference_density", "seed"}
+    assert _differences(scan, scan25) - scale == {"relax_time", "ramp_relaxation"}
+    # None relaxes the ramps as the holds: the same Cundall ramps.
+    assert scan25.protocol.ramp_relaxation is None
+    assert scan.protocol.ramp_relaxation == scan.protocol.relaxation == "cundall"
+    ratio = scan.generation.persistence_length / scan25.generation.persistence_length
+    assert scan.generation.reference_density * ratio ** 2 == pytest.approx(
+        scan25.generation.reference_density, rel=1e-4)
