@@ -156,6 +156,9 @@ def test_the_onset_is_measured_by_the_declared_scan_on_the_bases_wad(tmp_path, m
 
     monkeypatch.setattr(wadsim.onset, "measure_onset", fake_measure_onset)
     made = study.create(tmp_path / "study")
+    # Before the onset no task can start: a submission says so rather than send nothing.
+    proc = _wadsim("study", "submit", tmp_path / "study", "--pretend", "--scheduler", "slurm")
+    assert proc.returncode != 0 and "study onset" in proc.stderr and not proc.stdout
     assert made.measure_onset(quiet=True) == 0.07            # the largest, as without it
     assert scanned == [scan]
     task = made.tasks()[0]

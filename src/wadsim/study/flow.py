@@ -134,7 +134,13 @@ def submit(folder: str | os.PathLike, *, scheduler: str | None = None,
            pretend: bool = False, **options) -> str:
     """Submit every task of the study in ``folder`` that is not done, one cluster job
     each (signac-flow's ``submit``; ``options`` go to it, e.g. ``bundle_size``,
-    ``hold``). With ``pretend``, nothing is submitted and the scripts are returned."""
+    ``hold``). With ``pretend``, nothing is submitted and the scripts are returned.
+    Refused while ρ0 waits for the study's onset: no task could start, and flow would
+    submit nothing without saying why."""
+    if Study.load(folder).needs_onset():
+        raise InputError(f"{folder}: rho0 follows an onset not measured yet, so no task can "
+                         f"start: run `python -m wadsim study onset {folder}` first (on a "
+                         "cluster, in a job of its own), then submit")
     project = flow_project(folder, _environment(scheduler, pretend))
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
