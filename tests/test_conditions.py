@@ -25,6 +25,7 @@ CHANGED = {
     "lp50": {"persistence_length", "box_side", "total_length", "generation_density",
              "relax_time"} | ONSET_KEYS,
     "b05": {"bead_spacing"},
+    "fibre62": {"max_fibre_length"} | ONSET_KEYS,
 }
 
 
