@@ -355,8 +355,8 @@ class Study:
         """Why this study is not ``existing`` with more realizations ("" where it is: the
         same cases, base, ranks, shared references and onset scans, and every seed of
         ``existing`` among more). Adding seeds keeps every run made; it shifts the task
-        numbers of the later cases. A ρ0 that follows an onset measured on the study's seeds would move
-        with new seeds, so such a study is not extended."""
+        numbers of the later cases. A ρ0 that follows an onset measured on the study's
+        seeds would move with new seeds, so such a study is not extended."""
         if replace(existing, seeds=self.seeds) != self or \
                 not set(existing.seeds) < set(self.seeds):
             return (": other cases, base, ranks, shared references or onset scans, or not "
