@@ -25,7 +25,8 @@ CHANGED = {
     "lp50": {"persistence_length", "box_side", "total_length", "generation_density",
              "relax_time"} | ONSET_KEYS,
     "b05": {"bead_spacing"},
-    "fibre62": {"max_fibre_length"} | ONSET_KEYS,
+    # The cap too: the cut wad creeps past the study's (scripts/conditions/fibre62.toml).
+    "fibre62": {"max_fibre_length", "relax_time"} | ONSET_KEYS,
 }
 
 
