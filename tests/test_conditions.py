@@ -25,8 +25,10 @@ CHANGED = {
     "lp50": {"persistence_length", "box_side", "total_length", "generation_density",
              "relax_time"} | ONSET_KEYS,
     "b05": {"bead_spacing"},
-    # The cap too: the cut wad creeps past the study's (scripts/conditions/fibre62.toml).
-    "fibre62": {"max_fibre_length", "relax_time"} | ONSET_KEYS,
+    # The cap too (the cut wad creeps past the study's), and the range: the study's
+    # first 10 frames (scripts/conditions/fibre62.toml).
+    "fibre62": {"max_fibre_length", "relax_time", "compaction_ratio", "n_frames"}
+    | ONSET_KEYS,
 }
 
 
@@ -46,6 +48,19 @@ def test_a_condition_changes_only_what_it_names(name):
     for seed in study.seeds[:2]:
         committed = Scene.load(STUDY / f"seed{seed}" / "scene.toml")
         assert _differences(study.scene("unrelaxed_rho0", seed), committed) == CHANGED[name]
+
+
+def test_a_shorter_range_keeps_the_studys_frames():
+    """fibre62 ends at the study's tenth frame: the frames from ρ0 are log-spaced to
+    compaction_ratio × ρ0 (wadsim.protocol.parameters.schedule), so its densities over
+    ρ0 are the study's first ten, 7^(k/11), to the 5 digits declared."""
+    import numpy as np
+
+    short = Study.load(CONDITIONS / "fibre62.toml").scene("unrelaxed_rho0", 1).protocol
+    study = Scene.load(STUDY / "seed1" / "scene.toml").protocol
+    np.testing.assert_allclose(
+        np.geomspace(1, short.compaction_ratio, short.n_frames),
+        np.geomspace(1, study.compaction_ratio, study.n_frames)[:10], rtol=1e-4)
 
 
 @pytest.mark.parametrize("name", ["lp35", "lp50"])
