@@ -18,12 +18,12 @@ STUDY = ROOT / "docs" / "study_fair25" / "unrelaxed_rho0"
 SCAN = ROOT / "docs" / "bench" / "onset" / "scans" / "lp25_box125_affine_b1" / "seed_1"
 #: The keys ρ0's onset sets (measured anew where a condition scans, so they differ).
 ONSET_KEYS = {"onset_density", "reference_density"}
+#: The keys a change of scale moves: the lengths tied to L_p and the generation density.
+SCALE_KEYS = {"persistence_length", "box_side", "total_length", "generation_density"}
 #: What each condition may change against the study, beyond the seed's own wad.
 CHANGED = {
-    "lp35": {"persistence_length", "box_side", "total_length", "generation_density",
-             "relax_time"} | ONSET_KEYS,
-    "lp50": {"persistence_length", "box_side", "total_length", "generation_density",
-             "relax_time"} | ONSET_KEYS,
+    "lp35": SCALE_KEYS | {"relax_time"} | ONSET_KEYS,
+    "lp50": SCALE_KEYS | {"relax_time"} | ONSET_KEYS,
     "b05": {"bead_spacing"},
     # The cap too (the cut wad creeps past the study's), and the range: the study's
     # first 10 frames (scripts/conditions/fibre62.toml).
@@ -99,8 +99,7 @@ def test_a_condition_that_measures_its_onset_uses_the_studys_scan(name):
     study = Study.load(CONDITIONS / f"{name}.toml")
     assert study.needs_onset()
     scan, scan25 = study.scan_base().onset_scan(), Scene.load(SCAN / "scene.toml")
-    scale = {"persistence_length", "box_side", "total_length", "generation_density",
-             "reference_density", "seed"}
+    scale = SCALE_KEYS | {"reference_density", "seed"}
     assert _differences(scan, scan25) - scale == {"relax_time", "ramp_relaxation"}
     # None relaxes the ramps as the holds: the same Cundall ramps.
     assert scan25.protocol.ramp_relaxation is None
