@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from test_report import BREAK, _write_run, build_record, study  # noqa: F401 (fixtures)
+from test_report import BREAK, RHO0, _write_run, build_record, study  # noqa: F401 (fixtures)
 from wadsim.study.attribution import (ATTRIBUTION_CSV, ATTRIBUTION_EFFECTS_CSV,
                                       ESTIMATORS_CSV, EXTRAPOLATION_CSV,
                                       FRAME_EFFECTS_CSV, FRAMES_CSV,
@@ -87,6 +87,39 @@ def test_attribution_tables_conditions_effects_and_censoring(study, tmp_path):
     extrapolation = pd.read_csv(out / EXTRAPOLATION_CSV)
     assert (extrapolation["n_conditions"] == 1).all()
     assert extrapolation["slope_at_infinite_lc0"].isna().all()
+
+
+def test_a_common_range_fits_each_condition_below_the_same_ratio(study, tmp_path):
+    """The synthetic relaxed runs follow ρ^{-1} up to 3ρ0 and ρ^{-1/2} after: fitted over
+    ρ/ρ0 ≤ 2.95 (their first 8 frames of 16, the 8th at 10^(7/15) = 2.93) the slope is
+    the first law's −1, over the whole range a blend of both. 7 compressed frames of 3 %
+    scatter over ln 2.93 give a slope standard error of ~0.03/(0.33·√7) ≈ 0.034 per
+    realization, 0.02 for the mean of 3: ±0.1 is five of them. The unrelaxed law is one
+    power law, so its slope stays −1/2 over the shorter range."""
+    _, outs = study
+    conditions = {"unrelaxed": [o for o in outs if o.name.startswith("unrelaxed")],
+                  "relaxed": [o for o in outs if o.name.startswith("relaxed")]}
+    whole = attribution(conditions, tmp_path / "whole").set_index(["condition", "estimator"])
+    short = attribution(conditions, tmp_path / "short", rho_over_rho0_max=2.95) \
+        .set_index(["condition", "estimator"])
+    assert short.loc[("relaxed", "paper"), "exponent_mean"] == pytest.approx(-1.0, abs=0.1)
+    assert whole.loc[("relaxed", "paper"), "exponent_mean"] > -0.9
+    assert short.loc[("unrelaxed", "paper"), "exponent_mean"] == pytest.approx(-0.5, abs=0.1)
+    lc = short[short["quantity"] == "lc"]
+    assert (lc["rho_hi"] <= 2.95 * RHO0).all()
+    assert (short.loc[("unrelaxed", "paper"), "n_frames"]) == 8
+
+
+@pytest.mark.parametrize("ratio, message", [(1.0, "must be above 1"),
+                                            (1.1, "must keep at least 3")])
+def test_a_common_range_that_keeps_too_little_is_refused(study, tmp_path, ratio, message):
+    from wadsim.errors import InputError
+
+    _, outs = study
+    with pytest.raises(InputError, match=message) as caught:
+        attribution({"A": outs[:3]}, tmp_path / "attr", rho_over_rho0_max=ratio)
+    assert "rho_over_rho0_max" in str(caught.value)
+    assert not (tmp_path / "attr").exists()
 
 
 def test_two_scale_conditions_give_an_exact_line_without_interval():
