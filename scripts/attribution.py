@@ -17,8 +17,8 @@ attribution_frame_effects.csv (those ratios per frame over the seeds: geometric 
 t interval),
 attribution_extrapolation.csv (slope = s_inf + a*d/l_c(rho0) over the --scale
 conditions) and fig_attribution.png, as one set (see wadsim.study.attribution).
---max-rho-over-rho0 fits every condition over the same relative range, where their
-runs compress to different ratios.
+--rho-over-rho0 LO HI fits every condition over the same relative range, where their
+runs compress to different ratios or keep different frames as settled.
 """
 
 from __future__ import annotations
@@ -39,9 +39,10 @@ def main() -> int:
     parser.add_argument("--baseline", help="compare every condition with this one")
     parser.add_argument("--scale", nargs="+", default=[], metavar="NAME",
                         help="conditions that differ in scale only: extrapolated in l_c(rho0)")
-    parser.add_argument("--max-rho-over-rho0", type=float, metavar="RATIO",
-                        help="fit every condition over rho/rho0 <= RATIO only (> 1), to "
-                        "compare conditions that compress to different ratios")
+    parser.add_argument("--rho-over-rho0", type=float, nargs=2, metavar=("LO", "HI"),
+                        help="fit every condition over LO <= rho/rho0 <= HI only "
+                        "(1 <= LO < HI), to compare conditions that compress to different "
+                        "ratios or keep different frames as settled")
     args = parser.parse_args()
     conditions = {}
     for name, *runs in args.condition:
@@ -51,7 +52,7 @@ def main() -> int:
         conditions[name] = runs
     try:
         table = attribution(conditions, args.output, baseline=args.baseline,
-                            scale=args.scale, rho_over_rho0_max=args.max_rho_over_rho0)
+                            scale=args.scale, rho_over_rho0_range=args.rho_over_rho0)
     except WadsimError as exc:
         print(f"attribution: {exc}", file=sys.stderr)
         return 2

@@ -100,7 +100,7 @@ def test_a_common_range_fits_each_condition_below_the_same_ratio(study, tmp_path
     conditions = {"unrelaxed": [o for o in outs if o.name.startswith("unrelaxed")],
                   "relaxed": [o for o in outs if o.name.startswith("relaxed")]}
     whole = attribution(conditions, tmp_path / "whole").set_index(["condition", "estimator"])
-    short = attribution(conditions, tmp_path / "short", rho_over_rho0_max=2.95) \
+    short = attribution(conditions, tmp_path / "short", rho_over_rho0_range=(1.0, 2.95)) \
         .set_index(["condition", "estimator"])
     assert short.loc[("relaxed", "paper"), "exponent_mean"] == pytest.approx(-1.0, abs=0.1)
     assert whole.loc[("relaxed", "paper"), "exponent_mean"] > -0.9
@@ -110,15 +110,32 @@ def test_a_common_range_fits_each_condition_below_the_same_ratio(study, tmp_path
     assert (short.loc[("unrelaxed", "paper"), "n_frames"]) == 8
 
 
-@pytest.mark.parametrize("ratio, message", [(1.0, "must be above 1"),
-                                            (1.1, "must keep at least 3")])
-def test_a_common_range_that_keeps_too_little_is_refused(study, tmp_path, ratio, message):
+def test_a_common_range_can_start_above_rho0(study, tmp_path):
+    """From the third frame (ρ/ρ0 = 10^(2/15) = 1.36) to the tenth (10^(9/15) = 3.98):
+    8 frames; the unrelaxed law is one power law, so its slope is −1/2 still (±0.1 as
+    above), and the groups' l_c(ρ0) is the first kept frame's, 200·1.36^(-1/2) = 171 d
+    within the 3 % scatter of a mean of three (±5 %)."""
+    _, outs = study
+    unrelaxed = [o for o in outs if o.name.startswith("unrelaxed")]
+    table = attribution({"A": unrelaxed}, tmp_path / "attr",
+                        rho_over_rho0_range=(1.3, 4.0)).set_index("estimator")
+    assert table.loc["paper", "n_frames"] == 8
+    assert table.loc["paper", "rho_lo"] == pytest.approx(RHO0 * 10 ** (2 / 15))
+    assert table.loc["paper", "exponent_mean"] == pytest.approx(-0.5, abs=0.1)
+    assert table.loc["paper", "lc0_over_d"] == pytest.approx(200 * 10 ** (-1 / 15), rel=0.05)
+
+
+@pytest.mark.parametrize("rho_range, message", [((1.0, 1.0), "1 <= lo < hi"),
+                                                ((0.5, 3.0), "1 <= lo < hi"),
+                                                ((1.0, 1.1), "must keep at least 3")])
+def test_a_common_range_that_keeps_too_little_is_refused(study, tmp_path, rho_range,
+                                                          message):
     from wadsim.errors import InputError
 
     _, outs = study
     with pytest.raises(InputError, match=message) as caught:
-        attribution({"A": outs[:3]}, tmp_path / "attr", rho_over_rho0_max=ratio)
-    assert "rho_over_rho0_max" in str(caught.value)
+        attribution({"A": outs[:3]}, tmp_path / "attr", rho_over_rho0_range=rho_range)
+    assert "rho_over_rho0_range" in str(caught.value)
     assert not (tmp_path / "attr").exists()
 
 

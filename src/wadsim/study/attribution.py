@@ -62,29 +62,33 @@ EXTRAPOLATION_COLUMNS = ("estimator", "n_conditions", "slope_at_infinite_lc0", "
                          "coefficient_d_over_lc0", "model")
 
 
-#: The fewest frames a condition keeps under ``rho_over_rho0_max``: a slope and its
+#: The fewest frames a condition keeps in ``rho_over_rho0_range``: a slope and its
 #: curvature term need three.
 MIN_FRAMES = 3
+#: A frame at a range's end counts as inside it within this relative rounding, so that a
+#: compaction ratio written to four digits keeps the frame it names.
+RANGE_ROUNDING = 1e-9
 
 
 def load_condition(name: str, runs: list[str | os.PathLike],
-                   rho_over_rho0_max: float | None = None):
-    """The one case that ``runs`` make, labelled ``name``; with ``rho_over_rho0_max``,
-    only its frames at ρ/ρ0 up to that (a relative 1e-9 over it still counts, so that a
-    compaction ratio written to four digits keeps the frame it names)."""
+                   rho_over_rho0_range: tuple[float, float] | None = None):
+    """The one case that ``runs`` make, labelled ``name``; with ``rho_over_rho0_range``
+    (lo, hi), only its frames at lo ≤ ρ/ρ0 ≤ hi."""
     cases = load_cases(runs)
     if len(cases) != 1:
         raise InputError(f"condition {name!r}: its runs form {len(cases)} cases "
                          f"({'; '.join(c.label for c in cases)}): a condition is one case "
                          "(runs that differ in the seed only)")
     case = replace(cases[0], label=name)
-    if rho_over_rho0_max is None:
+    if rho_over_rho0_range is None:
         return case
-    kept = case.table[case.table["rho_d2"] / case.rho0 <= rho_over_rho0_max * (1 + 1e-9)]
+    lo, hi = rho_over_rho0_range
+    ratio = case.table["rho_d2"] / case.rho0
+    kept = case.table[(ratio >= lo * (1 - RANGE_ROUNDING)) & (ratio <= hi * (1 + RANGE_ROUNDING))]
     if kept["frame"].nunique() < MIN_FRAMES:
         raise InputError(f"condition {name!r}: {kept['frame'].nunique()} frame(s) at "
-                         f"rho/rho0 <= {rho_over_rho0_max:g}; rho_over_rho0_max must keep "
-                         f"at least {MIN_FRAMES}")
+                         f"rho/rho0 in [{lo:g}, {hi:g}]; rho_over_rho0_range must keep at "
+                         f"least {MIN_FRAMES}")
     return replace(case, table=kept.reset_index(drop=True))
 
 
@@ -247,7 +251,7 @@ def extrapolate(table: pd.DataFrame, conditions: list[str],
 
 def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
                 baseline: str | None = None, scale: list[str] | None = None,
-                rho_over_rho0_max: float | None = None) -> pd.DataFrame:
+                rho_over_rho0_range: tuple[float, float] | None = None) -> pd.DataFrame:
     """Fit every condition (``{name: run folders}``), write ``attribution.csv`` (one row
     per condition and estimator, with the groups), ``attribution_realizations.csv``,
     ``attribution_effects.csv`` (every condition against ``baseline``, or every pair),
@@ -258,9 +262,12 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
     and ``fig_attribution.{png,pdf}`` (the slope against l_c(ρ0) and against fibre
     length over l_c(ρ0)) as one set in ``out``; returns the table.
 
-    ``rho_over_rho0_max`` fits every condition over ρ/ρ0 ≤ it only: conditions that
-    compress to different ratios are compared over the same relative range, since the
-    log–log curve bends (the curvature term) and a slope depends on its range."""
+    ``rho_over_rho0_range`` (lo, hi) fits every condition over lo ≤ ρ/ρ0 ≤ hi only:
+    conditions that compress to different ratios, or keep different frames as settled,
+    are compared over the same relative range, since the log–log curve bends (the
+    curvature term) and a slope depends on its range. Where lo > 1, the groups' l_c(ρ0)
+    and the stress fit's ρ0 are those of the first frame kept (S − S₁ = K(ρ^n − ρ₁^n) is
+    the same law)."""
     if not conditions:
         raise InputError("attribution needs at least one condition (NAME=RUN [RUN ...])")
     if baseline is not None and baseline not in conditions:
@@ -269,10 +276,12 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
     unknown = [s for s in scale or [] if s not in conditions]
     if unknown:
         raise InputError(f"scale condition(s) {unknown} are not among the conditions")
-    if rho_over_rho0_max is not None and not rho_over_rho0_max > 1.0:
-        raise InputError(f"rho_over_rho0_max must be above 1 (a range from rho0 on), "
-                         f"got {rho_over_rho0_max}")
-    cases = [load_condition(name, runs, rho_over_rho0_max)
+    if rho_over_rho0_range is not None:
+        lo, hi = rho_over_rho0_range
+        if not 1.0 <= lo < hi:
+            raise InputError(f"rho_over_rho0_range must be (lo, hi) with 1 <= lo < hi "
+                             f"(a range from rho0 on), got ({lo:g}, {hi:g})")
+    cases = [load_condition(name, runs, rho_over_rho0_range)
              for name, runs in conditions.items()]
     tables, per_run = [], []
     for case in cases:
