@@ -107,3 +107,21 @@ def test_a_condition_that_measures_its_onset_uses_the_studys_scan(name):
     ratio = scan.generation.persistence_length / scan25.generation.persistence_length
     assert scan.generation.reference_density * ratio ** 2 == pytest.approx(
         scan25.generation.reference_density, rel=1e-4)
+
+
+#: Each committed run of a declared condition, by the declaration's name.
+COMMITTED = {"fibre62": ROOT / "docs" / "study_attribution" / "fibre62" / "unrelaxed_rho0"}
+
+
+@pytest.mark.parametrize("name", sorted(COMMITTED))
+def test_the_committed_runs_are_the_declared_condition(name):
+    """Every archived realization was built from its task's scene exactly, so that the
+    tables under docs/ are the condition as declared (and `study run` makes them again)."""
+    study = Study.load(CONDITIONS / f"{name}.toml")
+    runs = sorted(COMMITTED[name].glob("seed*"))
+    assert len(runs) >= 2
+    for run in runs:
+        seed = int(run.name.removeprefix("seed"))
+        assert seed in study.seeds
+        assert Scene.load(run / "scene.toml").to_flat() == \
+            study.scene("unrelaxed_rho0", seed).to_flat(), run
