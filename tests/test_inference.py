@@ -123,6 +123,12 @@ def test_a_common_range_can_start_above_rho0(study, tmp_path):
     assert table.loc["paper", "rho_lo"] == pytest.approx(RHO0 * 10 ** (2 / 15))
     assert table.loc["paper", "exponent_mean"] == pytest.approx(-0.5, abs=0.1)
     assert table.loc["paper", "lc0_over_d"] == pytest.approx(200 * 10 ** (-1 / 15), rel=0.05)
+    # The figure says at which density its l_c is, not ρ0.
+    from wadsim.study.plotting import plot_attribution
+
+    ax = plot_attribution(table.reset_index(), lc_at=r"1.3\,\rho_0")
+    assert ax.get_xlabel() == r"$l_c(1.3\,\rho_0)/d$"
+    assert ax.figure.axes[1].get_xlabel() == r"mean fibre length / $l_c(1.3\,\rho_0)$"
 
 
 @pytest.mark.parametrize("rho_range, message", [((1.0, 1.0), "1 <= lo < hi"),

@@ -305,6 +305,9 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
         if baseline is not None else pd.DataFrame(columns=list(FRAME_COLUMNS))
     from .plotting import plot_attribution
 
+    lo = 1.0 if rho_over_rho0_range is None else rho_over_rho0_range[0]
+    lc_at = r"\rho_0" if lo == 1.0 else rf"{lo:g}\,\rho_0"
+
     write_output_set(Path(out), {
         ATTRIBUTION_CSV: table.to_csv(index=False),
         ATTRIBUTION_REALIZATIONS_CSV: realizations.rename(columns={"case": "condition"})
@@ -316,5 +319,5 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
         FRAMES_CSV: frames.to_csv(index=False),
         FRAME_EFFECTS_CSV: frame_effects(frames).to_csv(index=False),
         EXTRAPOLATION_CSV: extrapolation.to_csv(index=False)},
-        [(ATTRIBUTION_FIGURE, lambda: plot_attribution(table))])
+        [(ATTRIBUTION_FIGURE, lambda: plot_attribution(table, lc_at=lc_at))])
     return table

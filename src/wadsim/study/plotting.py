@@ -412,19 +412,20 @@ _ESTIMATOR_STYLE = {"paper": ("o", "tab:blue"), "poisson ML": ("s", "tab:orange"
                     "censoring theory": ("^", "tab:green")}
 
 
-def plot_attribution(table, axes=None):
+def plot_attribution(table, axes=None, lc_at: str = r"\rho_0"):
     """The l_c slope of every condition (``attribution.csv``) against l_c(ρ0)/d (left)
     and against the mean fibre length over l_c(ρ0) (right), one marker per estimator,
-    with the realizations' 95 % t intervals; the paper's −1/2 and −1 dashed. Returns the
-    left axes (its figure holds both)."""
+    with the realizations' 95 % t intervals; the paper's −1/2 and −1 dashed. ``lc_at``
+    (TeX) names the density of the groups' l_c, where the fits start above ρ0. Returns
+    the left axes (its figure holds both)."""
     import matplotlib.pyplot as plt
 
     if axes is None:
         _, axes = plt.subplots(1, 2, figsize=(9, 3.8), sharey=True)
     lc = table[table["quantity"] == "lc"]
-    for ax, column, label in ((axes[0], "lc0_over_d", r"$l_c(\rho_0)/d$"),
+    for ax, column, label in ((axes[0], "lc0_over_d", rf"$l_c({lc_at})/d$"),
                               (axes[1], "fibre_length_mean_over_lc0",
-                               r"mean fibre length / $l_c(\rho_0)$")):
+                               rf"mean fibre length / $l_c({lc_at})$")):
         x_all = lc[column].to_numpy(dtype=float)
         span = np.nanmax(x_all) - np.nanmin(x_all) if np.isfinite(x_all).any() else 0.0
         shift = 0.012 * (span or np.nanmax(np.r_[np.abs(x_all[np.isfinite(x_all)]), 1.0]))
