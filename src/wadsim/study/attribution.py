@@ -84,7 +84,8 @@ def load_condition(name: str, runs: list[str | os.PathLike],
         return case
     lo, hi = rho_over_rho0_range
     ratio = case.table["rho_d2"] / case.rho0
-    kept = case.table[(ratio >= lo * (1 - RANGE_ROUNDING)) & (ratio <= hi * (1 + RANGE_ROUNDING))]
+    inside = (ratio >= lo * (1 - RANGE_ROUNDING)) & (ratio <= hi * (1 + RANGE_ROUNDING))
+    kept = case.table[inside]
     if kept["frame"].nunique() < MIN_FRAMES:
         raise InputError(f"condition {name!r}: {kept['frame'].nunique()} frame(s) at "
                          f"rho/rho0 in [{lo:g}, {hi:g}]; rho_over_rho0_range must keep at "
