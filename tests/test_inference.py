@@ -129,6 +129,9 @@ def test_a_common_range_can_start_above_rho0(study, tmp_path):
     ax = plot_attribution(table.reset_index(), lc_at=r"1.3\,\rho_0")
     assert ax.get_xlabel() == r"$l_c(1.3\,\rho_0)/d$"
     assert ax.figure.axes[1].get_xlabel() == r"mean fibre length / $l_c(1.3\,\rho_0)$"
+    import matplotlib.pyplot as plt
+
+    plt.close(ax.figure)
 
 
 @pytest.mark.parametrize("rho_range, message", [((1.0, 1.0), "1 <= lo < hi"),

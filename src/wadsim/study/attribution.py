@@ -277,11 +277,14 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
     unknown = [s for s in scale or [] if s not in conditions]
     if unknown:
         raise InputError(f"scale condition(s) {unknown} are not among the conditions")
+    lc_at = r"\rho_0"                 # the density of the groups' l_c, for the figure
     if rho_over_rho0_range is not None:
         lo, hi = rho_over_rho0_range
         if not 1.0 <= lo < hi:
             raise InputError(f"rho_over_rho0_range must be (lo, hi) with 1 <= lo < hi "
                              f"(a range from rho0 on), got ({lo:g}, {hi:g})")
+        if lo > 1.0:
+            lc_at = rf"{lo:g}\,\rho_0"
     cases = [load_condition(name, runs, rho_over_rho0_range)
              for name, runs in conditions.items()]
     tables, per_run = [], []
@@ -305,9 +308,6 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
     frames = frame_contrasts(cases, cases[list(conditions).index(baseline)]) \
         if baseline is not None else pd.DataFrame(columns=list(FRAME_COLUMNS))
     from .plotting import plot_attribution
-
-    lo = 1.0 if rho_over_rho0_range is None else rho_over_rho0_range[0]
-    lc_at = r"\rho_0" if lo == 1.0 else rf"{lo:g}\,\rho_0"
 
     write_output_set(Path(out), {
         ATTRIBUTION_CSV: table.to_csv(index=False),
