@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 from wadsim.builder import build
+from wadsim.errors import InputError
 from wadsim.rundir import DIGESTED, file_digest
 from wadsim.study.report import FIT_COLUMNS, report
 from wadsim.scene import Scene
@@ -212,6 +213,33 @@ def test_report_cli_errors_are_one_line(study, tmp_path):
     assert proc.returncode == 2 and "build.json is missing" in proc.stderr
 
 
+def test_a_report_replaces_its_own_files_and_never_a_users(study, tmp_path):
+    """A report's folder may hold the user's files: the report replaces only what its
+    manifest lists unchanged, and refuses, writing nothing, where a name is taken."""
+    tmp, outs = study
+    folder = tmp_path / "figs"
+    folder.mkdir()
+    mine = folder / "fits.csv"
+    mine.write_text("my own fits\n")
+    proc = subprocess.run([sys.executable, "-m", "wadsim", "report", *map(str, outs),
+                           "-o", str(folder)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "already holds fits.csv" in proc.stderr and len(proc.stderr.splitlines()) == 1
+    assert mine.read_text() == "my own fits\n"
+    assert sorted(p.name for p in folder.iterdir()) == ["fits.csv"]    # nothing written
+    mine.unlink()
+    report(outs, folder)
+    notes = folder / "cycles.csv"       # a name only a report with cycles writes
+    notes.write_text("mine\n")
+    report(outs, folder)                # its own set, unchanged: replaced
+    assert notes.read_text() == "mine\n"
+    summary = folder / "summary.txt"
+    summary.write_text(summary.read_text() + "my annotation\n")
+    with pytest.raises(InputError, match="already holds summary.txt"):
+        report(outs, folder)
+    assert summary.read_text().endswith("my annotation\n")
+
+
 def test_unsettled_frames_are_left_out_unless_included_and_rho0_stays(study):
     from wadsim.errors import FileFormatError
 
@@ -291,7 +319,6 @@ def test_load_transmission_marks_where_the_wad_starts_bearing_load(study):
 
 
 def test_load_bearing_only_fits_from_the_onset_with_rho0_as_the_stress_zero(study):
-    from wadsim.errors import InputError
     from wadsim.study.report import load_cases
 
     tmp, outs = study

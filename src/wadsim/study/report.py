@@ -705,9 +705,6 @@ def report(outs: list[str | os.PathLike], figdir: str | os.PathLike, *,
     if cycles is not None:
         tables[CYCLES_CSV] = cycles[["case", "run", *CYCLE_COLUMNS]].to_csv(index=False)
     write_output_set(figdir, tables, figures)
-    if cycles is None:      # an earlier report's cycles must not pass for this one's
-        for name in (CYCLES_CSV, "figc_cycles.png", "figc_cycles.pdf"):
-            (figdir / name).unlink(missing_ok=True)
     return fits
 
 
@@ -715,13 +712,18 @@ def write_output_set(folder: Path, tables: dict[str, str], figures) -> None:
     """Draw ``figures`` ((name, callable returning an Axes) pairs, saved as PNG and PDF)
     and write ``tables`` (name -> text) in a staging folder inside ``folder``, then move
     them in together, so that a failure leaves the previous set whole rather than half
-    replaced."""
+    replaced. The previous set's files that this one lacks (a report without cycles after
+    one with them) are removed, so that none passes for this set's; a file the previous
+    manifest does not list, unchanged, is never replaced or removed
+    (:func:`check_replaceable`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     folder = Path(folder)
+    names = [f"{name}.{ext}" for name, _ in figures for ext in ("png", "pdf")] + list(tables)
+    previous = check_replaceable(folder, names)
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=".wadsim-report-", dir=folder) as staging:
         staging = Path(staging)
@@ -739,7 +741,39 @@ def write_output_set(folder: Path, tables: dict[str, str], figures) -> None:
         digests = {p.name: file_digest(p) for p in sorted(staging.iterdir())}
         for path in sorted(staging.iterdir()):
             os.replace(path, folder / path.name)
+        for name in sorted(set(previous) - set(digests)):
+            (folder / name).unlink()
         atomic_write_text(manifest, json.dumps(digests, indent=1, sort_keys=True))
+
+
+def check_replaceable(folder: Path, names: list[str]) -> list[str]:
+    """The files of the set already in ``folder`` that its manifest
+    (:data:`REPORT_MANIFEST`) lists, unchanged; InputError if one of ``names`` is in
+    ``folder`` and not among them: a set replaces its own earlier files, never a user's
+    file that shares a name with one of them."""
+    folder = Path(folder)
+    manifest = folder / REPORT_MANIFEST
+    listed = {}
+    if manifest.exists():
+        try:
+            listed = json.loads(manifest.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            listed = None
+        if not isinstance(listed, dict):
+            raise InputError(f"output folder {folder} holds a {REPORT_MANIFEST} that is not "
+                             "a wadsim manifest: choose another output folder, or move the "
+                             "file away")
+    # Plain names only: a manifest's entries are removed below, never a path outside.
+    unchanged = sorted(name for name, digest in listed.items()
+                       if Path(name).name == name and (folder / name).is_file()
+                       and file_digest(folder / name) == digest)
+    for name in names:
+        if (folder / name).exists() and name not in unchanged:
+            raise InputError(f"output folder {folder} already holds {name}, which no "
+                             f"{REPORT_MANIFEST} there lists as written by wadsim (a file of "
+                             "yours, one changed since, or the rest of an interrupted "
+                             "write): choose another output folder, or move the file away")
+    return unchanged
 
 
 def _detected_regimes(fits: pd.DataFrame, case: Case) -> int:
