@@ -5,6 +5,7 @@ own scan (the method its onset came from)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -32,9 +33,29 @@ CHANGED = {
 }
 
 
+#: The onset scans of declared conditions, made and committed: their ρ0 is given from
+#: them (``onset_density``), so the condition no longer scans.
+SCANNED = {"lp35": ROOT / "docs" / "bench" / "onset" / "scans" / "lp35_box175_affine_b1"}
+
+
+def _scan(name: str) -> Scene:
+    """The scan a condition's onset comes from: the committed one, or the one it runs."""
+    if name in SCANNED:
+        return Scene.load(SCANNED[name] / "seed_1" / "scene.toml")
+    return Study.load(CONDITIONS / f"{name}.toml").scan_base().onset_scan()
+
+
+def _same(x, y) -> bool:
+    # A derived float (a scan's compaction ratio, ρ_last/ρ0) may differ in its last digit
+    # from one numpy to the next; 1e-12 is far below any key's declared precision.
+    if isinstance(x, float) and isinstance(y, float):
+        return math.isclose(x, y, rel_tol=1e-12)
+    return x == y
+
+
 def _differences(a: Scene, b: Scene) -> set[str]:
     fa, fb = a.to_flat(), b.to_flat()
-    return {k for k in fa.keys() | fb.keys() if fa.get(k) != fb.get(k)}
+    return {k for k in fa.keys() | fb.keys() if not _same(fa.get(k), fb.get(k))}
 
 
 def test_every_declared_condition_is_tested():
@@ -85,28 +106,43 @@ def test_a_scale_condition_scales_every_length_the_paper_ties_to_lp(name):
     cap_over_period_25 = committed.protocol.relax_time / period[25.0]
     assert study.base.protocol.relax_time / period[g.persistence_length] == \
         pytest.approx(cap_over_period_25, rel=0.01)
-    scan, scan25 = study.scan_base(), Scene.load(SCAN / "scene.toml")
+    scan, scan25 = _scan(name), Scene.load(SCAN / "scene.toml")
     assert scan.protocol.relax_time / scan25.protocol.relax_time == pytest.approx(
         study.base.protocol.relax_time / committed.protocol.relax_time, rel=0.01)
 
 
 @pytest.mark.parametrize("name", ["lp35", "lp50"])
 def test_a_condition_that_measures_its_onset_uses_the_studys_scan(name):
-    """The scan this condition runs and the one the 25 d study's onset came from differ
-    in scale alone: the same frames in units of L_p (first at 1.1 x the generation
+    """The scan this condition runs (or ran) and the one the 25 d study's onset came from
+    differ in scale alone: the same frames in units of L_p (first at 1.1 x the generation
     density, 2^(1/4) apart), the same holds, timestep and stall, the cap scaled (above).
-    An onset belongs to the way it was measured, so ρ0/onset is the same only so."""
+    An onset belongs to the way it was measured, so ρ0/onset is the same only so. A
+    committed scan may end sooner (fewer frames, the same first ones), and its onset is
+    the one the condition gives."""
     study = Study.load(CONDITIONS / f"{name}.toml")
-    assert study.needs_onset()
-    scan, scan25 = study.scan_base().onset_scan(), Scene.load(SCAN / "scene.toml")
+    scan, scan25 = _scan(name), Scene.load(SCAN / "scene.toml")
     scale = SCALE_KEYS | {"reference_density", "seed"}
-    assert _differences(scan, scan25) - scale == {"relax_time", "ramp_relaxation"}
+    shorter = {"compaction_ratio", "n_frames"} if name in SCANNED else set()
+    assert _differences(scan, scan25) - scale - shorter == {"relax_time", "ramp_relaxation"}
     # None relaxes the ramps as the holds: the same Cundall ramps.
     assert scan25.protocol.ramp_relaxation is None
     assert scan.protocol.ramp_relaxation == scan.protocol.relaxation == "cundall"
     ratio = scan.generation.persistence_length / scan25.generation.persistence_length
     assert scan.generation.reference_density * ratio ** 2 == pytest.approx(
         scan25.generation.reference_density, rel=1e-4)
+    # The scan's frames are the 25 d scan's first ones: ρ_k = ρ_0·c^(k/(n-1)).
+    assert scan.protocol.compaction_ratio ** (1 / (scan.protocol.n_frames - 1)) == \
+        pytest.approx(scan25.protocol.compaction_ratio ** (1 / (scan25.protocol.n_frames - 1)))
+    if name in SCANNED:
+        import pandas as pd
+
+        onset = pd.read_csv(SCANNED[name] / "onset.csv")
+        assert list(onset["seed"]) == [1]         # as the 25 d study's: seed 1's scan
+        assert not study.needs_onset()
+        assert study.base.generation.onset_density == pytest.approx(
+            onset["onset_density"].iloc[0], rel=1e-4)
+    else:
+        assert study.needs_onset()
 
 
 #: Each committed run of a declared condition, by the declaration's name.
