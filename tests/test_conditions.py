@@ -145,8 +145,10 @@ def test_a_condition_that_measures_its_onset_uses_the_studys_scan(name):
         assert study.needs_onset()
 
 
-#: Each committed run of a declared condition, by the declaration's name.
-COMMITTED = {"fibre62": ROOT / "docs" / "study_attribution" / "fibre62" / "unrelaxed_rho0"}
+#: Each committed run of a declared condition, by the declaration's name, with the
+#: realizations it has so far (docs/attribution.md says which are still to run).
+COMMITTED = {"fibre62": (ROOT / "docs" / "study_attribution" / "fibre62" / "unrelaxed_rho0", 3),
+             "lp35": (ROOT / "docs" / "study_attribution" / "lp35" / "unrelaxed_rho0", 1)}
 
 
 @pytest.mark.parametrize("name", sorted(COMMITTED))
@@ -154,8 +156,9 @@ def test_the_committed_runs_are_the_declared_condition(name):
     """Every archived realization was built from its task's scene exactly, so that the
     tables under docs/ are the condition as declared (and `study run` makes them again)."""
     study = Study.load(CONDITIONS / f"{name}.toml")
-    runs = sorted(COMMITTED[name].glob("seed*"))
-    assert len(runs) >= 2
+    folder, realizations = COMMITTED[name]
+    runs = sorted(folder.glob("seed*"))
+    assert len(runs) == realizations
     for run in runs:
         seed = int(run.name.removeprefix("seed"))
         assert seed in study.seeds

@@ -35,12 +35,14 @@ def test_run_steps_is_the_build_estimate(tmp_path):
 
 
 #: Every committed run that build plans by measured hold shares: the wave-gated holds of
-#: the fair protocol (the affine studies at L_p = 20 and 25 d, the three cases each, and
-#: the punch-driven runs) and the settling runs (the same holds with a minimum length).
+#: the fair protocol (the affine studies at L_p = 20 and 25 d, the three cases each, the
+#: punch-driven runs and the L_p = 35 d run, which the shares were not fitted to) and the
+#: settling runs (the same holds with a minimum length).
 DOCS = Path(__file__).parent.parent / "docs"
 SHARE_PLANNED_RUNS = sorted(str(p.relative_to(DOCS)) for pattern in (
     "study_fair/bd/*/seed*", "study_fair25/*/seed*", "study_attribution/punch/*/seed*",
-    "study_attribution/settling/*/seed*") for p in DOCS.glob(pattern))
+    "study_attribution/settling/*/seed*", "study_attribution/lp35/*/seed*")
+    for p in DOCS.glob(pattern))
 
 
 def test_hold_shares_follow_the_protocol():
