@@ -148,7 +148,7 @@ def test_a_condition_that_measures_its_onset_uses_the_studys_scan(name):
 #: Each committed run of a declared condition, by the declaration's name, with the
 #: realizations it has so far (docs/attribution.md says which are still to run).
 COMMITTED = {"fibre62": (ROOT / "docs" / "study_attribution" / "fibre62" / "unrelaxed_rho0", 3),
-             "lp35": (ROOT / "docs" / "study_attribution" / "lp35" / "unrelaxed_rho0", 1)}
+             "lp35": (ROOT / "docs" / "study_attribution" / "lp35" / "unrelaxed_rho0", 2)}
 
 
 @pytest.mark.parametrize("name", sorted(COMMITTED))
