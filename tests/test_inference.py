@@ -14,7 +14,7 @@ import pytest
 from test_report import BREAK, RHO0, _write_run, build_record, study  # noqa: F401 (fixtures)
 from wadsim.study.attribution import (ATTRIBUTION_CSV, ATTRIBUTION_EFFECTS_CSV,
                                       ESTIMATORS_CSV, EXTRAPOLATION_CSV,
-                                      FRAME_EFFECTS_CSV, FRAMES_CSV,
+                                      FRAME_EFFECTS_CSV, FRAMES_CSV, SCALE_FRAMES_CSV,
                                       attribution, extrapolate)
 from wadsim.study.inference import GROUP_COLUMNS, INFERENCE_COLUMNS
 from wadsim.study.report import INFERENCE_CSV, PAIRED_CSV, REALIZATIONS_CSV, report
@@ -227,3 +227,49 @@ def test_frame_contrasts_pair_each_wad_at_each_density(study, build_record, tmp_
     np.testing.assert_allclose(later_lc[["ratio", "lo", "hi"]], 0.9, rtol=1e-12)
     np.testing.assert_allclose(
         effects.loc[effects["frame"] == 0, ["ratio", "lo", "hi"]], 1.0, rtol=1e-12)
+
+
+def test_scale_frames_compare_the_seeds_means_at_each_density(study, build_record, tmp_path):
+    """A scale condition of two wads whose S is the baseline's seed-1 and seed-2 values ×
+    0.25 and × 0.30, and whose l_c is × 1.5 in both: at each ρ/ρ0, its mean over its two
+    seeds against the baseline's mean over three, computed here from the files; each
+    seed's ratio to the baseline mean bounds the range; the Poisson ML spacing is the
+    baseline's seeds' own, so its ratio is those seeds' mean over the three seeds' mean.
+    A condition not named as scale gets no rows."""
+    _, outs = study
+    unrelaxed = sorted(o for o in outs if o.name.startswith("unrelaxed"))
+    s_factor = {1: 0.25, 2: 0.30}
+    scaled = []
+    for seed, factor in s_factor.items():
+        out = tmp_path / f"scaled{seed}"
+        _write_run(out, "unrelaxed", seed, build_record, ["settle_wave_periods=2"])
+        results = pd.read_csv(out / "results.csv")
+        for column in ("S_over_Ef", "S_top_over_Ef", "S_bottom_over_Ef"):
+            results[column] *= factor
+        results["lc_over_d"] *= 1.5
+        results.to_csv(out / "results.csv", index=False)
+        scaled.append(out)
+    out = tmp_path / "attr"
+    attribution({"base": unrelaxed, "scaled": scaled, "other": scaled}, out,
+                baseline="base", scale=["base", "scaled"])
+    frames = pd.read_csv(out / SCALE_FRAMES_CSV)
+    assert set(frames["condition"]) == {"scaled"}
+    base = [pd.read_csv(o / "results.csv") for o in unrelaxed]
+    mine = [pd.read_csv(o / "results.csv") for o in scaled]
+    n_frames = len(base[0])
+    assert len(frames) == 5 * n_frames
+    assert (frames["n_condition"] == 2).all() and (frames["n_baseline"] == 3).all()
+    s = frames[frames["quantity"] == "S"].sort_values("frame")
+    base_s = np.mean([t["S_over_Ef"] for t in base], axis=0)
+    mine_s = np.array([t["S_over_Ef"] for t in mine])
+    np.testing.assert_allclose(s["ratio"], mine_s.mean(axis=0) / base_s, rtol=1e-12)
+    np.testing.assert_allclose(s["ratio_seed_min"], mine_s.min(axis=0) / base_s, rtol=1e-12)
+    np.testing.assert_allclose(s["ratio_seed_max"], mine_s.max(axis=0) / base_s, rtol=1e-12)
+    np.testing.assert_allclose(s["rho_over_rho0"],
+                               base[0]["rho_d2"] / base[0]["rho_d2"].iloc[0], rtol=1e-5)
+    for quantity, column, factor in (("lc", "lc_over_d", 1.5),
+                                     ("lc_count", "lc_count_over_d", 1.0)):
+        rows = frames[frames["quantity"] == quantity].sort_values("frame")
+        expected = factor * np.mean([t[column] for t in base[:2]], axis=0) \
+            / np.mean([t[column] for t in base], axis=0)
+        np.testing.assert_allclose(rows["ratio"], expected, rtol=1e-12)
