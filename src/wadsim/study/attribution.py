@@ -262,7 +262,8 @@ def scale_frames(cases, baseline, scale: list[str]) -> pd.DataFrame:
                     seeds = values / b
                 rows.append({"condition": case.label, "baseline": baseline.label,
                              "frame": int(group["frame"].iloc[0]),
-                             "rho_over_rho0": float(np.exp(key)), "quantity": quantity,
+                             "rho_over_rho0": float((group["rho_d2"] / case.rho0).mean()),
+                             "quantity": quantity,
                              "n_condition": int(group["seed"].nunique()),
                              "n_baseline": int(n_base.loc[key]),
                              "condition_mean": float(values.mean()), "baseline_mean": b,
