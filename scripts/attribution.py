@@ -16,8 +16,8 @@ same density: the ratios of S and of both l_c estimators, and the holds),
 attribution_frame_effects.csv (those ratios per frame over the seeds: geometric mean and
 t interval),
 attribution_extrapolation.csv (slope = s_inf + a*d/l_c(rho0) over the --scale
-conditions), attribution_scale_frames.csv (each --scale condition against the baseline
-at the same rho/rho0, on the seeds' means) and fig_attribution.png, as one set (see
+conditions), attribution_unpaired_frames.csv (each condition on other wads against the
+baseline at the same rho/rho0, on the seeds' means) and fig_attribution.png, as one set (see
 wadsim.study.attribution).
 --rho-over-rho0 LO HI fits every condition over the same relative range, where their
 runs compress to different ratios or keep different frames as settled.

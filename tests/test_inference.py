@@ -14,7 +14,7 @@ import pytest
 from test_report import BREAK, RHO0, _write_run, build_record, study  # noqa: F401 (fixtures)
 from wadsim.study.attribution import (ATTRIBUTION_CSV, ATTRIBUTION_EFFECTS_CSV,
                                       ESTIMATORS_CSV, EXTRAPOLATION_CSV,
-                                      FRAME_EFFECTS_CSV, FRAMES_CSV, SCALE_FRAMES_CSV,
+                                      FRAME_EFFECTS_CSV, FRAMES_CSV, UNPAIRED_FRAMES_CSV,
                                       attribution, extrapolate)
 from wadsim.study.inference import GROUP_COLUMNS, INFERENCE_COLUMNS
 from wadsim.study.report import INFERENCE_CSV, PAIRED_CSV, REALIZATIONS_CSV, report
@@ -229,33 +229,37 @@ def test_frame_contrasts_pair_each_wad_at_each_density(study, build_record, tmp_
         effects.loc[effects["frame"] == 0, ["ratio", "lo", "hi"]], 1.0, rtol=1e-12)
 
 
-def test_scale_frames_compare_the_seeds_means_at_each_density(study, build_record, tmp_path):
-    """A scale condition of two wads whose S is the baseline's seed-1 and seed-2 values ×
-    0.25 and × 0.30, and whose l_c is × 1.5 in both: at each ρ/ρ0, its mean over its two
-    seeds against the baseline's mean over three, computed here from the files; each
-    seed's ratio to the baseline mean bounds the range; the Poisson ML spacing is the
-    baseline's seeds' own, so its ratio is those seeds' mean over the three seeds' mean.
-    A condition not named as scale gets no rows."""
+def test_unpaired_frames_compare_the_seeds_means_at_each_density(study, build_record,
+                                                                  tmp_path):
+    """A condition on other wads (another bead spacing, a wad key) of two seeds whose S
+    is the baseline's seed-1 and seed-2 values × 0.25 and × 0.30, and whose l_c is × 1.5
+    in both: at each ρ/ρ0, its mean over its two seeds against the baseline's mean over
+    three, computed here from the files; each seed's ratio to the baseline mean bounds
+    the range; the Poisson ML spacing is the baseline's seeds' own, so its ratio is those
+    seeds' mean over the three seeds' mean. A condition on the baseline's wads (held
+    longer) gets no rows: it pairs, in attribution_frames.csv."""
     _, outs = study
     unrelaxed = sorted(o for o in outs if o.name.startswith("unrelaxed"))
     s_factor = {1: 0.25, 2: 0.30}
-    scaled = []
+    other = []
     for seed, factor in s_factor.items():
-        out = tmp_path / f"scaled{seed}"
-        _write_run(out, "unrelaxed", seed, build_record, ["settle_wave_periods=2"])
+        out = tmp_path / f"other{seed}"
+        _write_run(out, "unrelaxed", seed, build_record, ["bead_spacing=1.0"])
         results = pd.read_csv(out / "results.csv")
         for column in ("S_over_Ef", "S_top_over_Ef", "S_bottom_over_Ef"):
             results[column] *= factor
         results["lc_over_d"] *= 1.5
         results.to_csv(out / "results.csv", index=False)
-        scaled.append(out)
+        other.append(out)
     out = tmp_path / "attr"
-    attribution({"base": unrelaxed, "scaled": scaled, "other": scaled}, out,
-                baseline="base", scale=["base", "scaled"])
-    frames = pd.read_csv(out / SCALE_FRAMES_CSV)
-    assert set(frames["condition"]) == {"scaled"}
+    longer = tmp_path / "longer"
+    _write_run(longer, "unrelaxed", 1, build_record, ["settle_wave_periods=2"])
+    attribution({"base": unrelaxed, "other": other, "longer": [longer]}, out,
+                baseline="base")
+    frames = pd.read_csv(out / UNPAIRED_FRAMES_CSV)
+    assert set(frames["condition"]) == {"other"}
     base = [pd.read_csv(o / "results.csv") for o in unrelaxed]
-    mine = [pd.read_csv(o / "results.csv") for o in scaled]
+    mine = [pd.read_csv(o / "results.csv") for o in other]
     n_frames = len(base[0])
     assert len(frames) == 5 * n_frames
     assert (frames["n_condition"] == 2).all() and (frames["n_baseline"] == 3).all()

@@ -52,18 +52,18 @@ FRAME_COLUMNS = ("condition", "baseline", "seed", "frame", "rho_d2", "rho_over_r
                  *(f"{k}_ratio" for k in FRAME_VALUES), "hold_steps", "baseline_hold_steps")
 FRAME_EFFECT_COLUMNS = ("condition", "baseline", "frame", "rho_over_rho0", "quantity",
                         "n_pairs", "ratio", "lo", "hi")
-SCALE_FRAMES_CSV = "attribution_scale_frames.csv"
-#: What a scale condition's frame is compared on with the baseline's frame at the same
-#: ρ/ρ0: the seeds' means of each (they are other wads, so there is nothing to pair).
-SCALE_FRAME_VALUES = {**FRAME_VALUES, "load_contacts": "n_load_contacts",
-                      "hold_steps": "hold_steps"}
-SCALE_FRAME_COLUMNS = ("condition", "baseline", "frame", "rho_over_rho0", "quantity",
+UNPAIRED_FRAMES_CSV = "attribution_unpaired_frames.csv"
+#: What a frame of a condition on other wads is compared on with the baseline's frame at
+#: the same ρ/ρ0: the seeds' means of each (other wads, so there is nothing to pair).
+UNPAIRED_FRAME_VALUES = {**FRAME_VALUES, "load_contacts": "n_load_contacts",
+                         "hold_steps": "hold_steps"}
+UNPAIRED_FRAME_COLUMNS = ("condition", "baseline", "frame", "rho_over_rho0", "quantity",
                        "n_condition", "n_baseline", "condition_mean", "baseline_mean",
                        "ratio", "ratio_seed_min", "ratio_seed_max")
 #: Two frames stand at the same ρ/ρ0 where their logarithms agree to this many decimals:
-#: scales built with the same ρ0/onset and ratios agree to rounding, far below a frame's
-#: spacing (ln 1.19 = 0.17).
-SCALE_FRAME_DECIMALS = 6
+#: conditions built with the same compaction ratio and frame count agree to rounding,
+#: far below a frame's spacing (ln 1.19 = 0.17).
+UNPAIRED_FRAME_DECIMALS = 6
 #: Estimator differences within each condition, paired by realization (the same frames):
 #: what censoring does to the slope (theory, and measured), and what it leaves.
 ESTIMATOR_CONTRASTS = (("paper", "poisson ML"), (CENSORING_ESTIMATOR, "poisson ML"),
@@ -227,35 +227,36 @@ def frame_effects(frames: pd.DataFrame, confidence: float = CONFIDENCE) -> pd.Da
     return pd.DataFrame(rows, columns=list(FRAME_EFFECT_COLUMNS))
 
 
-def scale_frames(cases, baseline, scale: list[str]) -> pd.DataFrame:
-    """attribution_scale_frames.csv: every frame of each ``scale`` condition against the
-    ``baseline``'s frame at the same ρ/ρ0 (the same stage of the same protocol at another
-    scale), on the seeds' means: S, both l_c estimators, the load-bearing contacts and the
-    hold, as the condition's mean, the baseline's, their ratio, and the range of the
-    ratio over the condition's seeds (each seed against the baseline's mean).
+def unpaired_frames(cases, baseline) -> pd.DataFrame:
+    """attribution_unpaired_frames.csv: every frame of each condition on other wads than
+    the ``baseline``'s (another scale, bead spacing or fibre length: :func:`frame_contrasts`
+    pairs the rest) against the baseline's frame at the same ρ/ρ0 (the same stage of the
+    same protocol), on the seeds' means: S, both l_c estimators, the load-bearing contacts
+    and the hold, as the condition's mean, the baseline's, their ratio, and the range of
+    the ratio over the condition's seeds (each seed against the baseline's mean).
 
-    Other wads, so nothing pairs; what a frame table adds to the slopes is where along
-    the compression the scales part (a slope difference from the densest frames alone
-    reads the same as one spread over the range). A ρ/ρ0 either side lacks is left out."""
+    Nothing pairs; what a frame table adds to the slopes is where along the compression
+    the conditions part (a slope difference from the densest frames alone reads the same
+    as one spread over the range). A ρ/ρ0 either side lacks is left out."""
     def per_frame(case) -> pd.DataFrame:
-        long = pd.concat([t.reindex(columns=["frame", "rho_d2", *SCALE_FRAME_VALUES.values()])
+        long = pd.concat([t.reindex(columns=["frame", "rho_d2", *UNPAIRED_FRAME_VALUES.values()])
                           .assign(seed=seed)
                           for seed, t in zip(case.seeds, realization_tables(case))])
         log_ratio = np.log(long["rho_d2"].to_numpy(float) / case.rho0)
-        return long.assign(key=np.round(log_ratio, SCALE_FRAME_DECIMALS))
+        return long.assign(key=np.round(log_ratio, UNPAIRED_FRAME_DECIMALS))
 
     base = per_frame(baseline)
     base_mean = base.groupby("key").mean(numeric_only=True)
     n_base = base.groupby("key")["seed"].nunique()
     rows = []
     for case in cases:
-        if case is baseline or case.label not in scale:
+        if case is baseline or same_wads(case, baseline):
             continue
         mine = per_frame(case)
         for key, group in mine.groupby("key", sort=True):
             if key not in base_mean.index:
                 continue
-            for quantity, column in SCALE_FRAME_VALUES.items():
+            for quantity, column in UNPAIRED_FRAME_VALUES.items():
                 b = float(base_mean.loc[key, column])
                 values = group[column].to_numpy(float)
                 with np.errstate(divide="ignore", invalid="ignore"):
@@ -270,7 +271,7 @@ def scale_frames(cases, baseline, scale: list[str]) -> pd.DataFrame:
                              "ratio": float(values.mean() / b) if b else np.nan,
                              "ratio_seed_min": float(np.min(seeds)),
                              "ratio_seed_max": float(np.max(seeds))})
-    return pd.DataFrame(rows, columns=list(SCALE_FRAME_COLUMNS))
+    return pd.DataFrame(rows, columns=list(UNPAIRED_FRAME_COLUMNS))
 
 
 def extrapolate(table: pd.DataFrame, conditions: list[str],
@@ -318,8 +319,8 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
     ``attribution_frames.csv`` (:func:`frame_contrasts`, with a baseline),
     ``attribution_frame_effects.csv`` (:func:`frame_effects`, over the seeds),
     ``attribution_extrapolation.csv`` (over the ``scale`` conditions, if two or more),
-    ``attribution_scale_frames.csv`` (:func:`scale_frames`, the ``scale`` conditions
-    against the baseline frame by frame)
+    ``attribution_unpaired_frames.csv`` (:func:`unpaired_frames`, the conditions on
+    other wads against the baseline frame by frame)
     and ``fig_attribution.{png,pdf}`` (the slope against l_c(ρ0) and against fibre
     length over l_c(ρ0)) as one set in ``out``; returns the table.
 
@@ -367,8 +368,8 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
     contrasts = estimator_contrasts(realizations)
     frames = frame_contrasts(cases, cases[list(conditions).index(baseline)]) \
         if baseline is not None else pd.DataFrame(columns=list(FRAME_COLUMNS))
-    scaled = scale_frames(cases, cases[list(conditions).index(baseline)], scale or []) \
-        if baseline is not None else pd.DataFrame(columns=list(SCALE_FRAME_COLUMNS))
+    unpaired = unpaired_frames(cases, cases[list(conditions).index(baseline)]) \
+        if baseline is not None else pd.DataFrame(columns=list(UNPAIRED_FRAME_COLUMNS))
     from .plotting import plot_attribution
 
     write_output_set(Path(out), {
@@ -382,6 +383,6 @@ def attribution(conditions: dict[str, list], out: str | os.PathLike, *,
         FRAMES_CSV: frames.to_csv(index=False),
         FRAME_EFFECTS_CSV: frame_effects(frames).to_csv(index=False),
         EXTRAPOLATION_CSV: extrapolation.to_csv(index=False),
-        SCALE_FRAMES_CSV: scaled.to_csv(index=False)},
+        UNPAIRED_FRAMES_CSV: unpaired.to_csv(index=False)},
         [(ATTRIBUTION_FIGURE, lambda: plot_attribution(table, lc_at=lc_at))])
     return table
