@@ -60,10 +60,10 @@ UNPAIRED_FRAME_VALUES = {**FRAME_VALUES, "load_contacts": "n_load_contacts",
 UNPAIRED_FRAME_COLUMNS = ("condition", "baseline", "frame", "rho_over_rho0", "quantity",
                        "n_condition", "n_baseline", "condition_mean", "baseline_mean",
                        "ratio", "ratio_seed_min", "ratio_seed_max")
-#: Two frames stand at the same ρ/ρ0 where their logarithms agree to this many decimals:
-#: conditions built with the same compaction ratio and frame count agree to rounding,
-#: far below a frame's spacing (ln 1.19 = 0.17).
-UNPAIRED_FRAME_DECIMALS = 6
+#: Two frames stand at the same ρ/ρ0 where their logarithms agree within this: conditions
+#: built on the same grid agree to the rounding of a declared ratio (4.9141 for 7^(9/11)
+#: moves the log by 1e-5), far below a frame's spacing (ln 1.19 = 0.17).
+UNPAIRED_FRAME_TOLERANCE = 1e-3
 #: Estimator differences within each condition, paired by realization (the same frames):
 #: what censoring does to the slope (theory, and measured), and what it leaves.
 ESTIMATOR_CONTRASTS = (("paper", "poisson ML"), (CENSORING_ESTIMATOR, "poisson ML"),
@@ -243,19 +243,22 @@ def unpaired_frames(cases, baseline) -> pd.DataFrame:
                           .assign(seed=seed)
                           for seed, t in zip(case.seeds, realization_tables(case))])
         log_ratio = np.log(long["rho_d2"].to_numpy(float) / case.rho0)
-        return long.assign(key=np.round(log_ratio, UNPAIRED_FRAME_DECIMALS))
+        return long.assign(log_ratio=log_ratio)
 
     base = per_frame(baseline)
-    base_mean = base.groupby("key").mean(numeric_only=True)
-    n_base = base.groupby("key")["seed"].nunique()
+    base_mean = base.groupby("frame").mean(numeric_only=True)
+    n_base = base.groupby("frame")["seed"].nunique()
+    base_log = base_mean["log_ratio"].to_numpy(float)
     rows = []
     for case in cases:
         if case is baseline or same_wads(case, baseline):
             continue
         mine = per_frame(case)
-        for key, group in mine.groupby("key", sort=True):
-            if key not in base_mean.index:
+        for _, group in mine.groupby("frame", sort=True):
+            gap = np.abs(base_log - group["log_ratio"].mean())
+            if not len(gap) or gap.min() > UNPAIRED_FRAME_TOLERANCE:
                 continue
+            key = base_mean.index[int(np.argmin(gap))]
             for quantity, column in UNPAIRED_FRAME_VALUES.items():
                 b = float(base_mean.loc[key, column])
                 values = group[column].to_numpy(float)
