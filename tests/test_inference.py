@@ -249,6 +249,10 @@ def test_unpaired_frames_compare_the_seeds_means_at_each_density(study, build_re
         for column in ("S_over_Ef", "S_top_over_Ef", "S_bottom_over_Ef"):
             results[column] *= factor
         results["lc_over_d"] *= 1.5
+        # A compaction ratio declared to a few digits moves the frames off the baseline's
+        # grid by rounding (4.9141 for 7^(9/11): 1e-5 at the last frame); the frames
+        # still stand at the same ρ/ρ0, so every one must find its baseline frame.
+        results.loc[results["frame"] >= 1, "rho_d2"] *= 1 + 3e-6
         results.to_csv(out / "results.csv", index=False)
         other.append(out)
     out = tmp_path / "attr"
