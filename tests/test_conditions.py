@@ -15,7 +15,8 @@ from wadsim.study.study import Study
 
 ROOT = Path(__file__).parent.parent
 CONDITIONS = ROOT / "scripts" / "conditions"
-STUDY = ROOT / "docs" / "study_fair25" / "unrelaxed_rho0"
+STUDIES = ROOT / "docs" / "study_fair25"
+STUDY = STUDIES / "unrelaxed_rho0"
 SCAN = ROOT / "docs" / "bench" / "onset" / "scans" / "lp25_box125_affine_b1" / "seed_1"
 #: The keys ρ0's onset sets (measured anew where a condition scans, so they differ).
 ONSET_KEYS = {"onset_density", "reference_density"}
@@ -26,6 +27,7 @@ CHANGED = {
     "lp35": SCALE_KEYS | {"relax_time"} | ONSET_KEYS,
     "lp50": SCALE_KEYS | {"relax_time"} | ONSET_KEYS,
     "b05": {"bead_spacing"},
+    "punch_relaxed_2rho0": {"compression_drive"},
     # The cap too (the cut wad creeps past the study's), and the range: the study's
     # first 10 frames (scripts/conditions/fibre62.toml).
     "fibre62": {"max_fibre_length", "relax_time", "compaction_ratio", "n_frames"}
@@ -62,13 +64,22 @@ def test_every_declared_condition_is_tested():
     assert sorted(p.stem for p in CONDITIONS.glob("*.toml")) == sorted(CHANGED)
 
 
+def _case(study: Study) -> str:
+    """A condition is one of the study's cases, varied: its one case, by that case's name."""
+    (case,) = study.cases
+    return case
+
+
 @pytest.mark.parametrize("name", sorted(CHANGED))
 def test_a_condition_changes_only_what_it_names(name):
+    """Against the study's scene of the same case and seed (the unrelaxed one, or the
+    relaxed one the condition names)."""
     study = Study.load(CONDITIONS / f"{name}.toml")
-    assert list(study.cases) == ["unrelaxed_rho0"] and len(study.seeds) >= 2
+    case = _case(study)
+    assert (STUDIES / case).is_dir() and len(study.seeds) >= 2
     for seed in study.seeds[:2]:
-        committed = Scene.load(STUDY / f"seed{seed}" / "scene.toml")
-        assert _differences(study.scene("unrelaxed_rho0", seed), committed) == CHANGED[name]
+        committed = Scene.load(STUDIES / case / f"seed{seed}" / "scene.toml")
+        assert _differences(study.scene(case, seed), committed) == CHANGED[name]
 
 
 def test_a_shorter_range_keeps_the_studys_frames():
@@ -148,7 +159,8 @@ def test_a_condition_that_measures_its_onset_uses_the_studys_scan(name):
 #: Each committed run of a declared condition, by the declaration's name, with the
 #: realizations it has so far (docs/attribution.md says which are still to run).
 COMMITTED = {"fibre62": (ROOT / "docs" / "study_attribution" / "fibre62" / "unrelaxed_rho0", 3),
-             "lp35": (ROOT / "docs" / "study_attribution" / "lp35" / "unrelaxed_rho0", 2)}
+             "lp35": (ROOT / "docs" / "study_attribution" / "lp35" / "unrelaxed_rho0", 2),
+             "b05": (ROOT / "docs" / "study_attribution" / "b05" / "unrelaxed_rho0", 1)}
 
 
 @pytest.mark.parametrize("name", sorted(COMMITTED))
@@ -163,4 +175,4 @@ def test_the_committed_runs_are_the_declared_condition(name):
         seed = int(run.name.removeprefix("seed"))
         assert seed in study.seeds
         assert Scene.load(run / "scene.toml").to_flat() == \
-            study.scene("unrelaxed_rho0", seed).to_flat(), run
+            study.scene(_case(study), seed).to_flat(), run
