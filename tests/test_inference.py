@@ -281,3 +281,39 @@ def test_unpaired_frames_compare_the_seeds_means_at_each_density(study, build_re
         expected = factor * np.mean([t[column] for t in base[:2]], axis=0) \
             / np.mean([t[column] for t in base], axis=0)
         np.testing.assert_allclose(rows["ratio"], expected, rtol=1e-12)
+
+
+def test_one_realization_on_other_wads_gets_the_single_case_interval(study, build_record,
+                                                                     tmp_path):
+    """A condition of one run on another wad (another bead spacing) against the
+    baseline's three: no Welch interval is possible, so the effects give the single-case
+    t (the baseline's spread, n − 1 = 2 degrees of freedom), recomputed here from the
+    realizations table; one run on the baseline's wad pairs with one pair and so has no
+    interval, and says so with an empty test."""
+    from wadsim.analysis.realizations import single_realization_difference
+
+    _, outs = study
+    unrelaxed = sorted(o for o in outs if o.name.startswith("unrelaxed"))
+    one, longer = tmp_path / "one", tmp_path / "longer"
+    _write_run(one, "unrelaxed", 1, build_record, ["bead_spacing=1.0"])
+    _write_run(longer, "unrelaxed", 1, build_record, ["settle_wave_periods=2"])
+    out = tmp_path / "attr"
+    attribution({"base": unrelaxed, "one": [one], "longer": [longer]}, out,
+                baseline="base")
+    effects = pd.read_csv(out / ATTRIBUTION_EFFECTS_CSV, keep_default_na=False,
+                          na_values=[""])
+    realizations = pd.read_csv(out / "attribution_realizations.csv")
+    single = effects[effects["condition_b"] == "one"]
+    assert len(single) and (single["test"] == "single realization").all()
+    assert not single["paired"].any()
+    for _, row in single.iterrows():
+        r = realizations[(realizations["quantity"] == row["quantity"])
+                         & (realizations["estimator"] == row["estimator"])]
+        expected = single_realization_difference(
+            r.loc[r["condition"] == "base", "exponent"],
+            float(r.loc[r["condition"] == "one", "exponent"].iloc[0]))
+        for key in ("difference", "lo", "hi", "p"):
+            assert row[key] == pytest.approx(expected[key], rel=1e-9), (row["estimator"], key)
+    paired = effects[effects["condition_b"] == "longer"]
+    assert paired["paired"].all() and paired["lo"].isna().all()
+    assert paired["test"].isna().all()

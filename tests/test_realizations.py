@@ -18,7 +18,7 @@ import pytest
 from wadsim.analysis.realizations import (breakpoint_test, clustered_fit,
                                           lag1_autocorrelation, paired_difference,
                                           realization_fits, realization_local_slopes,
-                                          t_interval)
+                                          single_realization_difference, t_interval)
 from wadsim.analysis.scaling import fit_power_law
 
 RHO = np.geomspace(0.028, 0.197, 12)
@@ -160,6 +160,33 @@ def test_pairing_removes_what_the_wads_share():
     assert d["hi"] - d["lo"] < 0.1 and d["p"] < 0.05
     # Only the seeds both have are paired.
     assert paired_difference(a, b.drop(3))["n_pairs"] == 2
+
+
+def test_one_realization_against_three_covers_the_difference_as_often_as_it_claims():
+    """A case with one realization on its own wad against another's three on theirs,
+    every wad's slope drawn with the same spread: the single-case t interval covers the
+    true difference (0.03) in 95 % of trials, and so would not with the normal quantile
+    (1.96 in place of t on 2 degrees of freedom, 4.30: it covers ~81 %). 4000 trials: a
+    binomial standard error of 0.0034, so ±0.015 is 4.4 of them."""
+    rng = np.random.default_rng(11)
+    trials, covered, normal_covered = 4000, 0, 0
+    for _ in range(trials):
+        sample = SLOPE + rng.normal(0, SLOPE_SPREAD, 3)
+        value = SLOPE + 0.03 + rng.normal(0, SLOPE_SPREAD)
+        d = single_realization_difference(sample, value)
+        covered += d["lo"] <= 0.03 <= d["hi"]
+        se = np.std(sample, ddof=1) * np.sqrt(1 + 1 / 3)
+        normal_covered += abs(d["difference"] - 0.03) <= 1.96 * se
+    assert covered / trials == pytest.approx(0.95, abs=0.015)
+    assert normal_covered / trials < 0.85
+    # The interval's centre is the value minus the sample mean, and p is two-sided.
+    d = single_realization_difference([-0.65, -0.68, -0.69], -0.70)
+    assert d["difference"] == pytest.approx(-0.70 + 2.02 / 3)
+    assert (d["lo"] + d["hi"]) / 2 == pytest.approx(d["difference"])
+    assert 0 < d["p"] < 1 and d["n"] == 3
+    # Fewer than two, or no spread: no interval to claim.
+    assert np.isnan(single_realization_difference([-0.65], -0.7)["lo"])
+    assert np.isnan(single_realization_difference([-0.65] * 3, -0.7)["lo"])
 
 
 def test_exact_power_laws_have_exact_local_slopes_with_zero_spread():

@@ -11,6 +11,8 @@ each realization is fitted on its own and the realizations are the sample:
   (``scipy.stats.ttest_1samp``).
 - :func:`paired_difference`: two cases compared over the realizations (wads) they share
   (``scipy.stats.ttest_rel``).
+- :func:`single_realization_difference`: one realization of a case against the mean of
+  another case's realizations on other wads (the single-case t of Crawford and Howell).
 - :func:`clustered_fit`: the pooled fit beside it, with errors clustered by realization,
   and a curvature term as a lack-of-fit test of one power law (``statsmodels`` OLS,
   cluster-robust covariance, t with G − 1 degrees of freedom).
@@ -128,6 +130,30 @@ def paired_difference(a: pd.Series, b: pd.Series, confidence: float = CONFIDENCE
     ci = test.confidence_interval(confidence)
     return {"n_pairs": n, "difference": float(diff.mean()), "lo": float(ci.low),
             "hi": float(ci.high), "p": float(test.pvalue)}
+
+
+def single_realization_difference(sample, value: float,
+                                  confidence: float = CONFIDENCE) -> dict:
+    """One realization's ``value`` minus the mean of ``sample`` (another case's
+    realizations, on other wads), with the single-case t interval of Crawford and Howell
+    (1998, Clin. Neuropsychol. 12, 482): taking the single realization to scatter as the
+    sample's do, the difference has variance s²·(1 + 1/n), with n − 1 degrees of freedom.
+    Welch cannot be used with one realization (it has no variance of its own), and this
+    assumption is what replaces it; a condition that changes the scatter breaks it.
+    ``n``, ``difference``, ``lo``, ``hi``, ``p`` (two-sided); the interval is NaN for a
+    sample of fewer than two values or without spread."""
+    x = np.asarray(sample, dtype=float)
+    x = x[np.isfinite(x)]
+    n = len(x)
+    difference = float(value - x.mean()) if n and np.isfinite(value) else np.nan
+    out = {"n": n, "difference": difference, "lo": np.nan, "hi": np.nan, "p": np.nan}
+    if n < 2 or not np.isfinite(difference) or _identical(x):
+        return out
+    se = float(x.std(ddof=1)) * np.sqrt(1.0 + 1.0 / n)
+    t = stats.t(df=n - 1)
+    half = float(t.ppf(0.5 + confidence / 2.0)) * se
+    return {**out, "lo": difference - half, "hi": difference + half,
+            "p": float(2.0 * t.sf(abs(difference) / se))}
 
 
 def clustered_fit(points: pd.DataFrame, confidence: float = CONFIDENCE) -> dict:

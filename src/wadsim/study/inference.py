@@ -36,7 +36,7 @@ from scipy import stats
 from ..analysis.cycles import CYCLE_STAGES
 from ..analysis.realizations import (breakpoint_test, clustered_fit, paired_difference,
                                      realization_fits, realization_local_slopes,
-                                     t_interval)
+                                     single_realization_difference, t_interval)
 from ..analysis.scaling import CONFIDENCE, SLOPE_WINDOW, fit_stress
 from ..builder import built_wad
 from ..errors import WadsimError
@@ -65,7 +65,9 @@ REALIZATION_COLUMNS = ("case", "run", "seed", "quantity", "estimator", "exponent
 LOCAL_SLOPE_COLUMNS = ("case", "estimator", "rho_d2", "slope", "slope_lo", "slope_hi",
                        "slope_sd", "n_realizations")
 PAIRED_COLUMNS = ("case_a", "case_b", "quantity", "estimator", "paired", "n_a", "n_b",
-                  "difference", "lo", "hi", "p")
+                  "difference", "lo", "hi", "p", "test")
+#: How :func:`case_comparisons` compared two cases (its ``test`` column).
+PAIRED_TEST, WELCH_TEST, SINGLE_TEST = "paired t", "Welch", "single realization"
 
 
 def realization_tables(case) -> list[pd.DataFrame]:
@@ -230,7 +232,10 @@ def case_comparisons(cases, realizations: pd.DataFrame,
                      confidence: float = CONFIDENCE) -> pd.DataFrame:
     """paired.csv: every two cases, every estimator, exponent of case b minus case a over
     realizations. Paired by seed (``scipy.stats.ttest_rel``) where the cases share wads;
-    a Welch interval (``scipy.stats.ttest_ind``, unequal variances) where they do not."""
+    a Welch interval (``scipy.stats.ttest_ind``, unequal variances) where they do not;
+    where one of two cases on other wads has a single realization, the single-case t
+    against the other's spread (:func:`single_realization_difference`). The ``test``
+    column says which; a comparison with no interval has none there."""
     rows = []
     for a, b in itertools.combinations(cases, 2):
         paired = same_wads(a, b)
@@ -247,13 +252,27 @@ def case_comparisons(cases, realizations: pd.DataFrame,
                     "n_b": len(sb)}
             if paired:
                 d = paired_difference(sa, sb, confidence)
-                rows.append({**base, **{k: d[k] for k in ("difference", "lo", "hi", "p")}})
+                rows.append({**base, **{k: d[k] for k in ("difference", "lo", "hi", "p")},
+                             "test": PAIRED_TEST if np.isfinite(d["lo"]) else ""})
                 continue
             diff = float(sb.mean() - sa.mean()) if len(sa) and len(sb) else np.nan
             lo = hi = p = np.nan
+            test_name = ""
             if len(sa) > 1 and len(sb) > 1 and (np.ptp(sa) > 0 or np.ptp(sb) > 0):
                 test = stats.ttest_ind(sb, sa, equal_var=False)
                 ci = test.confidence_interval(confidence)
                 lo, hi, p = float(ci.low), float(ci.high), float(test.pvalue)
-            rows.append({**base, "difference": diff, "lo": lo, "hi": hi, "p": p})
+                test_name = WELCH_TEST
+            elif min(len(sa), len(sb)) == 1 and max(len(sa), len(sb)) > 1:
+                # b − a either way round: the single realization's side sets the sign.
+                if len(sb) == 1:
+                    d = single_realization_difference(sa, float(sb.iloc[0]), confidence)
+                    lo, hi = d["lo"], d["hi"]
+                else:
+                    d = single_realization_difference(sb, float(sa.iloc[0]), confidence)
+                    lo, hi = -d["hi"], -d["lo"]
+                p = d["p"]
+                test_name = SINGLE_TEST if np.isfinite(p) else ""
+            rows.append({**base, "difference": diff, "lo": lo, "hi": hi, "p": p,
+                         "test": test_name})
     return pd.DataFrame(rows, columns=list(PAIRED_COLUMNS))

@@ -536,10 +536,12 @@ def _comparison_lines(paired: pd.DataFrame) -> list[str]:
     if paired is None or not len(paired):
         return []
     lines = ["comparisons of the cases (b - a, realizations as the unit; paired by seed "
-             "where the cases share wads, Welch where not):"]
+             "where the cases share wads, Welch where not, the single-case t where one "
+             "of two on other wads has one realization):"]
     for r in paired.itertuples():
         what = "l_c slope" if r.quantity == "lc" else "stress n"
-        how = "paired" if r.paired else "Welch"
+        how = "paired" if r.paired else r.test if isinstance(r.test, str) and r.test \
+            else "Welch"
         p = "" if not np.isfinite(r.p) else f", p = {r.p:.2g}"
         lines.append(f"  {what} ({r.estimator}), [{r.case_b}] - [{r.case_a}]: "
                      f"{_interval(r.difference, r.lo, r.hi)} ({how}, "
