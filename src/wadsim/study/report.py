@@ -540,8 +540,8 @@ def _comparison_lines(paired: pd.DataFrame) -> list[str]:
              "of two on other wads has one realization):"]
     for r in paired.itertuples():
         what = "l_c slope" if r.quantity == "lc" else "stress n"
-        how = "paired" if r.paired else r.test if isinstance(r.test, str) and r.test \
-            else "Welch"
+        test = r.test if isinstance(r.test, str) else ""      # NaN where read from a CSV
+        how = "paired" if r.paired else (test or "Welch")
         p = "" if not np.isfinite(r.p) else f", p = {r.p:.2g}"
         lines.append(f"  {what} ({r.estimator}), [{r.case_b}] - [{r.case_a}]: "
                      f"{_interval(r.difference, r.lo, r.hi)} ({how}, "
