@@ -160,7 +160,9 @@ def test_a_condition_that_measures_its_onset_uses_the_studys_scan(name):
 #: realizations it has so far (docs/attribution.md says which are still to run).
 COMMITTED = {"fibre62": (ROOT / "docs" / "study_attribution" / "fibre62" / "unrelaxed_rho0", 3),
              "lp35": (ROOT / "docs" / "study_attribution" / "lp35" / "unrelaxed_rho0", 2),
-             "b05": (ROOT / "docs" / "study_attribution" / "b05" / "unrelaxed_rho0", 1)}
+             "b05": (ROOT / "docs" / "study_attribution" / "b05" / "unrelaxed_rho0", 1),
+             "punch_relaxed_2rho0": (ROOT / "docs" / "study_attribution" / "punch_relaxed_2rho0"
+                                     / "relaxed_2rho0", 2)}
 
 
 @pytest.mark.parametrize("name", sorted(COMMITTED))

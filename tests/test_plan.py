@@ -42,7 +42,7 @@ DOCS = Path(__file__).parent.parent / "docs"
 SHARE_PLANNED_RUNS = sorted(str(p.relative_to(DOCS)) for pattern in (
     "study_fair/bd/*/seed*", "study_fair25/*/seed*", "study_attribution/punch/*/seed*",
     "study_attribution/settling/*/seed*", "study_attribution/lp35/*/seed*",
-    "study_attribution/b05/*/seed*")
+    "study_attribution/b05/*/seed*", "study_attribution/punch_relaxed_2rho0/*/seed*")
     for p in DOCS.glob(pattern))
 
 
@@ -66,7 +66,7 @@ def test_the_estimate_is_within_the_spread_of_its_committed_runs(run):
     against the steps it took (its last frame's step). Within 30 % of the estimate: the
     shares are these runs' means, around which the reference's share alone spreads from 0.48 to 0.83 of a cap;
     the relaxed-at-2 rho0 runs, whose denser reference and frames settle fastest, lie
-    lowest (0.74-0.84 of the estimate). The settling runs' minimum holds have shares of
+    lowest (0.74-0.84 of the estimate; with punches 0.80-0.81). The settling runs' minimum holds have shares of
     their own (seed 1's, so that seed 2, when archived, is the check that does not fit
     itself). The b = d/2 run, at half the timestep and twice the caps in steps, took 1.20×
     its estimate (566,000 steps): its later holds were 0.95-1.65× the 25 d seeds' mean in τ."""
